@@ -1,0 +1,50 @@
+# twr-symbolic. `make demo` runs the main job, `make test` the tests; both set up .venv.
+PYTHON ?= python3
+VENV := .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed
+PARAMS ?= paper
+BUILD := build
+
+.PHONY: setup demo report test test-fast lint format notebooks clean
+
+setup: $(STAMP)
+
+$(STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -e '.[dev]'
+	touch $(STAMP)
+
+# The main job: what a user runs after changing a parameter file.
+demo: report
+
+report: $(STAMP)
+	$(VENV)/bin/twr-symbolic report --params $(PARAMS)
+
+test: lint
+	$(PY) -m pytest
+
+test-fast: $(STAMP)
+	$(PY) -m pytest -m "not slow"
+
+lint: $(STAMP)
+	$(VENV)/bin/ruff check src tests derivation
+	$(VENV)/bin/ruff format --check src tests derivation
+
+format: $(STAMP)
+	$(VENV)/bin/ruff format src tests derivation
+	$(VENV)/bin/ruff check --fix src tests derivation
+
+# Render the derivation notebooks (executed) as .ipynb and HTML under build/notebooks.
+notebooks: $(STAMP)
+	mkdir -p $(BUILD)/notebooks
+	for nb in derivation/[0-9]*.py; do \
+	  name=$$(basename $$nb .py); \
+	  $(VENV)/bin/jupytext --to ipynb --output $(BUILD)/notebooks/$$name.ipynb $$nb && \
+	  $(VENV)/bin/jupyter nbconvert --to html --execute \
+	    --output-dir $(BUILD)/notebooks $(BUILD)/notebooks/$$name.ipynb || exit 1; \
+	done
+
+clean:
+	rm -rf $(BUILD) dist .pytest_cache .ruff_cache src/*.egg-info

@@ -1,0 +1,299 @@
+"""Physical parameters of the robot: presets, TOML files, validation, symbols.
+
+Every parameter exists twice: as a SymPy symbol (``SYMBOLS``), so the derivation
+stays symbolic until the end, and as a number in a frozen :class:`Parameters`.
+
+Presets (SPEC §3)
+-----------------
+``table-i``
+    The paper's Table I exactly as printed (g = 9.8, f_w = 0.0012,
+    J_phi = M (W² + D²) / 2).
+``paper`` (default)
+    The values the paper's numbers (21)–(23) were actually computed with:
+    Table I except g = 9.81, f_w = 0 and J_phi = M (W² + D²) / 12 (see
+    ``docs/errata.md``).
+
+A user file is TOML::
+
+    preset = "paper"          # optional, default "paper"
+    [parameters]
+    M = 0.8                   # any subset of NAMES
+    H = 0.2
+
+The derived parameters (J_w, L, J_psi, J_phi) are recomputed from the final
+primary values unless the file gives them.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import sympy as sp
+
+__all__ = [
+    "DEFAULT_PRESET",
+    "DERIVED",
+    "DESCRIPTIONS",
+    "NAMES",
+    "PRESETS",
+    "SYMBOLS",
+    "UNITS",
+    "ParameterError",
+    "Parameters",
+    "from_mapping",
+    "load",
+]
+
+#: Parameter names, in the order of :meth:`Parameters.as_vector`.
+NAMES: tuple[str, ...] = (
+    "g", "m", "R", "J_w", "M", "W", "D", "H", "L",
+    "J_psi", "J_phi", "J_m", "R_m", "K_b", "K_t", "n", "f_m", "f_w",
+)  # fmt: skip
+
+DESCRIPTIONS: dict[str, str] = {
+    "g": "gravity acceleration",
+    "m": "mass of one wheel",
+    "R": "wheel radius",
+    "J_w": "wheel inertia about its axle",
+    "M": "body mass",
+    "W": "body width (distance between the wheels)",
+    "D": "body depth",
+    "H": "body height",
+    "L": "distance from the wheel axle to the body centre of mass",
+    "J_psi": "body pitch inertia",
+    "J_phi": "body yaw inertia",
+    "J_m": "motor rotor inertia",
+    "R_m": "motor armature resistance",
+    "K_b": "motor back-EMF constant",
+    "K_t": "motor torque constant",
+    "n": "gear ratio",
+    "f_m": "viscous friction between body and motor",
+    "f_w": "viscous friction between wheel and floor",
+}
+
+UNITS: dict[str, str] = {
+    "g": "m/s^2", "m": "kg", "R": "m", "J_w": "kg m^2", "M": "kg", "W": "m",
+    "D": "m", "H": "m", "L": "m", "J_psi": "kg m^2", "J_phi": "kg m^2",
+    "J_m": "kg m^2", "R_m": "ohm", "K_b": "V s/rad", "K_t": "N m/A", "n": "1",
+    "f_m": "N m s/rad", "f_w": "N m s/rad",
+}  # fmt: skip
+
+# Parameters that may be zero: the motor constants (K_t = 0 is a legal file but an
+# uncontrollable robot, which the design stage reports), frictions and rotor inertia.
+_NONNEGATIVE = frozenset({"J_m", "K_b", "K_t", "f_m", "f_w"})
+
+#: One SymPy symbol per parameter, with its sign as an assumption.
+SYMBOLS: dict[str, sp.Symbol] = {
+    name: sp.Symbol(
+        name, **({"nonnegative": True} if name in _NONNEGATIVE else {"positive": True})
+    )
+    for name in NAMES
+}
+
+_Rule = Callable[[Mapping[str, float]], float]
+
+
+def _j_phi_over(k: int) -> _Rule:
+    return lambda p: p["M"] * (p["W"] ** 2 + p["D"] ** 2) / k
+
+
+# Derived parameters in dependency order (L before J_psi).
+_COMMON_RULES: dict[str, _Rule] = {
+    "J_w": lambda p: p["m"] * p["R"] ** 2 / 2,
+    "L": lambda p: p["H"] / 2,
+    "J_psi": lambda p: p["M"] * p["L"] ** 2 / 3,
+}
+
+#: Names computed from the others unless given.
+DERIVED: tuple[str, ...] = ("J_w", "L", "J_psi", "J_phi")
+
+_TABLE_I_PRIMARY: dict[str, float] = {
+    "g": 9.8, "m": 0.03, "R": 0.04, "M": 0.6, "W": 0.14, "D": 0.04, "H": 0.144,
+    "J_m": 1e-5, "R_m": 6.69, "K_b": 0.468, "K_t": 0.317, "n": 1.0,
+    "f_m": 0.0022, "f_w": 0.0012,
+}  # fmt: skip
+
+
+@dataclass(frozen=True)
+class _Preset:
+    primary: Mapping[str, float]
+    rules: Mapping[str, _Rule]
+    description: str
+
+
+PRESETS: dict[str, _Preset] = {
+    "table-i": _Preset(
+        primary=_TABLE_I_PRIMARY,
+        rules={**_COMMON_RULES, "J_phi": _j_phi_over(2)},
+        description="the paper's Table I exactly as printed",
+    ),
+    "paper": _Preset(
+        primary={**_TABLE_I_PRIMARY, "g": 9.81, "f_w": 0.0},
+        rules={**_COMMON_RULES, "J_phi": _j_phi_over(12)},
+        description=(
+            "the values eqs. (21)-(23) were computed with: Table I with g = 9.81, "
+            "f_w = 0, J_phi = M (W^2 + D^2) / 12"
+        ),
+    ),
+}
+DEFAULT_PRESET = "paper"
+
+
+class ParameterError(ValueError):
+    """A parameter set, file or preset name that cannot be used; the message names it."""
+
+
+@dataclass(frozen=True)
+class Parameters:
+    """Numerical parameter values of the robot (SI units), see ``DESCRIPTIONS``.
+
+    Build one with :func:`load` or :func:`from_mapping`; the constructor validates.
+    """
+
+    g: float
+    m: float
+    R: float
+    J_w: float
+    M: float
+    W: float
+    D: float
+    H: float
+    L: float
+    J_psi: float
+    J_phi: float
+    J_m: float
+    R_m: float
+    K_b: float
+    K_t: float
+    n: float
+    f_m: float
+    f_w: float
+    source: str = "custom"
+
+    def __post_init__(self) -> None:
+        for name in NAMES:
+            _check_value(name, getattr(self, name), self.source)
+
+    def as_vector(self) -> np.ndarray:
+        """Values as a float array in the order of :data:`NAMES`."""
+        return np.array([getattr(self, name) for name in NAMES], dtype=float)
+
+    def as_dict(self) -> dict[str, float]:
+        """Values by name, in the order of :data:`NAMES`."""
+        return {name: float(getattr(self, name)) for name in NAMES}
+
+    def substitutions(self) -> dict[sp.Symbol, float]:
+        """``{symbol: value}`` for ``expr.subs(...)`` / ``xreplace``."""
+        return {SYMBOLS[name]: float(getattr(self, name)) for name in NAMES}
+
+    def replace(self, **changes: float) -> Parameters:
+        """A copy with some values changed (derived ones are *not* recomputed)."""
+        values = self.as_dict() | {k: float(v) for k, v in changes.items()}
+        for name in changes:
+            if name not in NAMES:
+                raise ParameterError(f"unknown parameter {name!r}")
+        return Parameters(**values, source=self.source)
+
+
+def _check_value(name: str, value: object, where: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ParameterError(f"{where}: parameter {name!r} must be a number, got {value!r}")
+    value = float(value)
+    if not math.isfinite(value):
+        raise ParameterError(f"{where}: parameter {name!r} must be finite, got {value!r}")
+    if name in _NONNEGATIVE:
+        if value < 0:
+            raise ParameterError(
+                f"{where}: parameter {name!r} ({DESCRIPTIONS[name]}) must be >= 0, "
+                f"got {value!r}"
+            )
+    elif value <= 0:
+        raise ParameterError(
+            f"{where}: parameter {name!r} ({DESCRIPTIONS[name]}) must be > 0, got {value!r}"
+        )
+    return value
+
+
+def from_mapping(
+    values: Mapping[str, object], preset: str = DEFAULT_PRESET, source: str | None = None
+) -> Parameters:
+    """Parameters from a preset overridden by ``values`` (any subset of :data:`NAMES`).
+
+    Derived parameters (:data:`DERIVED`) are computed from the final primary values
+    unless ``values`` gives them.
+
+    Raises
+    ------
+    ParameterError
+        Unknown preset, unknown name, non-numeric, non-finite or wrongly signed value.
+    """
+    where = source or f"preset {preset!r}"
+    if preset not in PRESETS:
+        raise ParameterError(
+            f"{where}: unknown preset {preset!r} (known: {', '.join(sorted(PRESETS))})"
+        )
+    for name in values:
+        if name not in NAMES:
+            raise ParameterError(
+                f"{where}: unknown parameter {name!r} (known: {', '.join(NAMES)})"
+            )
+    given = {name: _check_value(name, v, where) for name, v in values.items()}
+    base = PRESETS[preset]
+    resolved: dict[str, float] = {**base.primary, **given}
+    for name, rule in base.rules.items():
+        if name not in given:
+            resolved[name] = rule(resolved)
+    return Parameters(**{name: resolved[name] for name in NAMES}, source=where)
+
+
+def load(spec: str | Path = DEFAULT_PRESET) -> Parameters:
+    """Parameters from a preset name (``"paper"``, ``"table-i"``) or a TOML file path.
+
+    Parameters
+    ----------
+    spec
+        A key of :data:`PRESETS`, or the path of a TOML file with an optional
+        ``preset = "..."`` and a ``[parameters]`` table.
+
+    Raises
+    ------
+    ParameterError
+        With one message naming the file, the field and the rule broken.
+    """
+    text = str(spec)
+    if isinstance(spec, str) and text in PRESETS:
+        return from_mapping({}, preset=text)
+    path = Path(spec)
+    if path.suffix != ".toml" and not path.exists():
+        raise ParameterError(
+            f"unknown preset {text!r} and no such file "
+            f"(presets: {', '.join(sorted(PRESETS))}; or give a .toml file)"
+        )
+    try:
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise ParameterError(
+            f"{text}: cannot read parameter file: {exc.strerror}"
+        ) from None
+    try:
+        document = tomllib.loads(raw.decode("utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise ParameterError(f"{text}: not valid TOML: {exc}") from None
+    unknown = sorted(set(document) - {"preset", "parameters"})
+    if unknown:
+        raise ParameterError(
+            f"{text}: unknown top-level key {unknown[0]!r} "
+            "(expected 'preset' and a [parameters] table)"
+        )
+    preset = document.get("preset", DEFAULT_PRESET)
+    if not isinstance(preset, str):
+        raise ParameterError(f"{text}: 'preset' must be a string, got {preset!r}")
+    table = document.get("parameters", {})
+    if not isinstance(table, dict):
+        raise ParameterError(f"{text}: 'parameters' must be a table ([parameters])")
+    return from_mapping(table, preset=preset, source=text)

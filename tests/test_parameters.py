@@ -1,0 +1,147 @@
+"""Presets, TOML files and validation (SPEC §3)."""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from twr_symbolic import cli, parameters
+from twr_symbolic.parameters import NAMES, ParameterError
+
+
+def test_table_i_preset_is_the_printed_table():
+    p = parameters.load("table-i")
+    assert (p.g, p.m, p.R, p.M, p.W, p.D, p.H) == (9.8, 0.03, 0.04, 0.6, 0.14, 0.04, 0.144)
+    assert (p.J_m, p.R_m, p.K_b, p.K_t, p.n, p.f_m, p.f_w) == (
+        1e-5, 6.69, 0.468, 0.317, 1.0, 0.0022, 0.0012,
+    )  # fmt: skip
+    assert p.J_w == pytest.approx(0.03 * 0.04**2 / 2, rel=1e-15)
+    assert p.L == pytest.approx(0.072, rel=1e-15)
+    assert p.J_psi == pytest.approx(0.6 * 0.072**2 / 3, rel=1e-15)
+    assert p.J_phi == pytest.approx(0.6 * (0.14**2 + 0.04**2) / 2, rel=1e-15)
+
+
+def test_paper_preset_differs_from_table_i_where_the_numbers_require():
+    table, paper = parameters.load("table-i").as_dict(), parameters.load("paper").as_dict()
+    changed = {k for k in NAMES if table[k] != paper[k]}
+    assert changed == {"g", "f_w", "J_phi"}
+    assert (paper["g"], paper["f_w"]) == (9.81, 0.0)
+    assert paper["J_phi"] == pytest.approx(0.6 * (0.14**2 + 0.04**2) / 12, rel=1e-15)
+    assert parameters.load().source == parameters.load("paper").source
+
+
+def test_as_vector_follows_names():
+    p = parameters.load("paper")
+    vector = p.as_vector()
+    assert vector.shape == (18,)
+    assert [vector[NAMES.index(k)] for k in ("g", "M", "f_w")] == [9.81, 0.6, 0.0]
+    assert np.array_equal(vector, [getattr(p, k) for k in NAMES])
+
+
+def test_every_parameter_has_a_symbol_with_its_sign():
+    assert list(parameters.SYMBOLS) == list(NAMES)
+    assert parameters.SYMBOLS["M"].is_positive
+    assert (
+        parameters.SYMBOLS["f_w"].is_nonnegative
+        and not parameters.SYMBOLS["f_w"].is_positive
+    )
+
+
+def test_sparse_file_recomputes_derived_parameters(tmp_path):
+    path = tmp_path / "robot.toml"
+    path.write_text('preset = "table-i"\n[parameters]\nM = 0.8\nH = 0.2\n')
+    p = parameters.load(path)
+    assert (p.M, p.H, p.g) == (0.8, 0.2, 9.8)
+    assert p.L == pytest.approx(0.1, rel=1e-15)
+    assert p.J_psi == pytest.approx(0.8 * 0.1**2 / 3, rel=1e-15)
+    assert p.J_phi == pytest.approx(0.8 * (0.14**2 + 0.04**2) / 2, rel=1e-15)
+
+
+def test_given_derived_parameter_is_kept(tmp_path):
+    path = tmp_path / "robot.toml"
+    path.write_text("[parameters]\nJ_psi = 0.002\nL = 0.05\n")
+    p = parameters.load(path)
+    assert (p.J_psi, p.L, p.g) == (0.002, 0.05, 9.81)
+
+
+def test_empty_file_is_the_default_preset(tmp_path):
+    path = tmp_path / "empty.toml"
+    path.write_text("")
+    assert np.array_equal(parameters.load(path).as_vector(), parameters.load().as_vector())
+
+
+BAD_FILES = {
+    "negative": ("[parameters]\nM = -0.6\n", "'M'", "> 0"),
+    "zero": ("[parameters]\nR = 0\n", "'R'", "> 0"),
+    "negative_friction": ("[parameters]\nf_w = -1e-3\n", "'f_w'", ">= 0"),
+    "nan": ("[parameters]\nm = nan\n", "'m'", "finite"),
+    "inf": ("[parameters]\nK_t = inf\n", "'K_t'", "finite"),
+    "text": ('[parameters]\nW = "wide"\n', "'W'", "number"),
+    "bool": ("[parameters]\nn = true\n", "'n'", "number"),
+    "unknown_name": ("[parameters]\nmass = 1.0\n", "'mass'", "unknown parameter"),
+    "unknown_preset": ('preset = "nxt"\n', "'nxt'", "unknown preset"),
+    "preset_not_string": ("preset = 3\n", "'preset'", "string"),
+    "unknown_key": ("[parametres]\nM = 1\n", "'parametres'", "unknown top-level key"),
+    "not_a_table": ("parameters = 3\n", "'parameters'", "table"),
+    "broken_toml": ("[parameters\nM = 1\n", "robot.toml", "not valid TOML"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD_FILES))
+def test_bad_file_exits_2_naming_the_culprit(case, tmp_path, capsys):
+    text, culprit, rule = BAD_FILES[case]
+    path = tmp_path / "robot.toml"
+    path.write_text(text)
+    with pytest.raises(ParameterError, match=rule):
+        parameters.load(path)
+    assert cli.main(["report", "--params", str(path)]) == 2
+    captured = capsys.readouterr()
+    assert captured.out == ""
+    message = captured.err.strip()
+    assert message.count("\n") == 0, "one message"
+    assert culprit in message and rule in message
+
+
+@pytest.mark.parametrize(
+    ("spec", "culprit"),
+    [("nxtway", "unknown preset 'nxtway'"), ("missing.toml", "cannot read parameter file")],
+)
+def test_unknown_preset_or_missing_file_exits_2(
+    spec, culprit, tmp_path, monkeypatch, capsys
+):
+    monkeypatch.chdir(tmp_path)
+    assert cli.main(["report", "--params", spec]) == 2
+    assert culprit in capsys.readouterr().err
+
+
+def test_bad_option_exits_2():
+    with pytest.raises(SystemExit) as exit_info:
+        cli.main(["report", "--form", "approximate"])
+    assert exit_info.value.code == 2
+
+
+def test_console_module_reports_without_traceback(tmp_path):
+    path = tmp_path / "robot.toml"
+    path.write_text("[parameters]\nJ_m = -1\n")
+    result = subprocess.run(
+        [sys.executable, "-m", "twr_symbolic", "report", "--params", str(path)],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    assert result.returncode == 2
+    assert "Traceback" not in result.stderr
+    assert "'J_m'" in result.stderr and ">= 0" in result.stderr
+
+
+def test_replace_rejects_unknown_and_invalid():
+    p = parameters.load()
+    assert p.replace(K_b=0.0).K_b == 0.0
+    with pytest.raises(ParameterError, match="unknown parameter 'Kb'"):
+        p.replace(Kb=1.0)
+    with pytest.raises(ParameterError, match="'g'"):
+        p.replace(g=-math.inf)
