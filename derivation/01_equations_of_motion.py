@@ -104,9 +104,7 @@ symbols = list(parameters.SYMBOLS.values())
 values = p.replace(f_m=0.0, f_w=0.0, K_b=0.0).as_vector()
 for eom in (exact, paper):
     rhs = sp.lambdify([mechanics.STATE, mechanics.INPUTS, symbols], eom.state_derivative)
-    energy = sp.lambdify(
-        [mechanics.STATE, symbols], eom.kinetic_energy + eom.potential_energy
-    )
+    energy = sp.lambdify([mechanics.STATE, symbols], eom.kinetic_energy + eom.potential_energy)
     sol = solve_ivp(
         lambda t, x, rhs=rhs: np.ravel(rhs(x, [0, 0], values)),
         (0, 2),

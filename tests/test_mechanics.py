@@ -59,9 +59,7 @@ def test_linearized_equations_are_eqs_8_to_10(linear):
             [0, 0, W**2 / (2 * R**2) * (beta + f_w)],
         ]
     )
-    input_gain = sp.Matrix(
-        [[alpha, alpha], [-alpha, -alpha], [-1, 1]]
-    ).multiply_elementwise(
+    input_gain = sp.Matrix([[alpha, alpha], [-alpha, -alpha], [-1, 1]]).multiply_elementwise(
         sp.Matrix([[1, 1], [1, 1], [W * alpha / (2 * R), W * alpha / (2 * R)]])
     )
     assert is_zero(linear.mass - mass)
@@ -128,9 +126,7 @@ def test_energy_is_conserved_without_friction_and_back_emf(form, paper_params, r
 
 def test_friction_dissipates_energy(exact, paper_params):
     rhs = _numeric(exact.state_derivative, paper_params)
-    energy = _numeric(
-        sp.Matrix([exact.kinetic_energy + exact.potential_energy]), paper_params
-    )
+    energy = _numeric(sp.Matrix([exact.kinetic_energy + exact.potential_energy]), paper_params)
     zero = np.zeros(2)
     x0 = np.array([0.0, 0.5, 2.0, -3.0, 0.0, 4.0])
     solution = solve_ivp(lambda t, x: rhs(x, zero), (0.0, 1.0), x0, rtol=1e-10, atol=1e-10)

@@ -13,7 +13,13 @@ NOTEBOOKS = sorted((Path(__file__).parents[1] / "derivation").glob("[0-9][0-9]_*
 
 def test_the_notebooks_are_there():
     names = [path.stem for path in NOTEBOOKS]
-    assert names[:2] == ["01_equations_of_motion", "02_linearization"]
+    assert names == [
+        "01_equations_of_motion",
+        "02_linearization",
+        "03_feedback_linearization",
+        "04_lqr",
+        "05_backstepping",
+    ]
 
 
 @pytest.mark.slow

@@ -47,13 +47,10 @@ def test_eq21_B_is_printed_with_transposed_digits(numeric):
     # B (175.57, −57.95) does not. Ours, truncated like the paper's other numbers,
     # is (157.57, −75.95): the printed values with two digits swapped.
     alpha, beta = (
-        float(e.subs(parameters.load("paper").substitutions()))
-        for e in mechanics.motor_constants()
+        float(e.subs(parameters.load("paper").substitutions())) for e in mechanics.motor_constants()
     )
     B = numeric.pitch_B[:, 0]
-    np.testing.assert_allclose(
-        B[2:], -alpha / (2 * beta) * numeric.pitch_A[2:, 2], rtol=1e-12
-    )
+    np.testing.assert_allclose(B[2:], -alpha / (2 * beta) * numeric.pitch_A[2:, 2], rtol=1e-12)
     printed_ratio = EQ21_B_PRINTED[0] / EQ21_B_PRINTED[1]
     assert abs(printed_ratio - B[2] / B[3]) > 0.9
     truncated = [f"{abs(np.trunc(b * 100) / 100):.2f}" for b in B[2:]]

@@ -45,10 +45,7 @@ def test_as_vector_follows_names():
 def test_every_parameter_has_a_symbol_with_its_sign():
     assert list(parameters.SYMBOLS) == list(NAMES)
     assert parameters.SYMBOLS["M"].is_positive
-    assert (
-        parameters.SYMBOLS["f_w"].is_nonnegative
-        and not parameters.SYMBOLS["f_w"].is_positive
-    )
+    assert parameters.SYMBOLS["f_w"].is_nonnegative and not parameters.SYMBOLS["f_w"].is_positive
 
 
 def test_sparse_file_recomputes_derived_parameters(tmp_path):
@@ -110,9 +107,7 @@ def test_bad_file_exits_2_naming_the_culprit(case, tmp_path, capsys):
     ("spec", "culprit"),
     [("nxtway", "unknown preset 'nxtway'"), ("missing.toml", "cannot read parameter file")],
 )
-def test_unknown_preset_or_missing_file_exits_2(
-    spec, culprit, tmp_path, monkeypatch, capsys
-):
+def test_unknown_preset_or_missing_file_exits_2(spec, culprit, tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
     assert cli.main(["report", "--params", spec]) == 2
     assert culprit in capsys.readouterr().err

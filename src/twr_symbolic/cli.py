@@ -6,7 +6,9 @@ import argparse
 import sys
 
 from . import __version__, parameters, report
-from .mechanics import FORMS
+from .design import DEFAULT_PITCH_GAINS, DEFAULT_YAW_GAINS, design_controllers
+from .errors import DesignError
+from .flatness import NORMALIZATIONS
 
 __all__ = ["main"]
 
@@ -27,9 +29,40 @@ def _parser() -> argparse.ArgumentParser:
         help=f"preset ({', '.join(sorted(parameters.PRESETS))}) or TOML file "
         f"(default: {parameters.DEFAULT_PRESET})",
     )
-    rep.add_argument("--form", choices=FORMS, default="exact", help="equations linearized")
+    rep.add_argument(
+        "--pitch-gains",
+        type=_numbers,
+        default=DEFAULT_PITCH_GAINS,
+        metavar="C1,C2,C3,C4",
+        help="backstepping gains of the pitch law (default: %(default)s)",
+    )
+    rep.add_argument(
+        "--yaw-gains",
+        type=_numbers,
+        default=DEFAULT_YAW_GAINS,
+        metavar="C1,C2",
+        help="backstepping gains of the yaw law (default: %(default)s)",
+    )
+    rep.add_argument(
+        "--lqr-q", type=_numbers, default=None, metavar="Q1,..,Q4",
+        help="diagonal of the pitch LQR weight Q (default: 1,1,1,1)",
+    )  # fmt: skip
+    rep.add_argument("--lqr-r", type=float, default=None, metavar="R", help="LQR R (default 1)")
+    rep.add_argument(
+        "--flat-normalization", choices=NORMALIZATIONS, default="pitch",
+        help="scale of the flat output (default: pitch coefficient 1, as eq. 23)",
+    )  # fmt: skip
     rep.add_argument("--json", action="store_true", help="print one JSON object")
     return parser
+
+
+def _numbers(text: str) -> tuple[float, ...]:
+    try:
+        return tuple(float(part) for part in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected comma-separated numbers, got {text!r}"
+        ) from None
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -38,10 +71,18 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         params = parameters.load(args.params)
-    except parameters.ParameterError as exc:
+        if args.command == "report":
+            design = design_controllers(
+                params,
+                pitch_gains=args.pitch_gains,
+                yaw_gains=args.yaw_gains,
+                Q=None if args.lqr_q is None else [list(args.lqr_q)],
+                R=args.lqr_r,
+                normalization=args.flat_normalization,
+            )
+            result = report.build(params, design)
+            print(report.to_json(result) if args.json else report.to_text(result))
+    except (parameters.ParameterError, DesignError) as exc:
         print(f"twr-symbolic: error: {exc}", file=sys.stderr)
         return 2
-    if args.command == "report":
-        result = report.build(params, form=args.form)
-        print(report.to_json(result) if args.json else report.to_text(result))
     return 0

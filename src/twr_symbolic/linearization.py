@@ -157,6 +157,22 @@ def _block_inverse(mass: sp.Matrix) -> sp.Matrix:
     return inverse
 
 
+def exact(model: LinearModel, params: Parameters) -> LinearModel:
+    """The linear model with the parameter values substituted as exact rationals.
+
+    Each value enters as the rational of its shortest decimal repr (9.81 → 981/100),
+    so later exact stages (flat output, backstepping) give the same numbers on every
+    machine.
+    """
+    values = {SYMBOLS[k]: sp.Rational(repr(v)) for k, v in params.as_dict().items()}
+    return LinearModel(
+        **{
+            name: sp.ImmutableMatrix(getattr(model, name).xreplace(values))
+            for name in LinearModel.__dataclass_fields__
+        }
+    )
+
+
 def evaluate(model: LinearModel, params: Parameters) -> NumericLinearModel:
     """Substitute a parameter set into the symbolic linear model."""
     symbols = [SYMBOLS[name] for name in NAMES]

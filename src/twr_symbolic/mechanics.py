@@ -305,15 +305,25 @@ def derive(form: Form = "exact") -> EquationsOfMotion:
         free_coords = (x, y, theta, psi, phi)
         free_velocities = (x_dot, y_dot, theta_dot, psi_dot, phi_dot)
         free_accelerations = (x_ddot, y_ddot, theta_ddot, psi_ddot, phi_ddot)
-        free = euler_lagrange(
-            parts.lagrangian, free_coords, free_velocities, free_accelerations
-        )
+        free = euler_lagrange(parts.lagrangian, free_coords, free_velocities, free_accelerations)
         # Null space of the constraint matrix: Q̇ = S(q) q̇.
         S = sp.Matrix([rolling[x_dot], rolling[y_dot], *q_dot]).jacobian(q_dot)
         lhs = (S.T * free).xreplace(rolling).applyfunc(_eliminate_heading)
     else:
         raise ValueError(f"unknown form {form!r} (expected one of {FORMS})")
     return _split(lhs - forces, kinetic, potential, form)
+
+
+def pitch_input_affine(eom: EquationsOfMotion) -> tuple[sp.Matrix, sp.Matrix]:
+    """The nonlinear pitch / drive subsystem ẋ_p = f(x_p) + g(x_p) u1 at φ̇ = 0.
+
+    x_p = [θ, ψ, θ̇, ψ̇], u1 = v_l + v_r applied symmetrically (v_l = v_r = u1 / 2).
+    """
+    u1 = sp.Symbol("u1", real=True)
+    pitch = eom.state_derivative[:4, :].subs({phi_dot: 0, v_l: u1 / 2, v_r: u1 / 2})
+    g_field = pitch.diff(u1)
+    f_field = pitch.subs(u1, 0)
+    return f_field, g_field
 
 
 def form_difference(exact: EquationsOfMotion, paper: EquationsOfMotion) -> sp.Matrix:

@@ -89,9 +89,7 @@ _NONNEGATIVE = frozenset({"J_m", "K_b", "K_t", "f_m", "f_w"})
 
 #: One SymPy symbol per parameter, with its sign as an assumption.
 SYMBOLS: dict[str, sp.Symbol] = {
-    name: sp.Symbol(
-        name, **({"nonnegative": True} if name in _NONNEGATIVE else {"positive": True})
-    )
+    name: sp.Symbol(name, **({"nonnegative": True} if name in _NONNEGATIVE else {"positive": True}))
     for name in NAMES
 }
 
@@ -209,8 +207,7 @@ def _check_value(name: str, value: object, where: str) -> float:
     if name in _NONNEGATIVE:
         if value < 0:
             raise ParameterError(
-                f"{where}: parameter {name!r} ({DESCRIPTIONS[name]}) must be >= 0, "
-                f"got {value!r}"
+                f"{where}: parameter {name!r} ({DESCRIPTIONS[name]}) must be >= 0, got {value!r}"
             )
     elif value <= 0:
         raise ParameterError(
@@ -239,9 +236,7 @@ def from_mapping(
         )
     for name in values:
         if name not in NAMES:
-            raise ParameterError(
-                f"{where}: unknown parameter {name!r} (known: {', '.join(NAMES)})"
-            )
+            raise ParameterError(f"{where}: unknown parameter {name!r} (known: {', '.join(NAMES)})")
     given = {name: _check_value(name, v, where) for name, v in values.items()}
     base = PRESETS[preset]
     resolved: dict[str, float] = {**base.primary, **given}
@@ -277,9 +272,7 @@ def load(spec: str | Path = DEFAULT_PRESET) -> Parameters:
     try:
         raw = path.read_bytes()
     except OSError as exc:
-        raise ParameterError(
-            f"{text}: cannot read parameter file: {exc.strerror}"
-        ) from None
+        raise ParameterError(f"{text}: cannot read parameter file: {exc.strerror}") from None
     try:
         document = tomllib.loads(raw.decode("utf-8"))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:

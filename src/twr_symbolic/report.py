@@ -7,8 +7,8 @@ import json
 import numpy as np
 
 from . import __version__
-from .linearization import evaluate, linearize
-from .mechanics import STATE_NAMES, derive
+from .design import ControllerDesign, design_controllers
+from .mechanics import STATE_NAMES
 from .parameters import Parameters
 
 __all__ = ["build", "to_json", "to_text"]
@@ -18,28 +18,58 @@ def _listed(array: np.ndarray) -> list:
     return np.asarray(array, dtype=float).tolist()
 
 
-def build(params: Parameters, form: str = "exact") -> dict:
-    """The report of SPEC §8 for ``params``: linearized pitch and yaw models.
+def _poles(values: np.ndarray) -> list[list[float]]:
+    """Eigenvalues as sorted [re, im] pairs (JSON has no complex numbers)."""
+    ordered = sorted(np.asarray(values).ravel(), key=lambda v: (v.real, v.imag))
+    return [[float(np.real(v)), float(np.imag(v))] for v in ordered]
+
+
+def _lqr(design) -> dict:
+    out = {
+        "Q": _listed(design.Q),
+        "R": _listed(design.R),
+        "K": _listed(design.K),
+        "P": _listed(design.P),
+        "poles": _poles(design.closed_loop_poles),
+    }
+    if design.sample_period is not None:
+        out["sample_period"] = design.sample_period
+    return out
+
+
+def build(params: Parameters, design: ControllerDesign | None = None) -> dict:
+    """The report of SPEC §8 for ``params``.
 
     Parameters
     ----------
     params
         Parameter set, e.g. ``parameters.load("paper")``.
-    form
-        Equations of motion linearized (``"exact"`` or ``"paper"``; both give the
-        same linear model).
+    design
+        The controller designs (default: :func:`design_controllers` with defaults).
 
     Returns
     -------
     dict
-        ``pitch.A`` (4×4), ``pitch.B`` (4×1), ``yaw.A`` (2×2), ``yaw.B`` (2×1), with
-        the parameters, state order and version.
+        ``pitch.A`` (4×4), ``pitch.B`` (4×1), ``yaw.A`` (2×2), ``yaw.B`` (2×1),
+        ``flat.c`` (4), ``flat.T`` (4×4), ``flat.a`` (4), ``flat.b``, ``lqr.K`` (1×4),
+        ``backstepping.gains`` (4), ``backstepping.K_equivalent`` (1×4), the yaw
+        counterparts under ``lqr.yaw`` and ``backstepping.yaw``, the sampled LQR under
+        ``lqr.sampled``, with the parameters, state order and version.
     """
-    linear = evaluate(linearize(derive(form)), params)
+    design = design or design_controllers(params)
+    linear = design.linear
+    flat = design.flat.numeric()
+    pitch_error = np.array(
+        design.pitch.error_matrix().xreplace(design.pitch.substitute_gains(design.pitch_gains)),
+        dtype=float,
+    )
+    yaw_error = np.array(
+        design.yaw.error_matrix().xreplace(design.yaw.substitute_gains(design.yaw_gains)),
+        dtype=float,
+    )
     return {
         "version": __version__,
         "parameters": {"source": params.source, **params.as_dict()},
-        "form": form,
         "state_order": list(STATE_NAMES),
         "pitch": {
             "state": list(STATE_NAMES[:4]),
@@ -52,6 +82,28 @@ def build(params: Parameters, form: str = "exact") -> dict:
             "input": "u2 = v_r - v_l",
             "A": _listed(linear.yaw_A),
             "B": _listed(linear.yaw_B),
+        },
+        "flat": {
+            "normalization": design.flat.normalization,
+            "c": _listed(flat["c"]),
+            "T": _listed(flat["T"]),
+            "a": _listed(flat["a"]),
+            "b": flat["b"],
+        },
+        "lqr": {
+            **_lqr(design.lqr_pitch),
+            "sampled": _lqr(design.dlqr_pitch),
+            "yaw": {**_lqr(design.lqr_yaw), "sampled": _lqr(design.dlqr_yaw)},
+        },
+        "backstepping": {
+            "gains": _listed(design.pitch_gains),
+            "K_equivalent": _listed(design.pitch_equivalent_gain()),
+            "poles": _poles(np.linalg.eigvals(pitch_error)),
+            "yaw": {
+                "gains": _listed(design.yaw_gains),
+                "K_equivalent": _listed(design.yaw_equivalent_gain()),
+                "poles": _poles(np.linalg.eigvals(yaw_error)),
+            },
         },
     }
 
@@ -73,7 +125,7 @@ def to_text(report: dict) -> str:
     params = report["parameters"]
     lines = [
         f"twr-symbolic {report['version']} — parameters: {params['source']}",
-        f"linearized at the upright equilibrium ({report['form']} form)",
+        "linearized at the upright equilibrium (both forms agree)",
         "",
         "Pitch / drive subsystem (eq. 21), x = [θ, ψ, θ̇, ψ̇], u1 = v_l + v_r:",
         *_matrix_lines("A", report["pitch"]["A"], report["pitch"]["state"]),
@@ -82,5 +134,37 @@ def to_text(report: dict) -> str:
         "Yaw subsystem (eq. 22), x = [φ, φ̇], u2 = v_r − v_l:",
         *_matrix_lines("A", report["yaw"]["A"], report["yaw"]["state"]),
         *_matrix_lines("B", report["yaw"]["B"], report["yaw"]["state"]),
+        "",
+        f"Flat output (eq. 23, normalization '{report['flat']['normalization']}'):",
+        "  y = "
+        + " + ".join(
+            f"{v:.6g}·{s}" for v, s in zip(report["flat"]["c"], report["pitch"]["state"]) if v
+        ),
+        "  ż4 = "
+        + " + ".join(f"({v:.6g})·z{i + 1}" for i, v in enumerate(report["flat"]["a"]))
+        + f" + ({report['flat']['b']:.6g})·u1",
+        "",
+        "LQR (Q = diag"
+        + _vector(np.diag(report["lqr"]["Q"]))
+        + f", R = {report['lqr']['R'][0][0]:g}):",
+        "  pitch K = " + _vector(report["lqr"]["K"][0]) + "   (u1 = −K x)",
+        "  sampled K = "
+        + _vector(report["lqr"]["sampled"]["K"][0])
+        + f"   (h = {report['lqr']['sampled']['sample_period']:g} s)",
+        "  yaw   K = " + _vector(report["lqr"]["yaw"]["K"][0]),
+        "",
+        "Backstepping:",
+        "  pitch gains c = "
+        + _vector(report["backstepping"]["gains"])
+        + ", K_equivalent = "
+        + _vector(report["backstepping"]["K_equivalent"][0]),
+        "  yaw   gains c = "
+        + _vector(report["backstepping"]["yaw"]["gains"])
+        + ", K_equivalent = "
+        + _vector(report["backstepping"]["yaw"]["K_equivalent"][0]),
     ]
     return "\n".join(lines)
+
+
+def _vector(values) -> str:
+    return "[" + ", ".join(f"{v:.6g}" for v in values) + "]"

@@ -1,0 +1,244 @@
+"""Recursive backstepping for strict-feedback systems, with its Lyapunov certificate (§IV).
+
+System (strict feedback, tracking x_1 → y_d(t)):
+
+    ẋ_i = f_i(x_1..x_i) + g_i(x_1..x_i) x_{i+1}   (i < n),
+    ẋ_n = f_n(x) + g_n(x) u,                      g_i ≠ 0.
+
+Step i defines e_i = x_i − α_{i−1} (α_0 = y_d) and the virtual control
+
+    α_i = (−c_i e_i − g_{i−1} e_{i−1} − f_i + α̇_{i−1}) / g_i        (g_0 e_0 = 0),
+
+with u = α_n. The time derivatives α̇_{i−1} are taken along the true dynamics and
+carry the reference derivatives exactly: α_i depends on y_d … y_d^(i), and u on
+y_d … y_d^(n) (the paper's eqs. 39–52 write z̈_d where y⃛_d and y_d^(4) belong).
+Then ė_i = −c_i e_i − g_{i−1} e_{i−1} + g_i e_{i+1} and, with V = ½ Σ e_i²,
+
+    V̇ = −Σ c_i e_i²   exactly (the certificate, checked by :meth:`certificate_residual`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import sympy as sp
+
+from .errors import DesignError
+
+__all__ = [
+    "BacksteppingDesign",
+    "StrictFeedbackSystem",
+    "chain_with_drift",
+    "check_gains",
+    "design",
+    "gain_symbols",
+    "reference_symbols",
+]
+
+
+@dataclass(frozen=True)
+class StrictFeedbackSystem:
+    """ẋ_i = f_i + g_i x_{i+1}, ẋ_n = f_n + g_n u (see the module docstring)."""
+
+    states: tuple[sp.Symbol, ...]
+    f: tuple[sp.Expr, ...]
+    g: tuple[sp.Expr, ...]
+    input: sp.Symbol
+
+    def __post_init__(self) -> None:
+        n = len(self.states)
+        if not (len(self.f) == len(self.g) == n):
+            raise DesignError("a strict-feedback system needs one f_i and one g_i per state")
+        for i in range(n):
+            later = set(self.states[i + 1 :]) | {self.input}
+            if (sp.sympify(self.f[i]).free_symbols | sp.sympify(self.g[i]).free_symbols) & later:
+                raise DesignError(
+                    f"not strict feedback: f_{i + 1} or g_{i + 1} depends on later states"
+                )
+            if sp.sympify(self.g[i]) == 0:
+                raise DesignError(f"g_{i + 1} is zero: the chain is broken at step {i + 1}")
+
+    @property
+    def order(self) -> int:
+        return len(self.states)
+
+    def vector_field(self) -> tuple[sp.Expr, ...]:
+        """(ẋ_1, …, ẋ_n)."""
+        nxt = (*self.states[1:], self.input)
+        return tuple(f + g * x for f, g, x in zip(self.f, self.g, nxt))
+
+
+def chain_with_drift(
+    states: Sequence[sp.Symbol], drift: sp.Expr, gain: sp.Expr, u: sp.Symbol
+) -> StrictFeedbackSystem:
+    """ż_i = z_{i+1} (i < n), ż_n = drift(z) + gain(z) u — e.g. eq. (23) or eq. (22)."""
+    n = len(states)
+    return StrictFeedbackSystem(
+        states=tuple(states),
+        f=(*([sp.S.Zero] * (n - 1)), sp.sympify(drift)),
+        g=(*([sp.S.One] * (n - 1)), sp.sympify(gain)),
+        input=u,
+    )
+
+
+def gain_symbols(n: int) -> tuple[sp.Symbol, ...]:
+    """c_1 … c_n, positive."""
+    return sp.symbols(f"c1:{n + 1}", positive=True)
+
+
+def reference_symbols(n: int, name: str = "y_d") -> tuple[sp.Symbol, ...]:
+    """The reference and its derivatives up to order n: y_d0 = y_d, y_d1 = ẏ_d, …"""
+    return sp.symbols(f"{name}0:{n + 1}", real=True)
+
+
+def check_gains(gains: Sequence[float], n: int, name: str = "backstepping") -> np.ndarray:
+    """The gains as floats; raise :class:`DesignError` unless n finite values > 0."""
+    values = np.asarray(gains, dtype=float).ravel()
+    if values.size != n:
+        raise DesignError(f"{name} needs {n} gains c_1..c_{n}, got {values.size}")
+    for i, c in enumerate(values, start=1):
+        if not np.isfinite(c) or c <= 0:
+            raise DesignError(f"{name} gain c_{i} must be a finite number > 0, got {float(c)!r}")
+    return values
+
+
+@dataclass(frozen=True)
+class BacksteppingDesign:
+    """Result of :func:`design`.
+
+    Attributes
+    ----------
+    errors
+        e_1 … e_n as functions of (x, reference, gains).
+    virtual_controls
+        α_1 … α_{n−1}.
+    law
+        The control u(x, y_d … y_d^(n), c).
+    lyapunov
+        V = ½ Σ e_i².
+    """
+
+    system: StrictFeedbackSystem
+    gains: tuple[sp.Symbol, ...]
+    reference: tuple[sp.Symbol, ...]
+    errors: tuple[sp.Expr, ...]
+    virtual_controls: tuple[sp.Expr, ...]
+    law: sp.Expr
+    lyapunov: sp.Expr
+
+    def time_derivative(self, expr: sp.Expr, closed_loop: bool = True) -> sp.Expr:
+        """d/dt of expr(x, reference) along the dynamics (with u = law if closed_loop)."""
+        return _time_derivative(
+            expr, self.system, self.reference, self.law if closed_loop else None
+        )
+
+    def lyapunov_rate(self) -> sp.Expr:
+        """V̇ along the closed loop."""
+        return self.time_derivative(self.lyapunov)
+
+    def certificate_residual(self, simplify: Callable[[sp.Expr], sp.Expr] = sp.simplify) -> sp.Expr:
+        """V̇ + Σ c_i e_i², which must simplify to exactly 0."""
+        target = sum((c * e**2 for c, e in zip(self.gains, self.errors)), sp.S.Zero)
+        return simplify(sp.expand(self.lyapunov_rate() + target))
+
+    def error_matrix(self) -> sp.Matrix:
+        """A_e of ė = A_e e: −c_i on the diagonal, ±g_i beside it (skew + diagonal)."""
+        n = self.system.order
+        A_e = sp.diag(*[-c for c in self.gains])
+        for i in range(n - 1):
+            A_e[i, i + 1] = self.system.g[i]
+            A_e[i + 1, i] = -self.system.g[i]
+        return A_e
+
+    def substitute_gains(self, values: Sequence[float]) -> dict[sp.Symbol, sp.Expr]:
+        """``{c_i: value}`` after :func:`check_gains` (exact rationals of the values)."""
+        checked = check_gains(values, self.system.order)
+        return {c: sp.Rational(repr(float(v))) for c, v in zip(self.gains, checked)}
+
+    def equivalent_gain(self, values: Sequence[float]) -> sp.Matrix:
+        """K with u = −K x + (terms in the reference), at the origin (exact for a linear system)."""
+        gains = self.substitute_gains(values)
+        origin = {s: 0 for s in (*self.system.states, *self.reference)}
+        law = self.law.xreplace(gains)
+        return -sp.Matrix([law]).jacobian(self.system.states).subs(origin)
+
+    def reference_gain(self, values: Sequence[float]) -> sp.Matrix:
+        """k_r with u = −K x + k_r · [y_d, …, y_d^(n)] (linear systems)."""
+        gains = self.substitute_gains(values)
+        origin = {s: 0 for s in (*self.system.states, *self.reference)}
+        law = self.law.xreplace(gains)
+        return sp.Matrix([law]).jacobian(self.reference).subs(origin)
+
+
+def _time_derivative(
+    expr: sp.Expr,
+    system: StrictFeedbackSystem,
+    reference: Sequence[sp.Symbol],
+    law: sp.Expr | None,
+) -> sp.Expr:
+    rates = system.vector_field()
+    if law is not None:
+        rates = tuple(r.xreplace({system.input: law}) for r in rates)
+    total = sum((sp.diff(expr, x) * r for x, r in zip(system.states, rates)), sp.S.Zero)
+    for k in range(len(reference) - 1):
+        total += sp.diff(expr, reference[k]) * reference[k + 1]
+    if sp.diff(expr, reference[-1]) != 0:
+        raise DesignError("the reference needs one more derivative than the law uses")
+    return total
+
+
+def design(
+    system: StrictFeedbackSystem,
+    gains: Sequence[sp.Symbol] | None = None,
+    reference: Sequence[sp.Symbol] | None = None,
+) -> BacksteppingDesign:
+    """Recursive backstepping design for ``system`` tracking x_1 → y_d.
+
+    Parameters
+    ----------
+    system
+        A :class:`StrictFeedbackSystem` (e.g. from :func:`chain_with_drift`).
+    gains
+        Symbols c_1..c_n (default :func:`gain_symbols`); numbers go in later, so one
+        design serves every gain choice.
+    reference
+        Symbols for y_d, ẏ_d, …, y_d^(n) (default :func:`reference_symbols`).
+
+    Returns
+    -------
+    BacksteppingDesign
+        Virtual controls, errors, Lyapunov function and law; the certificate
+        V̇ = −Σ c_i e_i² is checked by :meth:`BacksteppingDesign.certificate_residual`.
+    """
+    n = system.order
+    gains = tuple(gain_symbols(n) if gains is None else gains)
+    reference = tuple(reference_symbols(n) if reference is None else reference)
+    if len(gains) != n or len(reference) != n + 1:
+        raise DesignError(f"order {n} needs {n} gains and {n + 1} reference terms")
+
+    errors: list[sp.Expr] = []
+    alphas: list[sp.Expr] = []
+    previous_alpha: sp.Expr = reference[0]
+    for i in range(n):
+        e_i = system.states[i] - previous_alpha
+        # α̇_{i−1} along the open-loop dynamics: it only reaches x_{i} (strict feedback).
+        alpha_rate = (
+            _time_derivative(previous_alpha, system, reference, None) if i > 0 else reference[1]
+        )
+        coupling = system.g[i - 1] * errors[i - 1] if i > 0 else sp.S.Zero
+        alpha_i = (-gains[i] * e_i - coupling - system.f[i] + alpha_rate) / system.g[i]
+        errors.append(e_i)
+        alphas.append(alpha_i)
+        previous_alpha = alpha_i
+    lyapunov = sum((e**2 for e in errors), sp.S.Zero) / 2
+    return BacksteppingDesign(
+        system=system,
+        gains=gains,
+        reference=reference,
+        errors=tuple(errors),
+        virtual_controls=tuple(alphas[:-1]),
+        law=alphas[-1],
+        lyapunov=lyapunov,
+    )

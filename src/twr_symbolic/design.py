@@ -1,0 +1,175 @@
+"""The controller designs for one parameter set: flat output, LQR and backstepping (§III–IV).
+
+Default backstepping gains, and how they were chosen (``derivation/05_backstepping.py``):
+
+* pitch, c = (15, 15, 15, 15). With equal gains the error system's poles are
+  −c ± 1.618i and −c ± 0.618i, so one number sets the speed. From an initial
+  tilt ψ0 = 0.1 rad on the linear model the peak motor voltage grows with c
+  (1.8 V at c = 5, 4.5 V at c = 15, 7.2 V at c = 20); c = 15 is the largest round
+  value below ~60 % of the 8 V limit, keeping headroom for the nonlinear plant and
+  for tracking. It settles ψ to the 2 % band in about 0.7 s.
+* yaw, c = (20, 20): poles −20 ± i. A 1 rad yaw step on the linear model settles
+  to the 2 % band in 0.29 s (the paper reports about 0.3 s) with |v_l,r| ≤ 3.8 V.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import sympy as sp
+
+from . import backstepping, flatness, lqr
+from .errors import DesignError
+from .linearization import (
+    PITCH_STATE,
+    YAW_STATE,
+    LinearModel,
+    NumericLinearModel,
+    evaluate,
+    exact,
+    linearize,
+    u1,
+    u2,
+)
+from .mechanics import derive
+from .parameters import Parameters
+
+__all__ = [
+    "DEFAULT_PITCH_GAINS",
+    "DEFAULT_YAW_GAINS",
+    "FLAT_STATE",
+    "PITCH_REFERENCE",
+    "YAW_REFERENCE",
+    "ControllerDesign",
+    "design_controllers",
+]
+
+DEFAULT_PITCH_GAINS: tuple[float, ...] = (15.0, 15.0, 15.0, 15.0)
+DEFAULT_YAW_GAINS: tuple[float, ...] = (20.0, 20.0)
+
+#: z = T x of eq. (23); the pitch reference [y_d, ẏ_d, ÿ_d, y⃛_d, y_d⁽⁴⁾] and the
+#: yaw reference [φ_d, φ̇_d, φ̈_d].
+FLAT_STATE: tuple[sp.Symbol, ...] = sp.symbols("z1:5", real=True)
+PITCH_REFERENCE: tuple[sp.Symbol, ...] = backstepping.reference_symbols(4, "y_d")
+YAW_REFERENCE: tuple[sp.Symbol, ...] = backstepping.reference_symbols(2, "phi_d")
+
+
+@dataclass(frozen=True)
+class ControllerDesign:
+    """Everything designed for one parameter set.
+
+    Attributes
+    ----------
+    linear, linear_exact
+        The linear model as floats and with exact rational parameter values.
+    flat
+        Flat output and eq. (23) of the pitch subsystem.
+    lqr_pitch, lqr_yaw, dlqr_pitch, dlqr_yaw
+        Continuous and sampled LQR (pitch in x, yaw in [φ, φ̇]).
+    pitch, yaw
+        Backstepping designs, symbolic in their gains: pitch on eq. (23) in z,
+        yaw on eq. (22) in [φ, φ̇].
+    pitch_gains, yaw_gains
+        The gains used for the numbers (validated, > 0).
+    """
+
+    params: Parameters
+    linear: NumericLinearModel
+    linear_exact: LinearModel
+    flat: flatness.FlatTransform
+    lqr_pitch: lqr.LQRDesign
+    lqr_yaw: lqr.LQRDesign
+    dlqr_pitch: lqr.LQRDesign
+    dlqr_yaw: lqr.LQRDesign
+    pitch: backstepping.BacksteppingDesign
+    yaw: backstepping.BacksteppingDesign
+    pitch_gains: np.ndarray
+    yaw_gains: np.ndarray
+
+    def pitch_law(self) -> sp.Expr:
+        """Backstepping u1(x, y_d … y_d⁽⁴⁾, c) in the pitch state x = [θ, ψ, θ̇, ψ̇]."""
+        z_of_x = self.flat.T * PITCH_STATE
+        return self.pitch.law.xreplace(dict(zip(FLAT_STATE, z_of_x)))
+
+    def pitch_equivalent_gain(self) -> np.ndarray:
+        """K_eq (1×4): u1 = −K_eq x + (terms in y_d … y_d⁽⁴⁾), with K_eq = K_z T."""
+        K_z = self.pitch.equivalent_gain(self.pitch_gains)
+        return np.array((K_z * self.flat.T).evalf(17), dtype=float)
+
+    def yaw_equivalent_gain(self) -> np.ndarray:
+        """K_eq (1×2): u2 = −K_eq [φ, φ̇] + (terms in φ_d, φ̇_d, φ̈_d)."""
+        return np.array(self.yaw.equivalent_gain(self.yaw_gains).evalf(17), dtype=float)
+
+
+def design_controllers(
+    params: Parameters,
+    *,
+    pitch_gains: Sequence[float] = DEFAULT_PITCH_GAINS,
+    yaw_gains: Sequence[float] = DEFAULT_YAW_GAINS,
+    Q=None,
+    R=None,
+    Q_yaw=None,
+    R_yaw=None,
+    normalization: str = "pitch",
+    sample_period: float = lqr.DEFAULT_SAMPLE_PERIOD,
+) -> ControllerDesign:
+    """Flat output, LQR and backstepping of the pitch and yaw subsystems.
+
+    Parameters
+    ----------
+    params
+        The robot.
+    pitch_gains, yaw_gains
+        Backstepping gains c_1..c_4 and c_1..c_2, each > 0.
+    Q, R, Q_yaw, R_yaw
+        LQR weights (default identity, eq. 26, and R = 1).
+    normalization
+        Of the flat output, see :data:`twr_symbolic.flatness.NORMALIZATIONS`.
+    sample_period
+        Of the sampled LQR [s].
+
+    Raises
+    ------
+    DesignError
+        Bad gains or weights, or an uncontrollable parameter set (e.g. K_t = 0).
+    """
+    pitch_gains = backstepping.check_gains(pitch_gains, 4, "pitch backstepping")
+    yaw_gains = backstepping.check_gains(yaw_gains, 2, "yaw backstepping")
+    symbolic = linearize(derive("exact"))
+    numeric = evaluate(symbolic, params)
+    rational = exact(symbolic, params)
+    flat = flatness.flat_transform(rational.pitch_A, rational.pitch_B, normalization)
+    lqr_designs = {
+        "lqr_pitch": lqr.lqr(numeric.pitch_A, numeric.pitch_B, Q, R, name="pitch subsystem"),
+        "lqr_yaw": lqr.lqr(numeric.yaw_A, numeric.yaw_B, Q_yaw, R_yaw, name="yaw subsystem"),
+        "dlqr_pitch": lqr.dlqr(
+            numeric.pitch_A, numeric.pitch_B, Q, R, sample_period, name="pitch subsystem"
+        ),
+        "dlqr_yaw": lqr.dlqr(
+            numeric.yaw_A, numeric.yaw_B, Q_yaw, R_yaw, sample_period, name="yaw subsystem"
+        ),
+    }
+    pitch_chain = backstepping.chain_with_drift(
+        FLAT_STATE, (flat.a * sp.Matrix(FLAT_STATE))[0, 0], flat.b, u1
+    )
+    yaw_b = rational.yaw_B[1, 0]
+    if yaw_b == 0:
+        raise DesignError(
+            "yaw subsystem is not controllable (u2 has no effect); check K_t, R_m and n"
+        )
+    yaw_chain = backstepping.chain_with_drift(
+        tuple(YAW_STATE), rational.yaw_A[1, 1] * YAW_STATE[1], yaw_b, u2
+    )
+    return ControllerDesign(
+        params=params,
+        linear=numeric,
+        linear_exact=rational,
+        flat=flat,
+        **lqr_designs,
+        pitch=backstepping.design(pitch_chain, reference=PITCH_REFERENCE),
+        yaw=backstepping.design(yaw_chain, reference=YAW_REFERENCE),
+        pitch_gains=pitch_gains,
+        yaw_gains=yaw_gains,
+    )
