@@ -11,6 +11,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from itertools import combinations
 
+import numpy as np
 import sympy as sp
 
 __all__ = [
@@ -104,7 +105,6 @@ def involutivity(
     ``at`` (numbers, so the rank is decided by singular values, not by
     simplification).
     """
-    import numpy as np
 
     def numeric(columns: Sequence[sp.Matrix]) -> np.ndarray:
         return np.array(sp.Matrix.hstack(*columns).subs(at).evalf(), dtype=float)
@@ -144,8 +144,6 @@ def input_state_linearizability(
     f: sp.Matrix, g: sp.Matrix, x: sp.Matrix, at: dict
 ) -> LinearizabilityResult:
     """Test the conditions of input-state linearizability of ẋ = f + g u at ``at``."""
-    import numpy as np
-
     n = len(x)
     fields = [ad(f, g, x, k) for k in range(n)]
     full = np.array(sp.Matrix.hstack(*fields).subs(at).evalf(), dtype=float)
