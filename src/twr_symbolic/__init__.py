@@ -5,6 +5,12 @@ The package reads like the pipeline (SPEC §1):
 ``parameters``     physical parameters, presets and TOML files
 ``mechanics``      energies, generalized forces, Euler-Lagrange (``paper`` / ``exact``)
 ``linearization``  the upright equilibrium, pitch / yaw subsystems
+``lie``            Lie derivative and bracket, relative degree, involutivity
+``flatness``       flat output, eq. (23), reference state and feed-forward
+``lqr``            continuous and sampled LQR, flat tracking
+``backstepping``   recursive backstepping with Lyapunov certificates
+``design``         all designs for one parameter set
+``export``         SymPy → CasADi functions
 ``report``         the numbers a user checks against the paper
 ``cli``            the ``twr-symbolic`` command
 """
