@@ -6,7 +6,7 @@ STAMP := $(VENV)/.installed
 PARAMS ?= paper
 BUILD := build
 
-.PHONY: setup demo report test test-fast lint format notebooks clean
+.PHONY: setup demo report regenerate-model bench test test-fast lint format notebooks clean
 
 setup: $(STAMP)
 
@@ -17,7 +17,16 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 # The main job: what a user runs after changing a parameter file.
-demo: report
+demo: regenerate-model report
+
+# Derive, design and write generated/ (CasADi functions, C, manifest) for PARAMS,
+# atomically: on any failure generated/ stays as it was.
+regenerate-model: $(STAMP)
+	$(VENV)/bin/twr-symbolic regenerate --params $(PARAMS) --out generated
+
+# Benchmarks; results under docs/benchmarks/.
+bench: $(STAMP)
+	$(PY) bench/bench_codegen.py
 
 report: $(STAMP)
 	$(VENV)/bin/twr-symbolic report --params $(PARAMS)
@@ -29,12 +38,12 @@ test-fast: $(STAMP)
 	$(PY) -m pytest -m "not slow"
 
 lint: $(STAMP)
-	$(VENV)/bin/ruff check src tests derivation
-	$(VENV)/bin/ruff format --check src tests derivation
+	$(VENV)/bin/ruff check src tests derivation bench
+	$(VENV)/bin/ruff format --check src tests derivation bench
 
 format: $(STAMP)
-	$(VENV)/bin/ruff format src tests derivation
-	$(VENV)/bin/ruff check --fix src tests derivation
+	$(VENV)/bin/ruff format src tests derivation bench
+	$(VENV)/bin/ruff check --fix src tests derivation bench
 
 # Render the derivation notebooks (executed) as .ipynb and HTML under build/notebooks.
 notebooks: $(STAMP)

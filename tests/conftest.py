@@ -4,8 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import sympy as sp
 
-from twr_symbolic import linearization, mechanics, parameters
+from twr_symbolic import design, flatness, linearization, lqr, mechanics, parameters
+from twr_symbolic.export import yaw_flat_transform
+from twr_symbolic.linearization import PITCH_STATE, YAW_STATE
 
 
 @pytest.fixture
@@ -31,3 +34,47 @@ def linear(exact) -> linearization.LinearModel:
 @pytest.fixture(scope="session")
 def paper_params() -> parameters.Parameters:
     return parameters.load("paper")
+
+
+@pytest.fixture(scope="session")
+def paper_design(paper_params) -> design.ControllerDesign:
+    return design.design_controllers(paper_params)
+
+
+@pytest.fixture(scope="session")
+def symbolic_sources(paper_design, linear):
+    """name → (argument symbols, expressions) of every generated function, built from
+    the symbolic results of the design stages directly (not through the export)."""
+    d = paper_design
+    p = [parameters.SYMBOLS[k] for k in parameters.NAMES]
+    x, v = list(mechanics.STATE), list(mechanics.INPUTS)
+    yd, phid = sp.Matrix(design.PITCH_REFERENCE), sp.Matrix(design.YAW_REFERENCE)
+    z = sp.Matrix(design.FLAT_STATE)
+    yaw_flat = yaw_flat_transform(d)
+    x_ref, u_ff = flatness.reference_state(d.flat, yd)
+    K4, K2 = sp.symbols("k1:5"), sp.symbols("k1:3")
+
+    def feedback(K, flat, state, ref):
+        gain = lqr.LQRDesign(K=sp.Matrix([K]), P=None, Q=None, R=None, closed_loop_poles=None)
+        return [lqr.tracking_law(gain, flat, state, ref)]
+
+    return {
+        "twr_plant_exact": ([x, v, p], mechanics.derive("exact").state_derivative),
+        "twr_plant_paper": ([x, v, p], mechanics.derive("paper").state_derivative),
+        "twr_plant_linear": ([x, v, p], linear.A * sp.Matrix(x) + linear.B * sp.Matrix(v)),
+        "twr_flat_map": ([PITCH_STATE], d.flat.T * PITCH_STATE),
+        "twr_flat_inverse": ([z], d.flat.T_inv * z),
+        "twr_flat_reference": ([yd], [*x_ref, u_ff]),
+        "twr_lqr_pitch": (
+            [PITCH_STATE, yd],
+            [lqr.tracking_law(d.lqr_pitch, d.flat, PITCH_STATE, yd)],
+        ),
+        "twr_lqr_yaw": (
+            [YAW_STATE, phid],
+            [lqr.tracking_law(d.lqr_yaw, yaw_flat, YAW_STATE, phid)],
+        ),
+        "twr_state_feedback_pitch": ([PITCH_STATE, yd, K4], feedback(K4, d.flat, PITCH_STATE, yd)),
+        "twr_state_feedback_yaw": ([YAW_STATE, phid, K2], feedback(K2, yaw_flat, YAW_STATE, phid)),
+        "twr_backstepping_pitch": ([PITCH_STATE, yd, list(d.pitch.gains)], [d.pitch_law()]),
+        "twr_backstepping_yaw": ([YAW_STATE, phid, list(d.yaw.gains)], [d.yaw.law]),
+    }

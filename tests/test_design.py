@@ -178,7 +178,8 @@ def test_pitch_lqr_riccati_residual_and_stability(designed):
     residual = A.T @ d.P + d.P @ A - d.P @ B @ B.T @ d.P + np.eye(4)
     assert np.abs(residual).max() < 1e-8 * np.abs(d.P).max() * np.abs(A).max()
     assert np.all(np.linalg.eigvals(A - B @ d.K).real < 0)
-    np.testing.assert_allclose(d.K, B.T @ d.P, rtol=1e-12)
+    # K is rounded to 12 significant digits (deterministic generated code).
+    np.testing.assert_allclose(d.K, B.T @ d.P, rtol=2e-12)
     # The first entry of K is −sqrt(Q11 / R) for the free wheel angle θ.
     assert d.K[0, 0] == pytest.approx(-1.0, rel=1e-9)
 
@@ -196,7 +197,7 @@ def test_lqr_matches_an_independent_riccati_solution(designed):
     A, B = designed.linear.yaw_A, designed.linear.yaw_B
     P = solve_continuous_are(A, B, np.diag([2.0, 1.0]), np.array([[0.5]]))
     result = lqr.lqr(A, B, [[2.0, 1.0]], 0.5)
-    np.testing.assert_allclose(result.K, B.T @ P / 0.5, rtol=1e-12)
+    np.testing.assert_allclose(result.K, B.T @ P / 0.5, rtol=2e-12)
 
 
 # --- backstepping ---------------------------------------------------------------------

@@ -11,6 +11,9 @@ The package reads like the pipeline (SPEC §1):
 ``backstepping``   recursive backstepping with Lyapunov certificates
 ``design``         all designs for one parameter set
 ``export``         SymPy → CasADi functions
+``codegen``        C through CasADi's code generator, strict compile
+``regenerate``     ``make regenerate-model``: all artefacts, atomically
+``generated``      load the artefacts (CasADi or compiled C)
 ``report``         the numbers a user checks against the paper
 ``cli``            the ``twr-symbolic`` command
 """

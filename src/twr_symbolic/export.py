@@ -11,18 +11,29 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import casadi as ca
 import sympy as sp
 
-from .design import PITCH_REFERENCE, YAW_REFERENCE, ControllerDesign
+from . import flatness
+from .design import FLAT_STATE, PITCH_REFERENCE, YAW_REFERENCE, ControllerDesign
 from .flatness import reference_state
-from .linearization import PITCH_STATE, YAW_STATE
+from .linearization import PITCH_STATE, YAW_STATE, linearize
 from .lqr import tracking_law
 from .mechanics import INPUTS, STATE, derive
 from .parameters import NAMES, SYMBOLS
 
-__all__ = ["Argument", "FreeSymbolError", "controller_functions", "plant_functions", "to_casadi"]
+__all__ = [
+    "Argument",
+    "Exported",
+    "FreeSymbolError",
+    "all_functions",
+    "controller_functions",
+    "plant_functions",
+    "to_casadi",
+    "yaw_flat_transform",
+]
 
 _FUNCTIONS = {
     sp.sin: ca.sin,
@@ -132,68 +143,148 @@ def to_casadi(
 
 
 _STATE_DOC = "x = [theta, psi, theta_dot, psi_dot, phi, phi_dot]"
+_INPUT_DOC = "v = [v_l, v_r] motor voltages [V]"
+_PITCH_DOC = "x = [theta, psi, theta_dot, psi_dot]; yd = [y_d, y_d', y_d'', y_d''', y_d'''']"
+_YAW_DOC = "x = [phi, phi_dot]; phid = [phi_d, phi_d', phi_d'']"
 _PARAMS = Argument(
     "p", tuple(SYMBOLS[k] for k in NAMES), "parameters in the order " + " ".join(NAMES)
 )
 
 
-def plant_functions() -> dict[str, tuple[ca.Function, str]]:
-    """``twr_plant_exact`` and ``twr_plant_paper``: (x[6], v[2], p[18]) → xdot[6]."""
-    functions = {}
-    for form in ("exact", "paper"):
-        name = f"twr_plant_{form}"
-        doc = (
-            f"Nonlinear plant, {form} form: xdot = F(x, v, p); {_STATE_DOC}; "
-            "v = [v_l, v_r] motor voltages [V]; " + _PARAMS.doc
+class Exported(NamedTuple):
+    """A generated function and its documentation (for the manifest and the C header)."""
+
+    function: ca.Function
+    doc: str
+
+
+def _exported(name: str, inputs, outputs, doc: str) -> tuple[str, Exported]:
+    return name, Exported(to_casadi(name, inputs, outputs), doc)
+
+
+def plant_functions() -> dict[str, Exported]:
+    """The plants, with the parameter vector as an input (for mismatched-plant studies).
+
+    ``twr_plant_exact`` and ``twr_plant_paper``: (x[6], v[2], p[18]) → xdot[6] of the
+    two forms of the equations of motion; ``twr_plant_linear``: xdot = A(p) x + B(p) v,
+    the linearization at the upright equilibrium (eqs. 21–22 in symbols).
+    """
+    x, v = Argument("x", tuple(STATE)), Argument("v", tuple(INPUTS))
+    functions = dict(
+        _exported(
+            f"twr_plant_{form}",
+            [x, v, _PARAMS],
+            [Argument("xdot", tuple(derive(form).state_derivative))],
+            f"Nonlinear plant, {form} form: xdot = F(x, v, p); {_STATE_DOC}; {_INPUT_DOC}; "
+            + _PARAMS.doc,
         )
-        functions[name] = (
-            to_casadi(
-                name,
-                [Argument("x", tuple(STATE)), Argument("v", tuple(INPUTS)), _PARAMS],
-                [Argument("xdot", tuple(derive(form).state_derivative))],
-            ),
-            doc,
-        )
+        for form in ("exact", "paper")
+    )
+    linear = linearize(derive("exact"))
+    xdot = linear.A * sp.Matrix(STATE) + linear.B * sp.Matrix(INPUTS)
+    name, exported = _exported(
+        "twr_plant_linear",
+        [x, v, _PARAMS],
+        [Argument("xdot", tuple(xdot))],
+        f"Linear plant at the upright equilibrium: xdot = A(p) x + B(p) v; {_STATE_DOC}; "
+        f"{_INPUT_DOC}; " + _PARAMS.doc,
+    )
+    functions[name] = exported
     return functions
 
 
-def controller_functions(design: ControllerDesign) -> dict[str, tuple[ca.Function, str]]:
-    """The flat map and the LQR / backstepping laws of SPEC §8, with their documentation."""
-    x4 = Argument("x", tuple(PITCH_STATE))
-    yd = Argument("yd", PITCH_REFERENCE)
-    pitch_gains = Argument("c", design.pitch.gains)
-    yaw_gains = Argument("c", design.yaw.gains)
-    x_ref, _ = reference_state(design.flat, sp.Matrix(PITCH_REFERENCE))
-    lqr_law = tracking_law(design.lqr_pitch, design.flat, PITCH_STATE, sp.Matrix(PITCH_REFERENCE))
-    pitch_doc = "x = [theta, psi, theta_dot, psi_dot]; yd = [y_d, y_d', y_d'', y_d''', y_d'''']"
-    return {
-        "twr_flat_map": (
-            to_casadi("twr_flat_map", [x4], [Argument("z", tuple(design.flat.T * PITCH_STATE))]),
-            "z = T x, the chain-of-integrators coordinates of eq. (23); " + pitch_doc,
+def controller_functions(design: ControllerDesign) -> dict[str, Exported]:
+    """Flat transform, LQR and backstepping laws of one design (SPEC §8).
+
+    The LQR gains are those of ``design`` (recorded in the manifest); the
+    ``twr_state_feedback_*`` functions take K as an input for other tunings; the
+    backstepping gains c are inputs, their defaults recorded in the manifest.
+    """
+    x4, x2 = Argument("x", tuple(PITCH_STATE)), Argument("x", tuple(YAW_STATE))
+    yd, phid = Argument("yd", PITCH_REFERENCE), Argument("phid", YAW_REFERENCE)
+    pitch_ref, yaw_ref = sp.Matrix(PITCH_REFERENCE), sp.Matrix(YAW_REFERENCE)
+    yaw_flat = yaw_flat_transform(design)
+    x_ref, u_ff = reference_state(design.flat, pitch_ref)
+    K4 = sp.Matrix(1, 4, sp.symbols("K1:5", real=True))
+    K2 = sp.Matrix(1, 2, sp.symbols("K1:3", real=True))
+    lqr_pitch = tracking_law(design.lqr_pitch, design.flat, PITCH_STATE, pitch_ref)
+    lqr_yaw = tracking_law(design.lqr_yaw, yaw_flat, YAW_STATE, yaw_ref)
+    table = [
+        (
+            "twr_flat_map",
+            [x4],
+            [Argument("z", tuple(design.flat.T * PITCH_STATE))],
+            "z = T x, the chain-of-integrators coordinates of eq. (23); " + _PITCH_DOC,
         ),
-        "twr_flat_reference": (
-            to_casadi("twr_flat_reference", [yd], [Argument("x_ref", tuple(x_ref))]),
-            "x_ref = T^-1 [y_d, y_d', y_d'', y_d''']; " + pitch_doc,
+        (
+            "twr_flat_inverse",
+            [Argument("z", FLAT_STATE)],
+            [Argument("x", tuple(design.flat.T_inv * sp.Matrix(FLAT_STATE)))],
+            "x = T^-1 z, the inverse of twr_flat_map; " + _PITCH_DOC,
         ),
-        "twr_lqr_pitch": (
-            to_casadi("twr_lqr_pitch", [x4, yd], [Argument("u1", (lqr_law,))]),
-            "u1 = v_l + v_r = u_ff - K (x - x_ref), continuous LQR; " + pitch_doc,
+        (
+            "twr_flat_reference",
+            [yd],
+            [Argument("x_ref", tuple(x_ref)), Argument("u_ff", (u_ff,))],
+            "x_ref = T^-1 [y_d, y_d', y_d'', y_d'''] and the feed-forward "
+            "u_ff = (y_d'''' - a z_ref) / b that makes x_ref(t) a trajectory of the linear "
+            "pitch subsystem; " + _PITCH_DOC,
         ),
-        "twr_backstepping_pitch": (
-            to_casadi(
-                "twr_backstepping_pitch",
-                [x4, yd, pitch_gains],
-                [Argument("u1", (design.pitch_law(),))],
-            ),
-            "u1 = v_l + v_r, backstepping on eq. (23) with gains c[4] > 0; " + pitch_doc,
+        (
+            "twr_lqr_pitch",
+            [x4, yd],
+            [Argument("u1", (lqr_pitch,))],
+            "u1 = v_l + v_r = u_ff - K (x - x_ref), the continuous LQR of eqs. (24)-(28) "
+            "tracking the flat reference; " + _PITCH_DOC,
         ),
-        "twr_backstepping_yaw": (
-            to_casadi(
-                "twr_backstepping_yaw",
-                [Argument("x", tuple(YAW_STATE)), Argument("phid", YAW_REFERENCE), yaw_gains],
-                [Argument("u2", (design.yaw.law,))],
-            ),
-            "u2 = v_r - v_l, backstepping on eq. (22) with gains c[2] > 0; "
-            "x = [phi, phi_dot]; phid = [phi_d, phi_d', phi_d'']",
+        (
+            "twr_lqr_yaw",
+            [x2, phid],
+            [Argument("u2", (lqr_yaw,))],
+            "u2 = v_r - v_l = u_ff - K (x - x_ref), the continuous LQR of the yaw "
+            "subsystem; " + _YAW_DOC,
         ),
-    }
+        (
+            "twr_state_feedback_pitch",
+            [x4, yd, Argument("K", tuple(K4))],
+            [Argument("u1", (_state_feedback(K4, design.flat, PITCH_STATE, pitch_ref),))],
+            "u1 = u_ff - K (x - x_ref) with the gain K[4] as an input; " + _PITCH_DOC,
+        ),
+        (
+            "twr_state_feedback_yaw",
+            [x2, phid, Argument("K", tuple(K2))],
+            [Argument("u2", (_state_feedback(K2, yaw_flat, YAW_STATE, yaw_ref),))],
+            "u2 = u_ff - K (x - x_ref) with the gain K[2] as an input; " + _YAW_DOC,
+        ),
+        (
+            "twr_backstepping_pitch",
+            [x4, yd, Argument("c", design.pitch.gains)],
+            [Argument("u1", (design.pitch_law(),))],
+            "u1 = v_l + v_r, recursive backstepping on eq. (23) (eqs. 29-52, reference "
+            "derivatives carried exactly) with gains c[4] > 0; " + _PITCH_DOC,
+        ),
+        (
+            "twr_backstepping_yaw",
+            [x2, phid, Argument("c", design.yaw.gains)],
+            [Argument("u2", (design.yaw.law,))],
+            "u2 = v_r - v_l, recursive backstepping on eq. (22) (eqs. 53-59) with gains "
+            "c[2] > 0; " + _YAW_DOC,
+        ),
+    ]
+    return dict(_exported(*row) for row in table)
+
+
+def yaw_flat_transform(design: ControllerDesign) -> flatness.FlatTransform:
+    """The yaw subsystem of eq. (22) is already a chain: its flat output is φ itself."""
+    A, B = design.linear_exact.yaw_A, design.linear_exact.yaw_B
+    return flatness.flat_transform(A, B, "theta", name="yaw subsystem")
+
+
+def _state_feedback(K: sp.Matrix, flat, x: sp.Matrix, y_ref: sp.Matrix) -> sp.Expr:
+    x_ref, u_ff = reference_state(flat, y_ref)
+    return u_ff - (K * (x - x_ref))[0, 0]
+
+
+def all_functions(design: ControllerDesign) -> dict[str, Exported]:
+    """Every generated function, in the order they are written out."""
+    return {**plant_functions(), **controller_functions(design)}

@@ -70,6 +70,12 @@ def _weights(n: int, m: int, Q, R, name: str) -> tuple[np.ndarray, np.ndarray]:
     return Q, R
 
 
+def _rounded(K: np.ndarray) -> np.ndarray:
+    # 12 significant digits: the last bits of a Riccati solve depend on the LAPACK
+    # build, and the generated code (and its drift check) must not.
+    return np.vectorize(lambda k: float(f"{k:.12g}"))(K)
+
+
 def lqr(A, B, Q=None, R=None, name: str = "system") -> LQRDesign:
     """Continuous-time LQR: AᵀP + PA − PBR⁻¹BᵀP + Q = 0 (eq. 25), K = R⁻¹BᵀP (eq. 28).
 
@@ -92,7 +98,7 @@ def lqr(A, B, Q=None, R=None, name: str = "system") -> LQRDesign:
     Q, R = _weights(A.shape[0], B.shape[1], Q, R, name)
     require_controllable(np.array(controllability_matrix(A, B), dtype=float), name)
     P = solve_continuous_are(A, B, Q, R)
-    K = np.linalg.solve(R, B.T @ P)
+    K = _rounded(np.linalg.solve(R, B.T @ P))
     return LQRDesign(K=K, P=P, Q=Q, R=R, closed_loop_poles=np.linalg.eigvals(A - B @ K))
 
 
@@ -125,7 +131,7 @@ def dlqr(
     # Weights scaled by h so that the sampled cost approximates the continuous one.
     Qd, Rd = Q * sample_period, R * sample_period
     P = solve_discrete_are(Ad, Bd, Qd, Rd)
-    K = np.linalg.solve(Rd + Bd.T @ P @ Bd, Bd.T @ P @ Ad)
+    K = _rounded(np.linalg.solve(Rd + Bd.T @ P @ Bd, Bd.T @ P @ Ad))
     return LQRDesign(
         K=K,
         P=P,

@@ -1,0 +1,136 @@
+"""The generated functions, as ``casadi.Function`` objects (SPEC §8).
+
+>>> from twr_symbolic.generated import load
+>>> u = load("twr_backstepping_pitch")              # serialized CasADi
+>>> u_c = load("twr_backstepping_pitch", backend="c")  # the generated C
+
+The artefacts are those of ``make regenerate-model``: in a checkout the top-level
+``generated/`` folder, in an installed wheel the package data
+``twr_symbolic._generated`` (the same files), or any folder written by
+``twr-symbolic regenerate --out DIR`` passed as ``directory``. The C backend compiles
+the generated C once per content hash into a user cache directory
+(``$TWR_SYMBOLIC_CACHE``, else ``$XDG_CACHE_HOME/twr-symbolic``, else
+``~/.cache/twr-symbolic``) and loads it with ``casadi.external``.
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import importlib.resources
+import json
+import os
+from pathlib import Path
+
+import casadi as ca
+
+from . import codegen
+
+__all__ = [
+    "BACKENDS",
+    "GeneratedError",
+    "artefacts",
+    "cache_directory",
+    "load",
+    "manifest",
+    "names",
+    "shared_library",
+]
+
+BACKENDS = ("casadi", "c")
+
+
+class GeneratedError(LookupError):
+    """No generated artefacts, or no function of that name."""
+
+
+def artefacts(directory: str | os.PathLike | None = None) -> Path:
+    """The folder holding ``manifest.json``, ``casadi/`` and ``c/``.
+
+    Raises
+    ------
+    GeneratedError
+        If there is no manifest there (run ``make regenerate-model``).
+    """
+    if directory is not None:
+        candidates = [Path(directory)]
+    else:
+        candidates = [Path(__file__).resolve().parents[2] / "generated"]  # a checkout
+        try:
+            candidates.insert(0, Path(str(importlib.resources.files("twr_symbolic._generated"))))
+        except ModuleNotFoundError:
+            pass
+    for candidate in candidates:
+        if (candidate / "manifest.json").is_file():
+            return candidate
+    raise GeneratedError(
+        f"no generated artefacts in {', '.join(map(str, candidates))}: "
+        "run `make regenerate-model` (or `twr-symbolic regenerate`)"
+    )
+
+
+def manifest(directory: str | os.PathLike | None = None) -> dict:
+    """The manifest: parameters, default inputs (gains), versions, functions, files."""
+    return json.loads((artefacts(directory) / "manifest.json").read_text())
+
+
+def names(directory: str | os.PathLike | None = None) -> list[str]:
+    """The names of the generated functions."""
+    return list(manifest(directory)["functions"])
+
+
+def load(
+    name: str, backend: str = "casadi", directory: str | os.PathLike | None = None
+) -> ca.Function:
+    """One generated function.
+
+    Parameters
+    ----------
+    name
+        E.g. ``"twr_plant_exact"``; :func:`names` lists them, the manifest documents them.
+    backend
+        ``"casadi"`` (the serialized function) or ``"c"`` (the generated C, compiled).
+    directory
+        Artefacts written with ``--out``; default: the installed or checked-out ones.
+
+    Raises
+    ------
+    GeneratedError
+        Unknown function or no artefacts; ValueError for an unknown backend.
+    """
+    if backend not in BACKENDS:
+        raise ValueError(f"unknown backend {backend!r} (expected one of {', '.join(BACKENDS)})")
+    root = artefacts(directory)
+    known = names(root)
+    if name not in known:
+        raise GeneratedError(f"no generated function {name!r} (have: {', '.join(known)})")
+    if backend == "casadi":
+        return ca.Function.load(str(root / "casadi" / f"{name}.casadi"))
+    return _external(name, str(shared_library(root)))
+
+
+@functools.cache
+def _external(name: str, library: str) -> ca.Function:
+    return ca.external(name, library)
+
+
+def cache_directory() -> Path:
+    """Where compiled generated C is kept (never inside the package)."""
+    if "TWR_SYMBOLIC_CACHE" in os.environ:
+        return Path(os.environ["TWR_SYMBOLIC_CACHE"])
+    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+    return Path(base) / "twr-symbolic"
+
+
+def shared_library(directory: str | os.PathLike | None = None) -> Path:
+    """The generated C compiled as a shared library, built once per content hash."""
+    c_dir = artefacts(directory) / "c"
+    source = c_dir / f"{codegen.C_NAME}.c"
+    digest = hashlib.sha256()
+    for path in (source, c_dir / f"{codegen.C_NAME}.h"):
+        digest.update(path.read_bytes())
+    digest.update(" ".join(codegen.STRICT_FLAGS).encode())
+    library = cache_directory() / digest.hexdigest()[:20] / f"lib{codegen.C_NAME}.so"
+    if not library.is_file():
+        codegen.compile_c([source], library)
+    return library

@@ -1,0 +1,288 @@
+"""The committed ``generated/``: cross-backend agreement, C quality, drift, atomicity (SPEC §6)."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import shutil
+import subprocess
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+import pytest
+import sympy as sp
+from helpers import evaluate_many, evaluate_sympy, random_inputs, worst_relative_error
+
+from twr_symbolic import __version__, cli, codegen, design, generated, parameters, regenerate
+from twr_symbolic.codegen import CompileError
+from twr_symbolic.parameters import ParameterError
+
+ROOT = Path(__file__).resolve().parents[1]
+COMMITTED = ROOT / "generated"
+N_POINTS = 1000
+
+
+@pytest.fixture(scope="module", autouse=True)
+def private_cache(tmp_path_factory):
+    """Compile into a throw-away cache, never the user's."""
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("TWR_SYMBOLIC_CACHE", str(tmp_path_factory.mktemp("cache")))
+        yield
+
+
+@pytest.fixture(scope="module")
+def manifest():
+    return generated.manifest(COMMITTED)
+
+
+def _snapshot(directory: Path) -> dict[str, bytes]:
+    return {
+        str(p.relative_to(directory)): p.read_bytes() for p in directory.rglob("*") if p.is_file()
+    }
+
+
+# --- the committed artefacts -------------------------------------------------------------
+
+
+def test_artefacts_are_found_and_listed(manifest):
+    assert generated.artefacts() == COMMITTED  # the editable install maps the package data here
+    assert generated.names() == list(manifest["functions"])
+    assert len(manifest["functions"]) == 12
+    for name in manifest["functions"]:
+        assert (COMMITTED / "casadi" / f"{name}.casadi").is_file()
+
+
+def test_every_backend_agrees_with_sympy(symbolic_sources, manifest, paper_params, rng):
+    """SymPy (lambdify), serialized CasADi and compiled C: 1e-12 on 1000 points each."""
+    for name in manifest["functions"]:
+        casadi_f, c_f = generated.load(name), generated.load(name, backend="c")
+        inputs = random_inputs(casadi_f, rng, paper_params, N_POINTS)
+        reference = evaluate_sympy(*symbolic_sources[name], inputs)
+        for backend, function in (("casadi", casadi_f), ("c", c_f)):
+            worst = worst_relative_error(evaluate_many(function, inputs), reference)
+            assert worst < 1e-12, f"{name} [{backend}]: worst relative error {worst:.2e}"
+
+
+def test_generated_backstepping_is_the_symbolic_law(paper_design, rng):
+    """Including the reference-derivative terms: ∂u1/∂y_d⁽⁴⁾ = 1/b, ∂u2/∂φ̈_d = 1/b_yaw."""
+    d = paper_design
+    law_in_z = sp.lambdify(
+        [list(design.FLAT_STATE), list(design.PITCH_REFERENCE), list(d.pitch.gains)],
+        d.pitch.law,
+        "numpy",
+    )
+    T = np.array(d.flat.T.evalf(17), dtype=float)
+    for backend in generated.BACKENDS:
+        u = generated.load("twr_backstepping_pitch", backend)
+        for _ in range(200):
+            x, yd, c = rng.uniform(-1, 1, 4), rng.uniform(-2, 2, 5), rng.uniform(1, 30, 4)
+            expected = law_in_z(T @ x, yd, c)
+            assert float(u(x, yd, c)) == pytest.approx(expected, rel=1e-12, abs=1e-9)
+    yd = ca.SX.sym("yd", 5)
+    u = generated.load("twr_backstepping_pitch")(ca.DM.zeros(4), yd, ca.DM([15] * 4))
+    gain = float(ca.Function("g", [yd], [ca.jacobian(u, yd)[4]])(np.zeros(5)))
+    assert gain == pytest.approx(1 / float(d.flat.b), rel=1e-12)
+    phid = ca.SX.sym("phid", 3)
+    u2 = generated.load("twr_backstepping_yaw")(ca.DM.zeros(2), phid, ca.DM([20, 20]))
+    gain = float(ca.Function("g", [phid], [ca.jacobian(u2, phid)[2]])(np.zeros(3)))
+    assert gain == pytest.approx(1 / float(d.linear.yaw_B[1, 0]), rel=1e-12)
+
+
+def test_manifest_records_the_inputs(manifest, paper_params, paper_design):
+    assert list(manifest["parameters"].values()) == paper_params.as_vector().tolist()
+    assert manifest["parameter_order"] == list(parameters.NAMES)
+    assert manifest["tools"] == {
+        "twr-symbolic": __version__,
+        "sympy": sp.__version__,
+        "casadi": ca.__version__,
+    }
+    defaults = manifest["default_inputs"]
+    assert defaults["twr_backstepping_pitch"]["c"] == list(design.DEFAULT_PITCH_GAINS)
+    assert defaults["twr_backstepping_yaw"]["c"] == list(design.DEFAULT_YAW_GAINS)
+    np.testing.assert_array_equal(manifest["gains"]["lqr_pitch_K"], paper_design.lqr_pitch.K[0])
+    for relative, digest in manifest["files"].items():
+        assert hashlib.sha256((COMMITTED / relative).read_bytes()).hexdigest() == digest
+    assert set(manifest["files"]) | {"manifest.json"} == set(_snapshot(COMMITTED))
+    assert manifest["functions"]["twr_lqr_pitch"]["inputs"] == [
+        {"name": "x", "size": 4},
+        {"name": "yd", "size": 5},
+    ]
+
+
+def test_defaults_reproduce_the_fixed_gain_laws(manifest, rng):
+    """twr_state_feedback_* with the recorded K is twr_lqr_*."""
+    for axis, n, ref in (("pitch", 4, 5), ("yaw", 2, 3)):
+        K = manifest["default_inputs"][f"twr_state_feedback_{axis}"]["K"]
+        fixed, free = (
+            generated.load(f"twr_lqr_{axis}"),
+            generated.load(f"twr_state_feedback_{axis}"),
+        )
+        for _ in range(50):
+            x, r = rng.uniform(-1, 1, n), rng.uniform(-1, 1, ref)
+            assert float(free(x, r, K)) == pytest.approx(float(fixed(x, r)), rel=1e-13, abs=1e-13)
+
+
+def test_headers_say_do_not_edit_and_document_each_function(manifest):
+    header = (COMMITTED / "c" / "twr_generated.h").read_text()
+    source = (COMMITTED / "c" / "twr_generated.c").read_text()
+    for text in (header, source):
+        assert text.startswith(codegen.BANNER)
+    for name, entry in manifest["functions"].items():
+        comment = header.index(f"/* {name}:(")
+        declaration = header.index(f"int {name}(const casadi_real** arg")
+        assert comment < declaration
+        assert entry["doc"].split(";")[0].split()[0] in header[comment:declaration]
+    # No dynamic allocation anywhere in the generated C.
+    for word in ("malloc", "calloc", "realloc", "free("):
+        assert word not in source
+
+
+def test_loader_errors_name_the_problem(tmp_path):
+    with pytest.raises(generated.GeneratedError, match="no generated function 'twr_nope'"):
+        generated.load("twr_nope")
+    with pytest.raises(ValueError, match="unknown backend 'fortran'"):
+        generated.load("twr_plant_exact", backend="fortran")
+    with pytest.raises(generated.GeneratedError, match="run `make regenerate-model`"):
+        generated.load("twr_plant_exact", directory=tmp_path)
+
+
+# --- C quality ---------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def evaluators(tmp_path_factory, manifest):
+    """The test driver tests/c/evaluate.c over the generated C, double and float."""
+    build = tmp_path_factory.mktemp("c")
+    for name in ("twr_generated.c", "twr_generated.h"):
+        shutil.copy(COMMITTED / "c" / name, build / name)
+    shutil.copy(ROOT / "tests" / "c" / "evaluate.c", build / "evaluate.c")
+    (build / "functions.inc").write_text("".join(f"F({n})\n" for n in manifest["functions"]))
+    sources = [build / "evaluate.c", build / "twr_generated.c"]
+    return {
+        precision: codegen.compile_c(
+            sources,
+            build / f"evaluate_{precision}",
+            shared=False,
+            single_precision=precision == "float",
+            extra_flags=[f"-I{build}", "-lm"],
+        )
+        for precision in ("double", "float")
+    }
+
+
+def _run_driver(executable: Path, calls: list[tuple[int, np.ndarray]]) -> np.ndarray:
+    text = "".join(f"{i} " + " ".join(repr(float(v)) for v in values) + "\n" for i, values in calls)
+    out = subprocess.run([executable], input=text, capture_output=True, text=True, check=True)
+    return np.array([[float(v) for v in line.split()] for line in out.stdout.splitlines()])
+
+
+def test_c_in_double_and_single_precision(evaluators, manifest, paper_params, rng):
+    """The plain-C build (no CasADi) matches CasADi to 1e-12 in double, ~1e-5 in float."""
+    for index, name in enumerate(manifest["functions"]):
+        function = generated.load(name)
+        inputs = random_inputs(function, rng, paper_params, 200)
+        expected = evaluate_many(function, inputs).T
+        calls = [(index, np.concatenate([slot[:, k] for slot in inputs])) for k in range(200)]
+        double = _run_driver(evaluators["double"], calls)
+        single = _run_driver(evaluators["float"], calls)
+        assert worst_relative_error(double, expected) < 1e-12, name
+        assert worst_relative_error(single, expected) < 2e-5, name
+
+
+def test_strict_flags_reject_a_warning(tmp_path):
+    """The compile check is real: an unused parameter fails the strict build."""
+    bad = tmp_path / "bad.c"
+    bad.write_text("int f(int unused);\nint f(int unused) { return 0; }\n")
+    with pytest.raises(CompileError, match="unused"):
+        codegen.compile_c([bad], tmp_path / "libbad.so")
+    assert not (tmp_path / "libbad.so").exists()
+
+
+# --- regeneration ------------------------------------------------------------------------
+
+
+@pytest.mark.slow
+def test_regeneration_reproduces_the_committed_artefacts(tmp_path):
+    """Drift check: a stale generated/ fails here; a second run changes no byte."""
+    out = tmp_path / "generated"
+    lines: list[str] = []
+    result = regenerate.regenerate("paper", out, log=lines.append)
+    assert _snapshot(out) == _snapshot(COMMITTED), "generated/ is stale: run make regenerate-model"
+    stages = [line.split(":")[1].split()[0] for line in lines[:-1]]
+    assert stages[0] == "parameters" and "manifest" in stages
+    assert set(result.stage_seconds) >= {"parameters", "design", "C compile check", "manifest"}
+    regenerate.regenerate("paper", out, log=lines.append)
+    assert _snapshot(out) == _snapshot(COMMITTED)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["generated"]  # no staging left
+
+
+@pytest.fixture
+def target(tmp_path):
+    out = tmp_path / "generated"
+    shutil.copytree(COMMITTED, out)
+    return out
+
+
+def _assert_untouched(out: Path) -> None:
+    assert _snapshot(out) == _snapshot(COMMITTED)
+    assert sorted(p.name for p in out.parent.iterdir()) == ["generated"]
+
+
+def test_invalid_parameters_leave_the_target_untouched(target, capsys):
+    bad = target.parent / "bad.toml"
+    bad.write_text("[parameters]\nM = -0.6\n")
+    with pytest.raises(ParameterError, match="M"):
+        regenerate.regenerate(bad, target, log=lambda _: None)
+    bad.unlink()
+    _assert_untouched(target)
+    bad.write_text("[parameters]\nK_t = 0\n")
+    status = cli.main(["regenerate", "--params", str(bad), "--out", str(target)])
+    bad.unlink()
+    err = capsys.readouterr().err
+    errors = [line for line in err.splitlines() if line.startswith("twr-symbolic: error")]
+    assert status == 2 and len(errors) == 1 and "not controllable" in errors[0]
+    _assert_untouched(target)
+
+
+def test_failure_in_a_late_stage_leaves_the_target_untouched(target, monkeypatch):
+    def broken(*_args, **_kwargs):
+        raise RuntimeError("injected failure while writing the manifest")
+
+    monkeypatch.setattr(regenerate, "_manifest", broken)
+    with pytest.raises(RuntimeError, match="injected"):
+        regenerate.regenerate("paper", target, log=lambda _: None)
+    _assert_untouched(target)
+
+
+def test_c_that_does_not_compile_is_not_swapped_in(target, monkeypatch, capsys):
+    real = codegen.c_sources
+
+    def with_a_warning(functions):
+        sources = real(functions)
+        sources["twr_generated.c"] += "\nstatic int twr_unused_helper(int x) { return 0; }\n"
+        return sources
+
+    monkeypatch.setattr(codegen, "c_sources", with_a_warning)
+    assert cli.main(["regenerate", "--out", str(target)]) == 1
+    assert "twr_unused_helper" in capsys.readouterr().err
+    _assert_untouched(target)
+
+
+@pytest.mark.slow
+def test_a_users_parameter_file_gives_its_own_model(tmp_path):
+    """Regenerate for another robot into --out and load from there."""
+    robot = tmp_path / "robot.toml"
+    robot.write_text('preset = "paper"\n[parameters]\nM = 0.9\nL = 0.1\n')
+    out = tmp_path / "robot"
+    assert cli.main(["regenerate", "--params", str(robot), "--out", str(out)]) == 0
+    ours = generated.manifest(out)
+    assert ours["parameters"]["M"] == 0.9 and ours["parameter_source"] == "robot.toml"
+    assert ours["input_hash"] != generated.manifest(COMMITTED)["input_hash"]
+    d = design.design_controllers(parameters.load(robot))
+    x = np.array([0.1, -0.05, 0.2, 0.3])
+    u = generated.load("twr_lqr_pitch", "c", directory=out)(x, np.zeros(5))
+    assert float(u) == pytest.approx(float((-d.lqr_pitch.K @ x)[0]), rel=1e-12)
+    assert json.loads((out / "manifest.json").read_text())["gains"]["lqr_pitch_K"] == (
+        d.lqr_pitch.K[0].tolist()
+    )

@@ -1,0 +1,78 @@
+"""An installed wheel carries the generated artefacts; both backends work from it (SPEC §8)."""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+import sys
+import sysconfig
+import textwrap
+import venv
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+USE_THE_WHEEL = textwrap.dedent(
+    """
+    import sys
+    from pathlib import Path
+    import numpy as np
+    import twr_symbolic
+    from twr_symbolic.generated import artefacts, load
+    assert Path(twr_symbolic.__file__).is_relative_to(sys.prefix), twr_symbolic.__file__
+    assert artefacts().is_relative_to(sys.prefix), artefacts()
+    x, yd, c = np.array([0.02, 0.1, -0.3, 0.4]), np.zeros(5), np.full(4, 15.0)
+    a = float(load("twr_backstepping_pitch")(x, yd, c))
+    b = float(load("twr_backstepping_pitch", backend="c")(x, yd, c))
+    print(repr(a), repr(b))
+    """
+)
+
+
+@pytest.mark.slow
+def test_wheel_installs_and_loads_both_backends(tmp_path):
+    # Build from a clean copy of what the wheel is made of, so the checkout stays clean.
+    source = tmp_path / "source"
+    source.mkdir()
+    for name in ("pyproject.toml", "README.md"):
+        shutil.copy(ROOT / name, source / name)
+    for name in ("src", "generated"):
+        ignore = shutil.ignore_patterns("__pycache__", "*.egg-info")
+        shutil.copytree(ROOT / name, source / name, ignore=ignore)
+    wheels = tmp_path / "wheels"
+    subprocess.run(
+        [sys.executable, "-m", "pip", "wheel", "--quiet", "--no-deps", "--no-build-isolation",
+         "--wheel-dir", str(wheels), str(source)],
+        check=True, capture_output=True,
+    )  # fmt: skip
+    (wheel,) = wheels.glob("twr_symbolic-*.whl")
+
+    # A fresh environment; its dependencies (casadi, sympy, numpy, scipy) are borrowed from
+    # the development environment through a .pth line, not installed again.
+    env = tmp_path / "env"
+    venv.create(env, with_pip=False)
+    python = env / "bin" / "python"
+    purelib = subprocess.run(
+        [python, "-c", "import sysconfig; print(sysconfig.get_path('purelib'))"],
+        check=True, capture_output=True, text=True,
+    ).stdout.strip()  # fmt: skip
+    (Path(purelib) / "dependencies.pth").write_text(sysconfig.get_path("purelib") + "\n")
+    subprocess.run(
+        [sys.executable, "-m", "pip", "--python", str(python), "install", "--quiet",
+         "--no-deps", str(wheel)],
+        check=True, capture_output=True,
+    )  # fmt: skip
+
+    run = subprocess.run(
+        [python, "-c", USE_THE_WHEEL],
+        cwd=tmp_path,
+        env={"TWR_SYMBOLIC_CACHE": str(tmp_path / "cache"), "PATH": "/usr/bin:/bin"},
+        capture_output=True,
+        text=True,
+    )
+    assert run.returncode == 0, run.stderr
+    a, b = (float(v) for v in run.stdout.split())
+    assert a == b and abs(a) > 1.0  # the same nonzero voltage from both backends
+    assert list((tmp_path / "cache").rglob("libtwr_generated.so"))
