@@ -6,7 +6,7 @@ STAMP := $(VENV)/.installed
 PARAMS ?= paper
 BUILD := build
 
-.PHONY: setup demo report regenerate-model bench test test-fast lint format notebooks clean
+.PHONY: setup demo docs-figures c-demo report regenerate-model bench test test-fast lint format notebooks clean
 
 setup: $(STAMP)
 
@@ -16,13 +16,36 @@ $(STAMP): pyproject.toml
 	$(PY) -m pip install --quiet -e '.[dev]'
 	touch $(STAMP)
 
-# The main job: what a user runs after changing a parameter file.
-demo: regenerate-model report
+CC ?= cc
+CFLAGS_STRICT := -std=c99 -pedantic -Wall -Wextra -Werror -O2
+RUNTIME_C := src/twr_symbolic/c
+
+# The main job: regenerate the model if it is stale, then every scenario for both
+# controllers on the three plants; figures and metrics under build/demo.
+demo: generated/manifest.json
+	$(VENV)/bin/twr-symbolic demo --out $(BUILD)/demo
+
+# Refresh the copies of the demo figures the README shows.
+docs-figures: demo
+	mkdir -p docs/figures
+	cp $(BUILD)/demo/balance.png $(BUILD)/demo/sine.png $(BUILD)/demo/yaw_ramp.png \
+	  $(BUILD)/demo/xy.png docs/figures/
 
 # Derive, design and write generated/ (CasADi functions, C, manifest) for PARAMS,
 # atomically: on any failure generated/ stays as it was.
 regenerate-model: $(STAMP)
 	$(VENV)/bin/twr-symbolic regenerate --params $(PARAMS) --out generated
+
+generated/manifest.json: $(STAMP) pyproject.toml $(wildcard src/twr_symbolic/*.py) $(wildcard $(PARAMS))
+	$(VENV)/bin/twr-symbolic regenerate --params $(PARAMS) --out generated
+
+# The plain-C closed loop (no Python needed): build, run, write a CSV trajectory.
+c-demo:
+	mkdir -p $(BUILD)/c-demo
+	$(CC) $(CFLAGS_STRICT) -Igenerated/c -I$(RUNTIME_C) generated/c/twr_generated.c \
+	  $(RUNTIME_C)/twr_loop.c $(RUNTIME_C)/twr_demo.c -lm -o $(BUILD)/c-demo/twr_demo
+	$(BUILD)/c-demo/twr_demo 0.1 3 > $(BUILD)/c-demo/trajectory.csv
+	@echo "wrote $(BUILD)/c-demo/trajectory.csv ($$(wc -l < $(BUILD)/c-demo/trajectory.csv) lines)"
 
 # Benchmarks; results under docs/benchmarks/.
 bench: $(STAMP)

@@ -19,6 +19,7 @@ def test_the_notebooks_are_there():
         "03_feedback_linearization",
         "04_lqr",
         "05_backstepping",
+        "06_closed_loop_results",
     ]
 
 

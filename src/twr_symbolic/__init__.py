@@ -14,6 +14,10 @@ The package reads like the pipeline (SPEC §1):
 ``codegen``        C through CasADi's code generator, strict compile
 ``regenerate``     ``make regenerate-model``: all artefacts, atomically
 ``generated``      load the artefacts (CasADi or compiled C)
+``runtime``        the closed loop over generated functions (``cloop``: in C)
+``metrics``        settling time, errors, voltages
+``scenarios``      the paper's scenarios, region of attraction, tuning
+``demo``           ``make demo``: the table and the figures
 ``report``         the numbers a user checks against the paper
 ``cli``            the ``twr-symbolic`` command
 """

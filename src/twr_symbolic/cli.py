@@ -3,14 +3,19 @@
 from __future__ import annotations
 
 import argparse
+import json
 import sys
+from pathlib import Path
 
-from . import __version__, parameters, report
+from . import __version__, demo, parameters, report, runtime, scenarios
 from .codegen import CompileError
 from .design import DEFAULT_PITCH_GAINS, DEFAULT_YAW_GAINS
 from .errors import DesignError
 from .flatness import NORMALIZATIONS
+from .generated import BACKENDS, GeneratedError
 from .regenerate import DesignOptions, regenerate
+from .runtime import CONTROLLERS, PLANTS
+from .scenarios import SCENARIOS
 
 __all__ = ["main"]
 
@@ -73,7 +78,80 @@ def _parser() -> argparse.ArgumentParser:
         action="store_true",
         help="skip compiling the C with the strict flags before accepting it",
     )
+    sim = commands.add_parser("simulate", help="run one closed-loop scenario")
+    sim.add_argument("--scenario", choices=SCENARIOS, default="balance")
+    sim.add_argument("--controller", choices=CONTROLLERS, default="backstepping")
+    sim.add_argument("--plant", choices=PLANTS, default="exact")
+    sim.add_argument("--psi0", type=float, default=None, metavar="RAD", help="initial tilt")
+    sim.add_argument("--duration", type=float, default=None, metavar="S")
+    sim.add_argument("--backend", choices=BACKENDS, default="casadi")
+    sim.add_argument(
+        "--engine", choices=("python", "c"), default="python",
+        help="the Python runtime or the plain-C loop (default: python)",
+    )  # fmt: skip
+    sim.add_argument(
+        "--params", default=None, metavar="NAME_OR_TOML",
+        help="parameters of the simulated plant (default: those of generated/)",
+    )  # fmt: skip
+    sim.add_argument("--v-max", type=float, default=runtime.DEFAULT_V_MAX, metavar="V")
+    sim.add_argument("--encoder-counts", type=int, default=None, metavar="N")
+    sim.add_argument("--gyro-noise", type=float, default=0.0, metavar="RAD_PER_S")
+    sim.add_argument("--delay", type=int, default=0, metavar="SAMPLES")
+    sim.add_argument("--seed", type=int, default=0)
+    sim.add_argument("--plot", type=Path, default=None, metavar="FILE.png")
+    sim.add_argument("--json", action="store_true", help="print one JSON object")
+
+    dem = commands.add_parser("demo", help="all scenarios, figures and the metrics table")
+    dem.add_argument("--out", type=Path, default=Path("build/demo"), metavar="DIR")
+    dem.add_argument("--engine", choices=("python", "c"), default="c")
     return parser
+
+
+def _simulate(args: argparse.Namespace) -> None:
+    params = None if args.params is None else parameters.load(args.params).as_vector()
+    sensors = runtime.Sensors(args.encoder_counts, args.gyro_noise, args.delay, args.seed)
+    result = scenarios.simulate(
+        args.scenario, args.controller, args.plant, psi0=args.psi0, duration=args.duration,
+        backend=args.backend, engine=args.engine, params=params, v_max=args.v_max,
+        sensors=sensors,
+    )  # fmt: skip
+    summary = result.summary()
+    if args.plot is not None:
+        _plot(result, args.plot)
+    if args.json:
+        print(json.dumps(summary, indent=2))
+        return
+    status = "ok" if summary["fell_at"] is None else f"fell at {summary['fell_at']:.3f} s"
+    print(f"{args.scenario}, {args.controller}, {args.plant} plant: {status}")
+    for key, value in summary["metrics"].items():
+        print(f"  {key:<28} {'—' if value is None else f'{value:.6g}'}")
+    print("  final state", " ".join(f"{v:.4g}" for v in summary["final_state"]))
+
+
+def _plot(result, path: Path) -> None:
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        raise DesignError(
+            "--plot needs matplotlib: pip install 'twr-symbolic[notebooks]'"
+        ) from None
+    tr = result.trajectory
+    fig, axes = plt.subplots(3, 1, figsize=(7, 7), sharex=True)
+    for i, label in ((1, "ψ"), (0, "θ"), (4, "φ")):
+        axes[0 if i == 1 else 1].plot(tr.t, tr.x[:, i], label=label)
+    axes[2].plot(tr.t[:-1], tr.v[:, 0], label="v_l")
+    axes[2].plot(tr.t[:-1], tr.v[:, 1], label="v_r")
+    for ax, unit in zip(axes, ("rad", "rad", "V")):
+        ax.set(ylabel=unit)
+        ax.legend(loc="upper right")
+    axes[0].set(title=f"{result.scenario}, {result.settings.controller}, {result.settings.plant}")
+    axes[2].set(xlabel="t [s]")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
 
 
 def _numbers(text: str) -> tuple[float, ...]:
@@ -104,11 +182,15 @@ def main(argv: list[str] | None = None) -> int:
             params = parameters.load(args.params)
             result = report.build(params, _options(args).design(params))
             print(report.to_json(result) if args.json else report.to_text(result))
+        elif args.command == "simulate":
+            _simulate(args)
+        elif args.command == "demo":
+            print(demo.run_demo(args.out, args.engine), end="")
         elif args.command == "regenerate":
             regenerate(
                 args.params, args.out, _options(args), compile_check=not args.no_compile_check
             )
-    except (parameters.ParameterError, DesignError) as exc:
+    except (parameters.ParameterError, DesignError, GeneratedError, ValueError) as exc:
         print(f"twr-symbolic: error: {exc}", file=sys.stderr)
         return 2
     except CompileError as exc:

@@ -28,6 +28,7 @@ __all__ = [
     "c_sources",
     "compile_c",
     "compiler",
+    "defaults_header",
 ]
 
 #: Base name of the generated C file and header.
@@ -164,3 +165,34 @@ def compile_c(
         raise CompileError(f"{' '.join(command)} failed:\n{result.stderr.strip()}")
     os.replace(partial, output)
     return output
+
+
+def defaults_header(parameters: Mapping[str, float], arrays: Mapping[str, Sequence[float]]) -> str:
+    """``twr_defaults.h``: the parameter vector and default gains as C initializers.
+
+    Parameters
+    ----------
+    parameters
+        Name → value, in the order of the plants' parameter vector.
+    arrays
+        C macro name (without the ``TWR_`` prefix) → values, with a comment each.
+    """
+
+    def initializer(values) -> str:
+        return "{" + ", ".join(repr(float(v)) for v in values) + "}"
+
+    lines = [
+        BANNER.rstrip("\n"),
+        "/* Defaults recorded at regeneration: an initializer list each, e.g.",
+        " *   static const casadi_real p[TWR_N_PARAMETERS] = TWR_PARAMETERS; */",
+        "#ifndef TWR_DEFAULTS_H",
+        "#define TWR_DEFAULTS_H",
+        "",
+        f"#define TWR_N_PARAMETERS {len(parameters)}",
+        "/* " + " ".join(parameters) + " */",
+        f"#define TWR_PARAMETERS {initializer(parameters.values())}",
+    ]
+    for name, values in arrays.items():
+        lines.append(f"#define TWR_{name} {initializer(values)}")
+    lines += ["", "#endif /* TWR_DEFAULTS_H */", ""]
+    return "\n".join(lines)

@@ -122,15 +122,23 @@ def cache_directory() -> Path:
     return Path(base) / "twr-symbolic"
 
 
-def shared_library(directory: str | os.PathLike | None = None) -> Path:
-    """The generated C compiled as a shared library, built once per content hash."""
+def shared_library(
+    directory: str | os.PathLike | None = None, extra_sources: tuple[Path, ...] = ()
+) -> Path:
+    """The generated C (plus ``extra_sources``) as a shared library, built once per content hash.
+
+    ``extra_sources`` are compiled with the generated folder and their own folder on
+    the include path (the plain-C runtime uses this).
+    """
     c_dir = artefacts(directory) / "c"
-    source = c_dir / f"{codegen.C_NAME}.c"
-    digest = hashlib.sha256()
-    for path in (source, c_dir / f"{codegen.C_NAME}.h"):
-        digest.update(path.read_bytes())
-    digest.update(" ".join(codegen.STRICT_FLAGS).encode())
-    library = cache_directory() / digest.hexdigest()[:20] / f"lib{codegen.C_NAME}.so"
+    sources = [c_dir / f"{codegen.C_NAME}.c", *map(Path, extra_sources)]
+    digest = hashlib.sha256(" ".join(codegen.STRICT_FLAGS).encode())
+    for path in sorted({*sources, *c_dir.glob("*.h"), *(s.with_suffix(".h") for s in sources)}):
+        if path.is_file():
+            digest.update(path.name.encode() + path.read_bytes())
+    name = "twr_loop" if extra_sources else codegen.C_NAME
+    library = cache_directory() / digest.hexdigest()[:20] / f"lib{name}.so"
     if not library.is_file():
-        codegen.compile_c([source], library)
+        includes = sorted({f"-I{c_dir}", *(f"-I{Path(s).parent}" for s in extra_sources)})
+        codegen.compile_c(sources, library, extra_flags=[*includes, "-lm"])
     return library

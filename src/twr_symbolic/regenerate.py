@@ -13,6 +13,7 @@ Layout of the output directory::
     casadi/<name>.casadi   each function, serialized (``casadi.Function.load``)
     c/twr_generated.c      all functions, CasADi's code generator
     c/twr_generated.h      their declarations, each with its documentation
+    c/twr_defaults.h       parameter vector and default gains as C initializers
     README.md              what is here and how to use it
     __init__.py            lets the wheel ship these files as ``twr_symbolic._generated``
 """
@@ -136,6 +137,7 @@ def regenerate(
         with stage("C code"):
             for filename, text in codegen.c_sources(functions).items():
                 _write_text(staging / "c" / filename, text)
+            _write_text(staging / "c" / "twr_defaults.h", _defaults_header(params, design))
         if compile_check:
             with stage("C compile check"), tempfile.TemporaryDirectory() as build:
                 codegen.compile_c([staging / "c" / f"{codegen.C_NAME}.c"], Path(build) / "check.so")
@@ -172,6 +174,18 @@ def _swap(staging: Path, out: Path) -> None:
         raise
     if had_old:
         shutil.rmtree(backup)
+
+
+def _defaults_header(params, design) -> str:
+    return codegen.defaults_header(
+        dict(zip(parameters.NAMES, _floats(params.as_vector()))),
+        {
+            "LQR_PITCH_K": _floats(design.lqr_pitch.K.ravel()),
+            "LQR_YAW_K": _floats(design.lqr_yaw.K.ravel()),
+            "BACKSTEPPING_PITCH_C": _floats(design.pitch_gains),
+            "BACKSTEPPING_YAW_C": _floats(design.yaw_gains),
+        },
+    )
 
 
 def _json(data: dict) -> str:

@@ -1,0 +1,259 @@
+"""The closed loop: generated controllers at a sample period, the generated plant between (SPEC §7).
+
+Each sample k at t_k = k h:
+
+1. the sensors turn the true state into the measured one (encoder quantization of
+   the two wheel angles, gyro noise on ψ̇, a delay of ``delay`` samples);
+2. the pitch and yaw controllers give u1, u2; v_l = (u1 − u2)/2, v_r = (u1 + u2)/2,
+   each clipped to ±``v_max``;
+3. v is held (zero-order hold) while RK4 integrates the plant over [t_k, t_k + h]
+   in ``substeps`` steps, with the planar position ẋ = R θ̇ cos φ, ẏ = R θ̇ sin φ;
+4. a fall, |ψ| > π/2, ends the run (status ``"fell"``, its time in ``fell_at``).
+
+Only generated functions are evaluated (``twr_symbolic.generated``): the controller
+and the RK4 step are CasADi graphs over them, one call each per sample, with either
+backend. :func:`simulate_c` runs the same loop in the plain-C runtime
+(``twr_symbolic/c/twr_loop.c``).
+
+Defaults: h = 1 ms (1 kHz, a usual IMU rate; the fastest closed-loop poles are at
+about 20 rad/s, so the hold's h/2 delay is negligible) and 2 RK4 substeps (the
+fastest open-loop pole of the plant is −241 s⁻¹: λ·h/2 = 0.12, well inside RK4's
+accuracy region).
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from . import generated
+
+__all__ = [
+    "CONTROLLERS",
+    "DEFAULT_SAMPLE_PERIOD",
+    "DEFAULT_SUBSTEPS",
+    "DEFAULT_V_MAX",
+    "PLANTS",
+    "LoopSettings",
+    "Sensors",
+    "Trajectory",
+    "controller_gains",
+    "run",
+]
+
+PLANTS = ("linear", "paper", "exact")
+CONTROLLERS = ("lqr", "backstepping")
+DEFAULT_SAMPLE_PERIOD = 1e-3
+DEFAULT_SUBSTEPS = 2
+DEFAULT_V_MAX = 8.0
+FALL_ANGLE = np.pi / 2
+_R, _W = 2, 5  # indices of the wheel radius and the track width in the parameter vector
+
+
+@dataclass(frozen=True)
+class Sensors:
+    """What the controller sees instead of the true state.
+
+    encoder_counts
+        Counts per wheel revolution; θ and φ are rebuilt from the quantized wheel
+        angles θ ∓ (W / 2R) φ. ``None``: exact.
+    gyro_noise
+        Standard deviation of white noise on ψ̇ [rad/s], drawn from ``seed``.
+    delay
+        Samples between measuring and acting.
+    """
+
+    encoder_counts: int | None = None
+    gyro_noise: float = 0.0
+    delay: int = 0
+    seed: int = 0
+
+    def __post_init__(self):
+        if self.encoder_counts is not None and self.encoder_counts <= 0:
+            raise ValueError(f"encoder_counts must be > 0, got {self.encoder_counts}")
+        if not self.gyro_noise >= 0:
+            raise ValueError(f"gyro_noise must be >= 0, got {self.gyro_noise}")
+        if self.delay < 0:
+            raise ValueError(f"delay must be >= 0 samples, got {self.delay}")
+
+    def noise(self, n: int) -> np.ndarray:
+        """The gyro noise of each sample (seeded; zeros without noise)."""
+        if self.gyro_noise == 0:
+            return np.zeros(n)
+        return np.random.default_rng(self.seed).normal(0.0, self.gyro_noise, n)
+
+
+@dataclass(frozen=True)
+class LoopSettings:
+    """The plant, the controller and the loop's timing and limits."""
+
+    plant: str = "exact"
+    controller: str = "backstepping"
+    sample_period: float = DEFAULT_SAMPLE_PERIOD
+    substeps: int = DEFAULT_SUBSTEPS
+    v_max: float = DEFAULT_V_MAX
+    sensors: Sensors = field(default_factory=Sensors)
+
+    def __post_init__(self):
+        if self.plant not in PLANTS:
+            raise ValueError(f"unknown plant {self.plant!r} (expected one of {', '.join(PLANTS)})")
+        if self.controller not in CONTROLLERS:
+            raise ValueError(
+                f"unknown controller {self.controller!r} (expected one of {', '.join(CONTROLLERS)})"
+            )
+        if not (np.isfinite(self.sample_period) and self.sample_period > 0):
+            raise ValueError(f"sample_period must be > 0, got {self.sample_period}")
+        if self.substeps < 1:
+            raise ValueError(f"substeps must be >= 1, got {self.substeps}")
+        if not self.v_max > 0:
+            raise ValueError(f"v_max must be > 0 V, got {self.v_max}")
+
+
+@dataclass
+class Trajectory:
+    """One closed-loop run; arrays are cut at a fall.
+
+    t (n+1,), x (n+1, 6) true state, position (n+1, 2) planar [x, y] [m],
+    v (n, 2) applied voltages [v_l, v_r], yd (n, 5) and phid (n, 3) the references
+    at the samples; status ``"ok"`` or ``"fell"``; fell_at the time of the fall.
+    """
+
+    t: np.ndarray
+    x: np.ndarray
+    position: np.ndarray
+    v: np.ndarray
+    yd: np.ndarray
+    phid: np.ndarray
+    status: str
+    fell_at: float | None
+
+
+def controller_gains(controller: str, directory=None) -> tuple[np.ndarray, np.ndarray]:
+    """The recorded defaults: LQR K (pitch 4, yaw 2) or backstepping c (4, 2)."""
+    defaults = generated.manifest(directory)["default_inputs"]
+    if controller == "lqr":
+        keys = ("twr_state_feedback_pitch", "K"), ("twr_state_feedback_yaw", "K")
+    else:
+        keys = ("twr_backstepping_pitch", "c"), ("twr_backstepping_yaw", "c")
+    return tuple(np.array(defaults[name][slot], dtype=float) for name, slot in keys)
+
+
+_CONTROL_FUNCTIONS = {
+    "lqr": ("twr_state_feedback_pitch", "twr_state_feedback_yaw"),
+    "backstepping": ("twr_backstepping_pitch", "twr_backstepping_yaw"),
+}
+
+
+@functools.cache
+def _controller(controller: str, v_max: float, backend: str, directory) -> ca.Function:
+    """(x_meas[6], yd[5], phid[3], g_pitch[4], g_yaw[2]) → v[2], mixed and clipped."""
+    pitch, yaw = (generated.load(n, backend, directory) for n in _CONTROL_FUNCTIONS[controller])
+    x, yd, phid = ca.MX.sym("x", 6), ca.MX.sym("yd", 5), ca.MX.sym("phid", 3)
+    g_pitch, g_yaw = ca.MX.sym("g_pitch", 4), ca.MX.sym("g_yaw", 2)
+    u1 = pitch(x[:4], yd, g_pitch)
+    u2 = yaw(x[4:], phid, g_yaw)
+    v = ca.vertcat((u1 - u2) / 2, (u1 + u2) / 2)
+    v = ca.fmin(ca.fmax(v, -v_max), v_max)
+    return ca.Function("twr_control", [x, yd, phid, g_pitch, g_yaw], [v])
+
+
+@functools.cache
+def _step(plant: str, h: float, substeps: int, backend: str, directory) -> ca.Function:
+    """(s[8] = [x, X, Y], v[2], p[18]) → s after one sample period of RK4 substeps."""
+    f = generated.load(f"twr_plant_{plant}", backend, directory)
+    s, v, p = ca.MX.sym("s", 8), ca.MX.sym("v", 2), ca.MX.sym("p", 18)
+
+    def rate(state):
+        x = state[:6]
+        speed = p[_R] * x[2]
+        return ca.vertcat(f(x, v, p), speed * ca.cos(x[4]), speed * ca.sin(x[4]))
+
+    dt = h / substeps
+    state = s
+    for _ in range(substeps):
+        k1 = rate(state)
+        k2 = rate(state + dt / 2 * k1)
+        k3 = rate(state + dt / 2 * k2)
+        k4 = rate(state + dt * k3)
+        state = state + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return ca.Function("twr_step", [s, v, p], [state])
+
+
+def measure(x: np.ndarray, sensors: Sensors, noise: float, p: np.ndarray) -> np.ndarray:
+    """The measured state: quantized wheel angles, gyro noise on ψ̇ (no delay here)."""
+    y = np.array(x, dtype=float)
+    if sensors.encoder_counts is not None:
+        q = 2 * np.pi / sensors.encoder_counts
+        half_track = p[_W] / (2 * p[_R])
+        left = np.floor((y[0] - half_track * y[4]) / q + 0.5) * q
+        right = np.floor((y[0] + half_track * y[4]) / q + 0.5) * q
+        y[0], y[4] = (left + right) / 2, (right - left) / (2 * half_track)
+    y[3] += noise
+    return y
+
+
+def run(
+    x0,
+    yd: np.ndarray,
+    phid: np.ndarray,
+    settings: LoopSettings,
+    p: np.ndarray,
+    gains: tuple[np.ndarray, np.ndarray],
+    *,
+    backend: str = "casadi",
+    directory=None,
+) -> Trajectory:
+    """Simulate n = len(yd) samples from x0 (6) with the references sampled at t_k.
+
+    Parameters
+    ----------
+    x0
+        Initial true state [θ, ψ, θ̇, ψ̇, φ, φ̇].
+    yd, phid
+        (n, 5) flat-output and (n, 3) yaw references at the samples.
+    settings
+        Plant, controller, timing, saturation and sensors.
+    p
+        The plant's parameters (18, order of ``parameters.NAMES``); they may differ
+        from the ones the controllers were designed for.
+    gains
+        (pitch, yaw): K[4], K[2] for LQR or c[4], c[2] for backstepping.
+    backend
+        ``"casadi"`` or ``"c"`` for the generated functions.
+    """
+    yd, phid = np.atleast_2d(yd), np.atleast_2d(phid)
+    n, h = len(yd), settings.sample_period
+    control = _controller(settings.controller, float(settings.v_max), backend, directory)
+    step = _step(settings.plant, float(h), settings.substeps, backend, directory)
+    g_pitch, g_yaw = (np.asarray(g, dtype=float) for g in gains)
+    p = np.asarray(p, dtype=float)
+    sensors = settings.sensors
+    noise = sensors.noise(n)
+
+    states = np.empty((n + 1, 8))
+    states[0] = [*np.asarray(x0, dtype=float), 0.0, 0.0]
+    voltages = np.empty((n, 2))
+    measured = [measure(states[0, :6], sensors, noise[0], p)]
+    status, fell_at, done = "ok", None, n
+    for k in range(n):
+        if k > 0:
+            measured.append(measure(states[k, :6], sensors, noise[k], p))
+        seen = measured[max(k - sensors.delay, 0)]
+        voltages[k] = control(seen, yd[k], phid[k], g_pitch, g_yaw).full().ravel()
+        states[k + 1] = step(states[k], voltages[k], p).full().ravel()
+        if not abs(states[k + 1, 1]) <= FALL_ANGLE:  # also catches NaN
+            status, fell_at, done = "fell", (k + 1) * h, k + 1
+            break
+    return Trajectory(
+        t=np.arange(done + 1) * h,
+        x=states[: done + 1, :6],
+        position=states[: done + 1, 6:],
+        v=voltages[:done],
+        yd=yd[:done],
+        phid=phid[:done],
+        status=status,
+        fell_at=fell_at,
+    )

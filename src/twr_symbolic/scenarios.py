@@ -1,0 +1,293 @@
+"""The paper's scenarios (§V, Figs. 2–5), their metrics, region of attraction, tuning.
+
+========== ============================================================ =========
+scenario   reference                                                    duration
+========== ============================================================ =========
+balance    upright, from an initial tilt ψ0 (default 0.1 rad)           3 s
+sine       flat output y_d = 0.5 sin(2π·0.5 t) (Figs. 2–3)              8 s
+yaw-ramp   φ_d = 0.5 t rad (Fig. 4)                                     5 s
+xy         forward at 0.2 m/s (flat-output ramp) while φ_d = 0.5 t      12.6 s
+           (Fig. 5: one circle of radius 0.4 m)
+========== ============================================================ =========
+
+The paper states neither the sine's amplitude and frequency nor the ramp's slope;
+these are ours (``derivation/06_closed_loop_results.py``). The flat output is
+y = c·x of eq. (23), c = [0.482, 1, 0, 0] for the ``paper`` preset, so a flat-output
+ramp of slope c_θ · v / R drives forward at v.
+
+Metrics (``metrics``): settling time to the 2 % band, steady-state error (mean over
+the last 10 % of the run), overshoot, peak and RMS voltage, control energy. The
+tracked signal is ψ for ``balance`` (band: 2 % of ψ0), the flat-output error for
+``sine`` (2 % of the amplitude), the yaw error for ``yaw-ramp`` and ``xy`` (2 % of
+the final φ_d).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import generated, metrics, runtime
+from .runtime import LoopSettings, Trajectory
+
+__all__ = [
+    "SCENARIOS",
+    "Result",
+    "equal_peak_tuning",
+    "references",
+    "region_of_attraction",
+    "simulate",
+]
+
+SCENARIOS = ("balance", "sine", "yaw-ramp", "xy")
+DURATION = {"balance": 3.0, "sine": 8.0, "yaw-ramp": 5.0, "xy": 4 * np.pi}
+DEFAULT_PSI0 = 0.1
+SINE_AMPLITUDE, SINE_FREQUENCY = 0.5, 0.5  # flat output [rad], [Hz]
+YAW_RATE = 0.5  # rad/s
+FORWARD_SPEED = 0.2  # m/s
+
+
+@dataclass
+class Result:
+    """A scenario run: its trajectory, its metrics and what the JSON reports."""
+
+    scenario: str
+    settings: LoopSettings
+    trajectory: Trajectory
+    metrics: dict
+    tracked: np.ndarray  # the tracking error (or ψ) the metrics are computed on
+
+    def summary(self) -> dict:
+        """``status``, ``fell_at``, ``metrics``, ``final_state`` (SPEC §8, ``--json``)."""
+        tr = self.trajectory
+        return {
+            "scenario": self.scenario,
+            "controller": self.settings.controller,
+            "plant": self.settings.plant,
+            "status": tr.status,
+            "fell_at": tr.fell_at,
+            "metrics": self.metrics,
+            "final_state": tr.x[-1].tolist(),
+            "final_position": tr.position[-1].tolist(),
+        }
+
+
+def flat_coefficients(directory=None) -> np.ndarray:
+    """c of the flat output y = c·x, read off the generated twr_flat_map (first row of T)."""
+    flat_map = generated.load("twr_flat_map", directory=directory)
+    return np.array([float(flat_map(e)[0]) for e in np.eye(4)])
+
+
+def references(scenario: str, t: np.ndarray, p: np.ndarray, directory=None):
+    """(yd (n, 5), phid (n, 3)) of a scenario at the sample times t (exact derivatives)."""
+    if scenario not in SCENARIOS:
+        raise ValueError(f"unknown scenario {scenario!r} (expected one of {', '.join(SCENARIOS)})")
+    t = np.asarray(t, dtype=float)
+    yd, phid = np.zeros((len(t), 5)), np.zeros((len(t), 3))
+    if scenario == "sine":
+        w = 2 * np.pi * SINE_FREQUENCY
+        for k in range(5):  # d^k/dt^k A sin(wt) = A w^k sin(wt + k π/2)
+            yd[:, k] = SINE_AMPLITUDE * w**k * np.sin(w * t + k * np.pi / 2)
+    if scenario in ("yaw-ramp", "xy"):
+        phid[:, 0], phid[:, 1] = YAW_RATE * t, YAW_RATE
+    if scenario == "xy":
+        slope = flat_coefficients(directory)[0] * FORWARD_SPEED / p[2]
+        yd[:, 0], yd[:, 1] = slope * t, slope
+    return yd, phid
+
+
+def simulate(
+    scenario: str = "balance",
+    controller: str = "backstepping",
+    plant: str = "exact",
+    *,
+    psi0: float | None = None,
+    duration: float | None = None,
+    backend: str = "casadi",
+    engine: str = "python",
+    params: Sequence[float] | None = None,
+    gains: tuple[Sequence[float], Sequence[float]] | None = None,
+    sample_period: float = runtime.DEFAULT_SAMPLE_PERIOD,
+    substeps: int = runtime.DEFAULT_SUBSTEPS,
+    v_max: float = runtime.DEFAULT_V_MAX,
+    sensors: runtime.Sensors | None = None,
+    directory=None,
+) -> Result:
+    """Run one scenario in closed loop and compute its metrics.
+
+    Parameters
+    ----------
+    scenario, controller, plant
+        See :data:`SCENARIOS`, :data:`runtime.CONTROLLERS`, :data:`runtime.PLANTS`.
+    psi0
+        Initial tilt [rad] (default 0.1 for ``balance``, 0 otherwise).
+    duration
+        [s]; default per scenario.
+    backend
+        Generated functions through ``"casadi"`` or the compiled ``"c"``.
+    engine
+        ``"python"`` (:func:`runtime.run`) or ``"c"`` (the plain-C loop).
+    params
+        The plant's parameters (default: those the artefacts were generated for).
+    gains
+        (pitch, yaw) gains; default: the recorded defaults of ``controller``.
+    """
+    settings = LoopSettings(
+        plant=plant,
+        controller=controller,
+        sample_period=sample_period,
+        substeps=substeps,
+        v_max=v_max,
+        sensors=sensors or runtime.Sensors(),
+    )
+    if scenario not in SCENARIOS:
+        raise ValueError(f"unknown scenario {scenario!r} (expected one of {', '.join(SCENARIOS)})")
+    duration = DURATION[scenario] if duration is None else float(duration)
+    if not (np.isfinite(duration) and duration > 0):
+        raise ValueError(f"duration must be > 0 s, got {duration}")
+    if psi0 is None:
+        psi0 = DEFAULT_PSI0 if scenario == "balance" else 0.0
+    p = design_parameters(directory) if params is None else np.asarray(params, dtype=float)
+    gains = runtime.controller_gains(controller, directory) if gains is None else gains
+    n = round(duration / sample_period)
+    yd, phid = references(scenario, np.arange(n) * sample_period, p, directory)
+    x0 = np.array([0.0, psi0, 0.0, 0.0, 0.0, 0.0])
+    if engine == "python":
+        trajectory = runtime.run(
+            x0, yd, phid, settings, p, gains, backend=backend, directory=directory
+        )
+    elif engine == "c":
+        from . import cloop
+
+        trajectory = cloop.run(x0, yd, phid, settings, p, gains, directory=directory)
+    else:
+        raise ValueError(f"unknown engine {engine!r} (expected python or c)")
+    tracked, scale = _tracked(scenario, trajectory, psi0, directory)
+    return Result(scenario, settings, trajectory, _metrics(trajectory, tracked, scale), tracked)
+
+
+def design_parameters(directory=None) -> np.ndarray:
+    """The parameter vector the artefacts were generated for."""
+    return np.array(list(generated.manifest(directory)["parameters"].values()), dtype=float)
+
+
+def _tracked(scenario: str, tr: Trajectory, psi0: float, directory) -> tuple[np.ndarray, float]:
+    n = len(tr.v)
+    if scenario == "balance":
+        return tr.x[:n, 1], psi0 if psi0 else 1.0
+    if scenario == "sine":
+        y = tr.x[:n, :4] @ flat_coefficients(directory)
+        return y - tr.yd[:, 0], SINE_AMPLITUDE
+    final = YAW_RATE * DURATION[scenario] if n == 0 else max(abs(tr.phid[-1, 0]), 1e-12)
+    return tr.x[:n, 4] - tr.phid[:, 0], final
+
+
+def _metrics(tr: Trajectory, tracked: np.ndarray, scale: float) -> dict:
+    t = tr.t[: len(tracked)]
+    h = tr.t[1] - tr.t[0] if len(tr.t) > 1 else 0.0
+    if tr.status != "ok" or len(t) < 2:
+        settling = None
+    else:
+        settling = metrics.settling_time(t, tracked, scale)
+    sse = metrics.steady_state_error(t, tracked) if len(t) > 1 else float("nan")
+    return {
+        "settling_time": settling,
+        "steady_state_error": sse,
+        "steady_state_error_percent": float(100 * sse / abs(scale)),
+        "overshoot_percent": metrics.overshoot(tracked, scale),
+        "peak_voltage": metrics.peak(tr.v),
+        "rms_voltage": metrics.rms(tr.v),
+        "control_energy": metrics.control_energy(tr.v, h),
+    }
+
+
+def recovers(result: Result, tolerance: float = 0.01) -> bool:
+    """Upright at the end of a balance run: no fall, |ψ| and |ψ̇| small."""
+    x = result.trajectory.x[-1]
+    return result.trajectory.status == "ok" and abs(x[1]) < tolerance and abs(x[3]) < 10 * tolerance
+
+
+def region_of_attraction(
+    controller: str,
+    plant: str = "exact",
+    *,
+    resolution: float = 0.01,
+    duration: float = 4.0,
+    gains=None,
+    **options,
+) -> float:
+    """The largest initial tilt [rad] the controller recovers within the voltage limit.
+
+    Bisection on ψ0 in (0, π/2) to ``resolution``; assumes that whatever tilt is
+    recovered, every smaller one is too (checked at the bracket ends only).
+    """
+
+    def ok(psi0: float) -> bool:
+        run = simulate(
+            "balance", controller, plant, psi0=psi0, duration=duration, gains=gains, **options
+        )
+        return recovers(run)
+
+    low, high = 0.0, np.pi / 2
+    if ok(high):
+        return high
+    while high - low > resolution:
+        middle = (low + high) / 2
+        low, high = (middle, high) if ok(middle) else (low, middle)
+    return low
+
+
+def equal_peak_tuning(
+    target_peak: float,
+    *,
+    plant: str = "exact",
+    psi0: float = DEFAULT_PSI0,
+    engine: str = "c",
+    directory=None,
+) -> dict:
+    """Both controllers tuned to the same peak voltage on the balance test.
+
+    Backstepping: equal gains c_i = c (one number sets the error poles, see
+    ``design``), bisected on c. LQR: Q = q·I, R = 1, bisected on log q; each K from
+    SciPy's Riccati solver on the design's linear model. Peak voltage grows
+    monotonically with c and with q here; both are matched to 0.5 %.
+    """
+    from .design import design_controllers
+    from .lqr import lqr
+    from .parameters import NAMES, from_mapping
+
+    params = from_mapping(dict(zip(NAMES, design_parameters(directory))))
+    linear = design_controllers(params).linear
+    _, yaw_default = runtime.controller_gains("backstepping", directory)
+    _, lqr_yaw = runtime.controller_gains("lqr", directory)
+
+    def peak_of(controller, gains):
+        run = simulate(
+            "balance", controller, plant, psi0=psi0, gains=gains, engine=engine,
+            directory=directory,
+        )  # fmt: skip
+        return run.metrics["peak_voltage"] if run.trajectory.status == "ok" else np.inf
+
+    def bisect(make_gains, controller, low, high):
+        for _ in range(60):
+            middle = np.sqrt(low * high)
+            peak = peak_of(controller, make_gains(middle))
+            if abs(peak - target_peak) < 0.005 * target_peak:
+                break
+            low, high = (middle, high) if peak < target_peak else (low, middle)
+        return middle, make_gains(middle)
+
+    c, bs_gains = bisect(lambda c: (np.full(4, c), yaw_default), "backstepping", 0.5, 200.0)
+    q, lqr_gains = bisect(
+        lambda q: (lqr(linear.pitch_A, linear.pitch_B, q * np.eye(4), 1.0).K[0], lqr_yaw),
+        "lqr",
+        1e-4,
+        1e6,
+    )
+    return {
+        "target_peak_voltage": target_peak,
+        "backstepping": {"c": float(c), "gains": bs_gains},
+        "lqr": {"q": float(q), "gains": lqr_gains},
+    }
