@@ -50,6 +50,7 @@ c-demo:
 # Benchmarks; results under docs/benchmarks/.
 bench: $(STAMP)
 	$(PY) bench/bench_codegen.py
+	$(PY) bench/bench_closed_loop.py
 
 report: $(STAMP)
 	$(VENV)/bin/twr-symbolic report --params $(PARAMS)
