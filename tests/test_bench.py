@@ -17,9 +17,20 @@ def test_codegen_benchmark_runs(capsys, tmp_path, monkeypatch):
     module = runpy.run_path(str(BENCH / "bench_codegen.py"))
     assert module["main"](["--quick"]) == 0
     out = capsys.readouterr().out
-    # The fixed-gain backstepping laws reach the minimum of a linear law (2n − 1).
-    assert "| `twr_backstepping_pitch at the default gains` | 17 | 17 |" in out
-    assert "| `twr_lqr_pitch` | 16 | 17 |" in out
+    # The linear laws need no more than the minimum of a linear law in their inputs,
+    # 2n − 1 (n = 4 states + 5 reference terms for pitch, 2 + 3 for yaw).
+    rows = {
+        cells[0].strip("` "): cells[1:]
+        for cells in (line.strip("|").split("|") for line in out.splitlines())
+        if len(cells) == 3 and cells[1].strip().isdigit()
+    }
+    for name, minimum in (
+        ("twr_lqr_pitch", 17), ("twr_lqr_yaw", 9),
+        ("twr_backstepping_pitch at the default gains", 17),
+        ("twr_backstepping_yaw at the default gains", 9),
+    ):  # fmt: skip
+        operations, stated = (int(c) for c in rows[name])
+        assert stated == minimum and operations <= minimum, name
 
 
 @pytest.mark.slow

@@ -97,14 +97,6 @@ def run(x0, yd, phid, settings: LoopSettings, p, gains, *, directory=None) -> Tr
     )  # fmt: skip
     if done < 0:
         raise ValueError("the C loop rejected its settings")
-    h = settings.sample_period
-    return Trajectory(
-        t=np.arange(done + 1) * h,
-        x=states[: done + 1, :6],
-        position=states[: done + 1, 6:],
-        v=voltages[:done],
-        yd=yd[:done],
-        phid=phid[:done],
-        status="fell" if fell.value else "ok",
-        fell_at=done * h if fell.value else None,
+    return Trajectory.from_loop(
+        states, voltages, yd, phid, done, bool(fell.value), settings.sample_period
     )

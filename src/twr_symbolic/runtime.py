@@ -130,6 +130,20 @@ class Trajectory:
     status: str
     fell_at: float | None
 
+    @classmethod
+    def from_loop(cls, states, voltages, yd, phid, done: int, fell: bool, h: float):
+        """Cut the loop's buffers ((n+1, 8) states [x, X, Y], (n, 2) v) at ``done`` samples."""
+        return cls(
+            t=np.arange(done + 1) * h,
+            x=states[: done + 1, :6],
+            position=states[: done + 1, 6:],
+            v=voltages[:done],
+            yd=yd[:done],
+            phid=phid[:done],
+            status="fell" if fell else "ok",
+            fell_at=done * h if fell else None,
+        )
+
 
 def controller_gains(controller: str, directory=None) -> tuple[np.ndarray, np.ndarray]:
     """The recorded defaults: LQR K (pitch 4, yaw 2) or backstepping c (4, 2)."""
@@ -237,7 +251,7 @@ def run(
     states[0] = [*np.asarray(x0, dtype=float), 0.0, 0.0]
     voltages = np.empty((n, 2))
     measured = [measure(states[0, :6], sensors, noise[0], p)]
-    status, fell_at, done = "ok", None, n
+    fell, done = False, n
     for k in range(n):
         if k > 0:
             measured.append(measure(states[k, :6], sensors, noise[k], p))
@@ -245,15 +259,6 @@ def run(
         voltages[k] = control(seen, yd[k], phid[k], g_pitch, g_yaw).full().ravel()
         states[k + 1] = step(states[k], voltages[k], p).full().ravel()
         if not abs(states[k + 1, 1]) <= FALL_ANGLE:  # also catches NaN
-            status, fell_at, done = "fell", (k + 1) * h, k + 1
+            fell, done = True, k + 1
             break
-    return Trajectory(
-        t=np.arange(done + 1) * h,
-        x=states[: done + 1, :6],
-        position=states[: done + 1, 6:],
-        v=voltages[:done],
-        yd=yd[:done],
-        phid=phid[:done],
-        status=status,
-        fell_at=fell_at,
-    )
+    return Trajectory.from_loop(states, voltages, yd, phid, done, fell, h)
