@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import sympy as sp
 
-from twr_symbolic import design, flatness, linearization, lqr, mechanics, parameters
+from twr_symbolic import design, flatness, linearization, lqr, lumped, mechanics, parameters
 from twr_symbolic.export import yaw_flat_transform
 from twr_symbolic.linearization import PITCH_STATE, YAW_STATE
 
@@ -58,7 +58,7 @@ def symbolic_sources(paper_design, linear):
         gain = lqr.LQRDesign(K=sp.Matrix([K]), P=None, Q=None, R=None, closed_loop_poles=None)
         return [lqr.tracking_law(gain, flat, state, ref)]
 
-    return {
+    sources = {
         "twr_plant_exact": ([x, v, p], mechanics.derive("exact").state_derivative),
         "twr_plant_paper": ([x, v, p], mechanics.derive("paper").state_derivative),
         "twr_plant_linear": ([x, v, p], linear.A * sp.Matrix(x) + linear.B * sp.Matrix(v)),
@@ -78,3 +78,15 @@ def symbolic_sources(paper_design, linear):
         "twr_backstepping_pitch": ([PITCH_STATE, yd, list(d.pitch.gains)], [d.pitch_law()]),
         "twr_backstepping_yaw": ([YAW_STATE, phid, list(d.yaw.gains)], [d.yaw.law]),
     }
+    # The lumped forms (twr_symbolic.lumped), from the symbolic plants and laws above.
+    for form in ("exact", "paper", "linear"):
+        model = lumped.lumped_plant(form)
+        sources[f"twr_lumped_parameters_{form}"] = ([p], model.definitions)
+        sources[f"twr_plant_{form}_lumped"] = ([x, v, model.symbols], model.state_derivative)
+    for law in ("state_feedback_pitch", "state_feedback_yaw", "backstepping_pitch",
+                "backstepping_yaw"):  # fmt: skip
+        (state, reference, gains), [expr] = sources[f"twr_{law}"]
+        [lumped_law], k, definitions = lumped.lump_expressions([expr], [*state, *reference])
+        sources[f"twr_lumped_gains_{law}"] = ([gains], definitions)
+        sources[f"twr_{law}_lumped"] = ([state, reference, k], [lumped_law])
+    return sources

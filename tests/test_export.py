@@ -5,7 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import sympy as sp
-from helpers import evaluate_many, evaluate_sympy, random_inputs, worst_relative_error
+from helpers import (
+    evaluate_many,
+    evaluate_sympy,
+    lumped_source,
+    random_inputs,
+    worst_relative_error,
+)
 
 from twr_symbolic import export
 from twr_symbolic.export import Argument, FreeSymbolError
@@ -40,7 +46,8 @@ def test_every_spec_function_is_exported_with_its_signature(functions, symbolic_
 
 def test_casadi_agrees_with_sympy_lambdify(functions, symbolic_sources, rng, paper_params):
     for name, (function, _) in functions.items():
-        inputs = random_inputs(function, rng, paper_params, N_POINTS)
+        source = functions.get(lumped_source(name), (None,))[0]
+        inputs = random_inputs(function, rng, paper_params, N_POINTS, source)
         reference = evaluate_sympy(*symbolic_sources[name], inputs)
         worst = worst_relative_error(evaluate_many(function, inputs), reference)
         assert worst < 1e-12, f"{name}: worst relative error {worst:.2e}"

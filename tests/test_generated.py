@@ -12,7 +12,13 @@ import casadi as ca
 import numpy as np
 import pytest
 import sympy as sp
-from helpers import evaluate_many, evaluate_sympy, random_inputs, worst_relative_error
+from helpers import (
+    evaluate_many,
+    evaluate_sympy,
+    lumped_source,
+    random_inputs,
+    worst_relative_error,
+)
 
 from twr_symbolic import __version__, cli, codegen, design, generated, parameters, regenerate
 from twr_symbolic.codegen import CompileError
@@ -36,6 +42,11 @@ def manifest():
     return generated.manifest(COMMITTED)
 
 
+def _lumped(name: str):
+    source = lumped_source(name)
+    return generated.load(source) if source else None
+
+
 def _snapshot(directory: Path) -> dict[str, bytes]:
     return {
         str(p.relative_to(directory)): p.read_bytes() for p in directory.rglob("*") if p.is_file()
@@ -48,7 +59,7 @@ def _snapshot(directory: Path) -> dict[str, bytes]:
 def test_artefacts_are_found_and_listed(manifest):
     assert generated.artefacts() == COMMITTED  # the editable install maps the package data here
     assert generated.names() == list(manifest["functions"])
-    assert len(manifest["functions"]) == 12
+    assert len(manifest["functions"]) == 26
     for name in manifest["functions"]:
         assert (COMMITTED / "casadi" / f"{name}.casadi").is_file()
 
@@ -57,7 +68,7 @@ def test_every_backend_agrees_with_sympy(symbolic_sources, manifest, paper_param
     """SymPy (lambdify), serialized CasADi and compiled C: 1e-12 on 1000 points each."""
     for name in manifest["functions"]:
         casadi_f, c_f = generated.load(name), generated.load(name, backend="c")
-        inputs = random_inputs(casadi_f, rng, paper_params, N_POINTS)
+        inputs = random_inputs(casadi_f, rng, paper_params, N_POINTS, _lumped(name))
         reference = evaluate_sympy(*symbolic_sources[name], inputs)
         for backend, function in (("casadi", casadi_f), ("c", c_f)):
             worst = worst_relative_error(evaluate_many(function, inputs), reference)
@@ -178,16 +189,20 @@ def _run_driver(executable: Path, calls: list[tuple[int, np.ndarray]]) -> np.nda
 
 
 def test_c_in_double_and_single_precision(evaluators, manifest, paper_params, rng):
-    """The plain-C build (no CasADi) matches CasADi to 1e-12 in double, ~1e-5 in float."""
+    """The plain-C build (no CasADi) matches CasADi to 1e-12 in double, ~1e-5 in float.
+
+    Float: 1e-4 = ~800 ulp. At parameters ±50 % the pitch block's determinant
+    M11 M22 − M12² cancels up to ~3 digits, which float carries into θ̈ and ψ̈.
+    """
     for index, name in enumerate(manifest["functions"]):
         function = generated.load(name)
-        inputs = random_inputs(function, rng, paper_params, 200)
+        inputs = random_inputs(function, rng, paper_params, 200, _lumped(name))
         expected = evaluate_many(function, inputs).T
         calls = [(index, np.concatenate([slot[:, k] for slot in inputs])) for k in range(200)]
         double = _run_driver(evaluators["double"], calls)
         single = _run_driver(evaluators["float"], calls)
         assert worst_relative_error(double, expected) < 1e-12, name
-        assert worst_relative_error(single, expected) < 2e-5, name
+        assert worst_relative_error(single, expected) < 1e-4, name
 
 
 def test_strict_flags_reject_a_warning(tmp_path):

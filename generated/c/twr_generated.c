@@ -35,7 +35,21 @@ extern "C" {
 #define casadi_f1 CASADI_PREFIX(f1)
 #define casadi_f10 CASADI_PREFIX(f10)
 #define casadi_f11 CASADI_PREFIX(f11)
+#define casadi_f12 CASADI_PREFIX(f12)
+#define casadi_f13 CASADI_PREFIX(f13)
+#define casadi_f14 CASADI_PREFIX(f14)
+#define casadi_f15 CASADI_PREFIX(f15)
+#define casadi_f16 CASADI_PREFIX(f16)
+#define casadi_f17 CASADI_PREFIX(f17)
+#define casadi_f18 CASADI_PREFIX(f18)
+#define casadi_f19 CASADI_PREFIX(f19)
 #define casadi_f2 CASADI_PREFIX(f2)
+#define casadi_f20 CASADI_PREFIX(f20)
+#define casadi_f21 CASADI_PREFIX(f21)
+#define casadi_f22 CASADI_PREFIX(f22)
+#define casadi_f23 CASADI_PREFIX(f23)
+#define casadi_f24 CASADI_PREFIX(f24)
+#define casadi_f25 CASADI_PREFIX(f25)
 #define casadi_f3 CASADI_PREFIX(f3)
 #define casadi_f4 CASADI_PREFIX(f4)
 #define casadi_f5 CASADI_PREFIX(f5)
@@ -50,6 +64,9 @@ extern "C" {
 #define casadi_s4 CASADI_PREFIX(s4)
 #define casadi_s5 CASADI_PREFIX(s5)
 #define casadi_s6 CASADI_PREFIX(s6)
+#define casadi_s7 CASADI_PREFIX(s7)
+#define casadi_s8 CASADI_PREFIX(s8)
+#define casadi_s9 CASADI_PREFIX(s9)
 #define casadi_sq CASADI_PREFIX(sq)
 
 /* Symbol visibility in DLLs */
@@ -81,191 +98,148 @@ CASADI_SYMBOL_EXPORT int twr_generated_casadi_real_size(void) { return (int) siz
 static const casadi_int casadi_s0[3] = {6, 1, 1};
 static const casadi_int casadi_s1[3] = {2, 1, 1};
 static const casadi_int casadi_s2[3] = {18, 1, 1};
-static const casadi_int casadi_s3[3] = {4, 1, 1};
-static const casadi_int casadi_s4[3] = {5, 1, 1};
-static const casadi_int casadi_s5[3] = {1, 1, 1};
-static const casadi_int casadi_s6[3] = {3, 1, 1};
+static const casadi_int casadi_s3[3] = {12, 1, 1};
+static const casadi_int casadi_s4[3] = {10, 1, 1};
+static const casadi_int casadi_s5[3] = {4, 1, 1};
+static const casadi_int casadi_s6[3] = {5, 1, 1};
+static const casadi_int casadi_s7[3] = {1, 1, 1};
+static const casadi_int casadi_s8[3] = {3, 1, 1};
+static const casadi_int casadi_s9[3] = {7, 1, 1};
 
 /* twr_plant_exact:(x[6],v[2],p[18])->(xdot[6]) */
 static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
-  casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34;
+  casadi_real a24, a25;
   a00=arg[0]? arg[0][2] : 0;
   if (res[0]!=0) res[0][0]=a00;
   a01=arg[0]? arg[0][3] : 0;
   if (res[0]!=0) res[0][1]=a01;
-  a02=arg[2]? arg[2][11] : 0;
-  a03=arg[2]? arg[2][15] : 0;
-  a04=casadi_sq(a03);
-  a02=(a02*a04);
-  a04=(2.*a02);
-  a05=arg[0]? arg[0][1] : 0;
-  a06=cos(a05);
-  a07=arg[2]? arg[2][8] : 0;
-  a08=arg[2]? arg[2][4] : 0;
-  a09=(a07*a08);
-  a10=arg[2]? arg[2][2] : 0;
-  a11=(a09*a10);
-  a12=(a06*a11);
-  a13=(a04-a12);
-  a14=arg[2]? arg[2][14] : 0;
-  a15=arg[2]? arg[2][12] : 0;
-  a16=(a14/a15);
-  a16=(a16*a03);
-  a17=arg[2]? arg[2][13] : 0;
-  a18=(a16*a17);
-  a19=(a18*a00);
-  a20=arg[2]? arg[2][16] : 0;
-  a21=(a00*a20);
-  a19=(a19+a21);
-  a21=(2.*a19);
-  a22=arg[1]? arg[1][0] : 0;
-  a22=(a16*a22);
-  a23=arg[1]? arg[1][1] : 0;
-  a16=(a16*a23);
-  a16=(a22+a16);
-  a21=(a21-a16);
-  a05=sin(a05);
-  a24=arg[0]? arg[0][5] : 0;
-  a25=casadi_sq(a24);
-  a25=(a05*a25);
-  a07=casadi_sq(a07);
-  a26=(a07*a08);
-  a27=(a06*a26);
-  a28=(a25*a27);
-  a21=(a21+a28);
-  a28=-2.;
-  a29=(a28*a18);
-  a29=(a29*a01);
-  a21=(a21+a29);
-  a29=(a28*a01);
-  a29=(a29*a20);
-  a21=(a21+a29);
-  a09=(a09*a05);
-  a29=arg[2]? arg[2][0] : 0;
-  a09=(a09*a29);
-  a21=(a21+a09);
-  a09=(a13*a21);
-  a19=(a28*a19);
-  a16=(a16+a19);
-  a25=(a11*a25);
-  a16=(a16+a25);
-  a11=(a11*a05);
-  a25=casadi_sq(a01);
-  a25=(a11*a25);
-  a16=(a16+a25);
-  a25=(a28*a00);
-  a19=arg[2]? arg[2][17] : 0;
-  a25=(a25*a19);
-  a16=(a16+a25);
-  a25=(2.*a01);
-  a25=(a25*a20);
-  a16=(a16+a25);
-  a25=2.;
-  a25=(a25/a15);
-  a25=(a25*a01);
-  a25=(a25*a17);
-  a25=(a25*a14);
-  a25=(a25*a03);
-  a16=(a16+a25);
-  a25=(a04+a26);
-  a17=arg[2]? arg[2][9] : 0;
-  a25=(a25+a17);
-  a25=(a16*a25);
-  a09=(a09+a25);
-  a25=casadi_sq(a10);
-  a07=(a25*a07);
-  a29=casadi_sq(a08);
-  a07=(a07*a29);
-  a29=arg[2]? arg[2][3] : 0;
-  a30=(2.*a29);
-  a31=(a30*a26);
-  a31=(a07+a31);
-  a32=(a30*a17);
-  a31=(a31+a32);
-  a32=4.;
-  a32=(a32*a02);
-  a12=(a12*a32);
-  a31=(a31+a12);
-  a08=(a25*a08);
-  a12=(a08*a04);
-  a31=(a31+a12);
-  a12=(a08*a17);
-  a31=(a31+a12);
-  a12=(a04*a26);
-  a31=(a31+a12);
-  a12=(a04*a17);
-  a31=(a31+a12);
-  a12=arg[2]? arg[2][1] : 0;
-  a33=(a25*a12);
-  a34=(a32*a33);
-  a31=(a31+a34);
-  a32=(a32*a29);
-  a31=(a31+a32);
-  a33=(2.*a33);
-  a32=(a33*a26);
-  a31=(a31+a32);
-  a17=(a33*a17);
-  a31=(a31+a17);
+  a02=arg[1]? arg[1][0] : 0;
+  a03=arg[1]? arg[1][1] : 0;
+  a04=(a02+a03);
+  a05=arg[2]? arg[2][14] : 0;
+  a06=arg[2]? arg[2][15] : 0;
+  a05=(a05*a06);
+  a07=arg[2]? arg[2][12] : 0;
+  a08=(a05/a07);
+  a09=(a04*a08);
+  a10=arg[0]? arg[0][1] : 0;
+  a11=sin(a10);
+  a12=arg[2]? arg[2][8] : 0;
+  a13=arg[2]? arg[2][4] : 0;
+  a14=(a12*a13);
+  a15=arg[2]? arg[2][2] : 0;
+  a16=(a14*a15);
+  a17=(a11*a16);
+  a18=arg[0]? arg[0][5] : 0;
+  a19=casadi_sq(a18);
+  a20=casadi_sq(a01);
+  a20=(a19+a20);
+  a20=(a17*a20);
+  a09=(a09+a20);
+  a20=2.;
+  a20=(a20/a07);
+  a21=arg[2]? arg[2][13] : 0;
+  a05=(a05*a21);
+  a21=arg[2]? arg[2][16] : 0;
+  a21=(a21*a07);
+  a05=(a05+a21);
+  a21=(a20*a05);
+  a22=(a21*a01);
+  a09=(a09+a22);
+  a22=arg[2]? arg[2][17] : 0;
+  a22=(a22*a07);
+  a05=(a05+a22);
+  a20=(a20*a05);
+  a20=(a20*a00);
+  a09=(a09-a20);
+  a20=arg[2]? arg[2][11] : 0;
   a06=casadi_sq(a06);
-  a07=(a07*a06);
-  a31=(a31-a07);
-  a09=(a09/a31);
-  if (res[0]!=0) res[0][2]=a09;
-  a13=(a13*a16);
-  a30=(a30+a08);
-  a30=(a30+a04);
-  a30=(a30+a33);
-  a21=(a21*a30);
-  a13=(a13+a21);
-  a13=(a13/a31);
-  if (res[0]!=0) res[0][3]=a13;
-  if (res[0]!=0) res[0][4]=a24;
-  a13=-5.0000000000000000e-01;
-  a13=(a13*a22);
-  a13=(a13/a10);
+  a20=(a20*a06);
+  a06=(2.*a20);
+  a12=casadi_sq(a12);
+  a12=(a13*a12);
+  a22=(a06+a12);
+  a23=arg[2]? arg[2][9] : 0;
+  a22=(a22+a23);
+  a23=(a09*a22);
+  a10=cos(a10);
+  a24=(a10*a11);
+  a24=(a24*a12);
+  a19=(a19*a24);
+  a25=arg[2]? arg[2][0] : 0;
+  a14=(a14*a25);
+  a14=(a11*a14);
+  a19=(a19+a14);
+  a14=(a00-a01);
+  a21=(a21*a14);
+  a19=(a19+a21);
+  a04=(a04*a08);
+  a19=(a19-a04);
+  a10=(a10*a16);
+  a10=(a10-a06);
+  a16=(a19*a10);
+  a23=(a23-a16);
+  a16=arg[2]? arg[2][3] : 0;
+  a04=(2.*a16);
+  a06=(a06+a04);
+  a04=casadi_sq(a15);
+  a13=(a04*a13);
+  a06=(a06+a13);
+  a13=(2.*a04);
+  a21=arg[2]? arg[2][1] : 0;
+  a14=(a13*a21);
+  a06=(a06+a14);
+  a22=(a06*a22);
+  a14=casadi_sq(a10);
+  a22=(a22-a14);
+  a23=(a23/a22);
+  if (res[0]!=0) res[0][2]=a23;
+  a19=(a19*a06);
+  a09=(a09*a10);
+  a19=(a19-a09);
+  a19=(a19/a22);
+  if (res[0]!=0) res[0][3]=a19;
+  if (res[0]!=0) res[0][4]=a18;
+  a19=5.0000000000000000e-01;
+  a08=(a19*a08);
   a22=arg[2]? arg[2][5] : 0;
-  a13=(a13*a22);
-  a31=5.0000000000000000e-01;
-  a21=casadi_sq(a22);
-  a21=(a31*a21);
-  a25=(a21/a25);
-  a30=(a25*a24);
-  a18=(a18*a30);
-  a20=(a30*a20);
-  a18=(a18+a20);
-  a30=(a30*a19);
-  a18=(a18+a30);
-  a11=(a11*a24);
-  a11=(a11*a00);
-  a18=(a18+a11);
-  a13=(a13-a18);
-  a28=(a28*a05);
-  a28=(a28*a27);
-  a28=(a28*a24);
-  a28=(a28*a01);
-  a13=(a13+a28);
-  a31=(a31/a15);
-  a31=(a31/a10);
-  a31=(a31*a23);
-  a31=(a31*a14);
-  a31=(a31*a22);
-  a31=(a31*a03);
-  a13=(a13+a31);
-  a31=arg[2]? arg[2][10] : 0;
-  a21=(a21*a12);
-  a31=(a31+a21);
-  a02=(a02*a25);
-  a31=(a31+a02);
-  a25=(a25*a29);
-  a31=(a31+a25);
-  a05=casadi_sq(a05);
-  a26=(a26*a05);
-  a31=(a31+a26);
-  a13=(a13/a31);
-  if (res[0]!=0) res[0][5]=a13;
+  a08=(a08*a22);
+  a08=(a08/a15);
+  a03=(a03-a02);
+  a08=(a08*a03);
+  a05=(a05/a07);
+  a22=casadi_sq(a22);
+  a05=(a05*a22);
+  a19=(a19/a04);
+  a05=(a05*a19);
+  a05=(a05*a18);
+  a08=(a08-a05);
+  a17=(a17*a18);
+  a17=(a17*a00);
+  a08=(a08-a17);
+  a17=-2.;
+  a17=(a17*a24);
+  a17=(a17*a18);
+  a17=(a17*a01);
+  a08=(a08+a17);
+  a20=(a20*a22);
+  a17=arg[2]? arg[2][10] : 0;
+  a13=(a13*a17);
+  a20=(a20+a13);
+  a16=(a22*a16);
+  a20=(a20+a16);
+  a04=(a04*a22);
+  a04=(a04*a21);
+  a20=(a20+a04);
+  a19=(a19*a20);
+  a11=casadi_sq(a11);
+  a12=(a12*a11);
+  a19=(a19+a12);
+  a08=(a08/a19);
+  if (res[0]!=0) res[0][5]=a08;
   return 0;
 }
 
@@ -345,186 +319,456 @@ CASADI_SYMBOL_EXPORT int twr_plant_exact_work_bytes(casadi_int *sz_arg, casadi_i
   return 0;
 }
 
-/* twr_plant_paper:(x[6],v[2],p[18])->(xdot[6]) */
+/* twr_lumped_parameters_exact:(p[18])->(k[12]) */
 static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
-  casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
-  casadi_real a24, a25, a26, a27, a28, a29, a30, a31;
+  casadi_real a12;
+  a00=arg[0]? arg[0][11] : 0;
+  a01=arg[0]? arg[0][15] : 0;
+  a02=casadi_sq(a01);
+  a00=(a00*a02);
+  a02=(2.*a00);
+  a03=arg[0]? arg[0][3] : 0;
+  a04=(2.*a03);
+  a04=(a02+a04);
+  a05=arg[0]? arg[0][2] : 0;
+  a06=casadi_sq(a05);
+  a07=arg[0]? arg[0][4] : 0;
+  a08=(a06*a07);
+  a04=(a04+a08);
+  a08=(2.*a06);
+  a09=arg[0]? arg[0][1] : 0;
+  a10=(a08*a09);
+  a04=(a04+a10);
+  if (res[0]!=0) res[0][0]=a04;
+  a04=arg[0]? arg[0][8] : 0;
+  a10=(a04*a07);
+  a11=(a10*a05);
+  if (res[0]!=0) res[0][1]=a11;
+  if (res[0]!=0) res[0][2]=a02;
+  a04=casadi_sq(a04);
+  a07=(a07*a04);
+  a02=(a02+a07);
+  a04=arg[0]? arg[0][9] : 0;
+  a02=(a02+a04);
+  if (res[0]!=0) res[0][3]=a02;
+  if (res[0]!=0) res[0][4]=a07;
+  a07=5.0000000000000000e-01;
+  a02=(a07/a06);
+  a04=arg[0]? arg[0][5] : 0;
+  a11=casadi_sq(a04);
+  a00=(a00*a11);
+  a12=arg[0]? arg[0][10] : 0;
+  a08=(a08*a12);
+  a00=(a00+a08);
+  a03=(a11*a03);
+  a00=(a00+a03);
+  a06=(a06*a11);
+  a06=(a06*a09);
+  a00=(a00+a06);
+  a00=(a02*a00);
+  if (res[0]!=0) res[0][5]=a00;
+  a00=2.;
+  a06=arg[0]? arg[0][12] : 0;
+  a00=(a00/a06);
+  a09=arg[0]? arg[0][14] : 0;
+  a09=(a09*a01);
+  a01=arg[0]? arg[0][13] : 0;
+  a01=(a09*a01);
+  a03=arg[0]? arg[0][16] : 0;
+  a03=(a03*a06);
+  a01=(a01+a03);
+  a03=(a00*a01);
+  if (res[0]!=0) res[0][6]=a03;
+  a03=arg[0]? arg[0][17] : 0;
+  a03=(a03*a06);
+  a01=(a01+a03);
+  a00=(a00*a01);
+  if (res[0]!=0) res[0][7]=a00;
+  a09=(a09/a06);
+  if (res[0]!=0) res[0][8]=a09;
+  a00=arg[0]? arg[0][0] : 0;
+  a10=(a10*a00);
+  if (res[0]!=0) res[0][9]=a10;
+  a01=(a01/a06);
+  a01=(a01*a11);
+  a01=(a01*a02);
+  if (res[0]!=0) res[0][10]=a01;
+  a07=(a07*a09);
+  a07=(a07*a04);
+  a07=(a07/a05);
+  if (res[0]!=0) res[0][11]=a07;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int twr_lumped_parameters_exact(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f1(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int twr_lumped_parameters_exact_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void twr_lumped_parameters_exact_release(int mem) {
+  (void)mem;
+}
+
+CASADI_SYMBOL_EXPORT void twr_lumped_parameters_exact_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void twr_lumped_parameters_exact_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int twr_lumped_parameters_exact_n_in(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_int twr_lumped_parameters_exact_n_out(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_real twr_lumped_parameters_exact_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* twr_lumped_parameters_exact_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "p";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* twr_lumped_parameters_exact_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "k";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* twr_lumped_parameters_exact_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s2;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* twr_lumped_parameters_exact_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s3;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int twr_lumped_parameters_exact_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 1;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int twr_lumped_parameters_exact_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 1*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* twr_plant_exact_lumped:(x[6],v[2],k[12])->(xdot[6]) */
+static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)iw; (void)w; (void)mem;
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12, a13, a14, a15, a16, a17, a18;
   a00=arg[0]? arg[0][2] : 0;
   if (res[0]!=0) res[0][0]=a00;
   a01=arg[0]? arg[0][3] : 0;
   if (res[0]!=0) res[0][1]=a01;
-  a02=arg[2]? arg[2][14] : 0;
-  a03=arg[2]? arg[2][12] : 0;
-  a04=(a02/a03);
-  a05=arg[2]? arg[2][15] : 0;
+  a02=arg[1]? arg[1][0] : 0;
+  a03=arg[1]? arg[1][1] : 0;
+  a04=(a02+a03);
+  a05=arg[2]? arg[2][8] : 0;
+  a06=(a04*a05);
+  a07=arg[0]? arg[0][1] : 0;
+  a08=sin(a07);
+  a09=arg[2]? arg[2][1] : 0;
+  a10=(a08*a09);
+  a11=arg[0]? arg[0][5] : 0;
+  a12=casadi_sq(a11);
+  a13=casadi_sq(a01);
+  a13=(a12+a13);
+  a13=(a10*a13);
+  a06=(a06+a13);
+  a13=arg[2]? arg[2][6] : 0;
+  a14=(a13*a01);
+  a06=(a06+a14);
+  a14=arg[2]? arg[2][7] : 0;
+  a14=(a14*a00);
+  a06=(a06-a14);
+  a14=arg[2]? arg[2][3] : 0;
+  a15=(a06*a14);
+  a07=cos(a07);
+  a16=(a07*a08);
+  a17=arg[2]? arg[2][4] : 0;
+  a16=(a16*a17);
+  a12=(a12*a16);
+  a18=arg[2]? arg[2][9] : 0;
+  a18=(a08*a18);
+  a12=(a12+a18);
+  a18=(a00-a01);
+  a13=(a13*a18);
+  a12=(a12+a13);
   a04=(a04*a05);
-  a06=arg[1]? arg[1][0] : 0;
-  a06=(a04*a06);
-  a07=arg[1]? arg[1][1] : 0;
-  a08=(a04*a07);
-  a08=(a06+a08);
-  a09=-2.;
-  a10=arg[2]? arg[2][13] : 0;
-  a04=(a04*a10);
-  a11=(a04*a00);
-  a12=arg[2]? arg[2][16] : 0;
-  a13=(a00*a12);
-  a11=(a11+a13);
-  a13=(a09*a11);
-  a13=(a08+a13);
-  a00=(a09*a00);
-  a14=arg[2]? arg[2][17] : 0;
-  a00=(a00*a14);
-  a13=(a13+a00);
-  a00=(2.*a01);
-  a00=(a00*a12);
-  a13=(a13+a00);
-  a00=arg[2]? arg[2][8] : 0;
-  a15=arg[2]? arg[2][4] : 0;
-  a16=(a00*a15);
-  a17=arg[2]? arg[2][2] : 0;
-  a18=(a16*a17);
-  a19=arg[0]? arg[0][1] : 0;
-  a20=sin(a19);
-  a21=(a18*a20);
-  a22=casadi_sq(a01);
-  a21=(a21*a22);
-  a13=(a13+a21);
-  a21=2.;
-  a21=(a21/a03);
-  a21=(a21*a01);
-  a21=(a21*a10);
-  a21=(a21*a02);
-  a21=(a21*a05);
-  a13=(a13+a21);
-  a21=arg[2]? arg[2][11] : 0;
-  a10=casadi_sq(a05);
-  a21=(a21*a10);
-  a10=(2.*a21);
-  a00=casadi_sq(a00);
-  a22=(a00*a15);
-  a23=(a10+a22);
-  a24=arg[2]? arg[2][9] : 0;
-  a23=(a23+a24);
-  a23=(a13*a23);
-  a19=cos(a19);
-  a18=(a19*a18);
-  a25=(a10-a18);
-  a11=(2.*a11);
-  a11=(a11-a08);
-  a08=(a19*a20);
-  a08=(a08*a22);
-  a26=arg[0]? arg[0][5] : 0;
-  a27=casadi_sq(a26);
-  a27=(a08*a27);
-  a11=(a11+a27);
-  a27=(a09*a04);
-  a27=(a27*a01);
-  a11=(a11+a27);
-  a09=(a09*a01);
-  a09=(a09*a12);
-  a11=(a11+a09);
-  a16=(a16*a20);
+  a12=(a12-a04);
+  a07=(a07*a09);
+  a09=arg[2]? arg[2][2] : 0;
+  a07=(a07-a09);
+  a09=(a12*a07);
+  a15=(a15-a09);
   a09=arg[2]? arg[2][0] : 0;
-  a16=(a16*a09);
-  a11=(a11+a16);
-  a16=(a25*a11);
-  a23=(a23+a16);
-  a16=casadi_sq(a17);
-  a00=(a16*a00);
-  a09=casadi_sq(a15);
-  a00=(a00*a09);
-  a09=arg[2]? arg[2][3] : 0;
-  a27=(2.*a09);
-  a28=(a27*a22);
-  a28=(a00+a28);
-  a29=(a27*a24);
-  a28=(a28+a29);
-  a29=4.;
-  a29=(a29*a21);
-  a18=(a18*a29);
-  a28=(a28+a18);
-  a15=(a16*a15);
-  a18=(a15*a10);
-  a28=(a28+a18);
-  a18=(a15*a24);
-  a28=(a28+a18);
-  a18=(a10*a22);
-  a28=(a28+a18);
-  a18=(a10*a24);
-  a28=(a28+a18);
-  a18=arg[2]? arg[2][1] : 0;
-  a30=(a16*a18);
-  a31=(a29*a30);
-  a28=(a28+a31);
-  a29=(a29*a09);
-  a28=(a28+a29);
-  a30=(2.*a30);
-  a29=(a30*a22);
-  a28=(a28+a29);
-  a24=(a30*a24);
-  a28=(a28+a24);
-  a19=casadi_sq(a19);
-  a00=(a00*a19);
-  a28=(a28-a00);
-  a23=(a23/a28);
-  if (res[0]!=0) res[0][2]=a23;
-  a13=(a13*a25);
-  a27=(a27+a15);
-  a27=(a27+a10);
-  a27=(a27+a30);
-  a11=(a11*a27);
-  a13=(a13+a11);
-  a13=(a13/a28);
-  if (res[0]!=0) res[0][3]=a13;
-  if (res[0]!=0) res[0][4]=a26;
-  a13=5.0000000000000000e-01;
-  a28=arg[2]? arg[2][10] : 0;
-  a11=arg[2]? arg[2][5] : 0;
-  a27=casadi_sq(a11);
-  a30=(a13*a27);
-  a18=(a30*a18);
-  a28=(a28+a18);
-  a30=(a30/a16);
-  a21=(a21*a30);
-  a28=(a28+a21);
-  a30=(a30*a09);
-  a28=(a28+a30);
-  a20=casadi_sq(a20);
-  a22=(a22*a20);
-  a28=(a28+a22);
-  a13=(a13/a28);
-  a28=-4.;
-  a28=(a28*a08);
-  a28=(a28*a26);
-  a28=(a28*a01);
-  a27=(a27/a16);
-  a27=(a27*a26);
-  a04=(a04*a27);
-  a12=(a27*a12);
-  a04=(a04+a12);
-  a27=(a27*a14);
-  a04=(a04+a27);
-  a06=(a06/a17);
-  a06=(a06*a11);
-  a04=(a04+a06);
-  a28=(a28-a04);
-  a03=(1./a03);
-  a03=(a03/a17);
-  a03=(a03*a07);
-  a03=(a03*a02);
+  a14=(a09*a14);
+  a04=casadi_sq(a07);
+  a14=(a14-a04);
+  a15=(a15/a14);
+  if (res[0]!=0) res[0][2]=a15;
+  a12=(a12*a09);
+  a06=(a06*a07);
+  a12=(a12-a06);
+  a12=(a12/a14);
+  if (res[0]!=0) res[0][3]=a12;
+  if (res[0]!=0) res[0][4]=a11;
+  a12=arg[2]? arg[2][11] : 0;
+  a03=(a03-a02);
+  a12=(a12*a03);
+  a03=arg[2]? arg[2][10] : 0;
   a03=(a03*a11);
-  a03=(a03*a05);
-  a28=(a28+a03);
-  a13=(a13*a28);
-  if (res[0]!=0) res[0][5]=a13;
+  a12=(a12-a03);
+  a10=(a10*a11);
+  a10=(a10*a00);
+  a12=(a12-a10);
+  a10=-2.;
+  a10=(a10*a16);
+  a10=(a10*a11);
+  a10=(a10*a01);
+  a12=(a12+a10);
+  a10=arg[2]? arg[2][5] : 0;
+  a08=casadi_sq(a08);
+  a17=(a17*a08);
+  a10=(a10+a17);
+  a12=(a12/a10);
+  if (res[0]!=0) res[0][5]=a12;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int twr_plant_exact_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f2(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int twr_plant_exact_lumped_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void twr_plant_exact_lumped_release(int mem) {
+  (void)mem;
+}
+
+CASADI_SYMBOL_EXPORT void twr_plant_exact_lumped_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void twr_plant_exact_lumped_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int twr_plant_exact_lumped_n_in(void) { return 3;}
+
+CASADI_SYMBOL_EXPORT casadi_int twr_plant_exact_lumped_n_out(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_real twr_plant_exact_lumped_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* twr_plant_exact_lumped_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "x";
+    case 1: return "v";
+    case 2: return "k";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* twr_plant_exact_lumped_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "xdot";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* twr_plant_exact_lumped_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s0;
+    case 1: return casadi_s1;
+    case 2: return casadi_s3;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* twr_plant_exact_lumped_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s0;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int twr_plant_exact_lumped_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 3;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int twr_plant_exact_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 3*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* twr_plant_paper:(x[6],v[2],p[18])->(xdot[6]) */
+static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)iw; (void)w; (void)mem;
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22;
+  a00=arg[0]? arg[0][2] : 0;
+  if (res[0]!=0) res[0][0]=a00;
+  a01=arg[0]? arg[0][3] : 0;
+  if (res[0]!=0) res[0][1]=a01;
+  a02=arg[1]? arg[1][0] : 0;
+  a03=arg[1]? arg[1][1] : 0;
+  a04=(a02+a03);
+  a05=arg[2]? arg[2][14] : 0;
+  a06=arg[2]? arg[2][15] : 0;
+  a05=(a05*a06);
+  a07=arg[2]? arg[2][12] : 0;
+  a08=(a05/a07);
+  a09=(a04*a08);
+  a10=2.;
+  a10=(a10/a07);
+  a11=arg[2]? arg[2][13] : 0;
+  a05=(a05*a11);
+  a11=arg[2]? arg[2][16] : 0;
+  a11=(a11*a07);
+  a05=(a05+a11);
+  a11=(a10*a05);
+  a12=(a11*a01);
+  a09=(a09+a12);
+  a12=arg[2]? arg[2][17] : 0;
+  a12=(a12*a07);
+  a05=(a05+a12);
+  a10=(a10*a05);
+  a10=(a10*a00);
+  a09=(a09-a10);
+  a10=arg[0]? arg[0][1] : 0;
+  a12=sin(a10);
+  a13=arg[2]? arg[2][8] : 0;
+  a14=arg[2]? arg[2][4] : 0;
+  a15=(a13*a14);
+  a16=arg[2]? arg[2][2] : 0;
+  a17=(a15*a16);
+  a18=(a12*a17);
+  a19=casadi_sq(a01);
+  a18=(a18*a19);
+  a09=(a09+a18);
+  a18=arg[2]? arg[2][11] : 0;
+  a06=casadi_sq(a06);
+  a18=(a18*a06);
+  a06=(2.*a18);
+  a13=casadi_sq(a13);
+  a13=(a14*a13);
+  a19=(a06+a13);
+  a20=arg[2]? arg[2][9] : 0;
+  a19=(a19+a20);
+  a20=(a09*a19);
+  a10=cos(a10);
+  a17=(a10*a17);
+  a17=(a17-a06);
+  a21=arg[2]? arg[2][0] : 0;
+  a15=(a15*a21);
+  a15=(a12*a15);
+  a10=(a10*a12);
+  a10=(a10*a13);
+  a21=arg[0]? arg[0][5] : 0;
+  a22=casadi_sq(a21);
+  a22=(a10*a22);
+  a15=(a15+a22);
+  a00=(a00-a01);
+  a11=(a11*a00);
+  a15=(a15+a11);
+  a04=(a04*a08);
+  a15=(a15-a04);
+  a04=(a17*a15);
+  a20=(a20-a04);
+  a04=arg[2]? arg[2][3] : 0;
+  a11=(2.*a04);
+  a06=(a06+a11);
+  a11=casadi_sq(a16);
+  a14=(a11*a14);
+  a06=(a06+a14);
+  a14=(2.*a11);
+  a00=arg[2]? arg[2][1] : 0;
+  a22=(a14*a00);
+  a06=(a06+a22);
+  a19=(a06*a19);
+  a22=casadi_sq(a17);
+  a19=(a19-a22);
+  a20=(a20/a19);
+  if (res[0]!=0) res[0][2]=a20;
+  a15=(a15*a06);
+  a09=(a09*a17);
+  a15=(a15-a09);
+  a15=(a15/a19);
+  if (res[0]!=0) res[0][3]=a15;
+  if (res[0]!=0) res[0][4]=a21;
+  a15=5.0000000000000000e-01;
+  a08=(a15*a08);
+  a19=arg[2]? arg[2][5] : 0;
+  a08=(a08*a19);
+  a08=(a08/a16);
+  a03=(a03-a02);
+  a08=(a08*a03);
+  a05=(a05/a07);
+  a19=casadi_sq(a19);
+  a05=(a05*a19);
+  a15=(a15/a11);
+  a05=(a05*a15);
+  a05=(a05*a21);
+  a08=(a08-a05);
+  a05=-2.;
+  a05=(a05*a10);
+  a05=(a05*a21);
+  a05=(a05*a01);
+  a08=(a08+a05);
+  a18=(a18*a19);
+  a05=arg[2]? arg[2][10] : 0;
+  a14=(a14*a05);
+  a18=(a18+a14);
+  a04=(a19*a04);
+  a18=(a18+a04);
+  a11=(a11*a19);
+  a11=(a11*a00);
+  a18=(a18+a11);
+  a15=(a15*a18);
+  a12=casadi_sq(a12);
+  a13=(a13*a12);
+  a15=(a15+a13);
+  a08=(a08/a15);
+  if (res[0]!=0) res[0][5]=a08;
   return 0;
 }
 
 CASADI_SYMBOL_EXPORT int twr_plant_paper(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f1(arg, res, iw, w, mem);
+  return casadi_f3(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int twr_plant_paper_checkout(void) {
@@ -599,189 +843,487 @@ CASADI_SYMBOL_EXPORT int twr_plant_paper_work_bytes(casadi_int *sz_arg, casadi_i
   return 0;
 }
 
-/* twr_plant_linear:(x[6],v[2],p[18])->(xdot[6]) */
-static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+/* twr_lumped_parameters_paper:(p[18])->(k[12]) */
+static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
-  casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
-  casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34;
+  casadi_real a12;
+  a00=arg[0]? arg[0][11] : 0;
+  a01=arg[0]? arg[0][15] : 0;
+  a02=casadi_sq(a01);
+  a00=(a00*a02);
+  a02=(2.*a00);
+  a03=arg[0]? arg[0][3] : 0;
+  a04=(2.*a03);
+  a04=(a02+a04);
+  a05=arg[0]? arg[0][2] : 0;
+  a06=casadi_sq(a05);
+  a07=arg[0]? arg[0][4] : 0;
+  a08=(a06*a07);
+  a04=(a04+a08);
+  a08=(2.*a06);
+  a09=arg[0]? arg[0][1] : 0;
+  a10=(a08*a09);
+  a04=(a04+a10);
+  if (res[0]!=0) res[0][0]=a04;
+  a04=arg[0]? arg[0][8] : 0;
+  a10=(a04*a07);
+  a11=(a10*a05);
+  if (res[0]!=0) res[0][1]=a11;
+  if (res[0]!=0) res[0][2]=a02;
+  a04=casadi_sq(a04);
+  a07=(a07*a04);
+  a02=(a02+a07);
+  a04=arg[0]? arg[0][9] : 0;
+  a02=(a02+a04);
+  if (res[0]!=0) res[0][3]=a02;
+  if (res[0]!=0) res[0][4]=a07;
+  a07=5.0000000000000000e-01;
+  a02=(a07/a06);
+  a04=arg[0]? arg[0][5] : 0;
+  a11=casadi_sq(a04);
+  a00=(a00*a11);
+  a12=arg[0]? arg[0][10] : 0;
+  a08=(a08*a12);
+  a00=(a00+a08);
+  a03=(a11*a03);
+  a00=(a00+a03);
+  a06=(a06*a11);
+  a06=(a06*a09);
+  a00=(a00+a06);
+  a00=(a02*a00);
+  if (res[0]!=0) res[0][5]=a00;
+  a00=2.;
+  a06=arg[0]? arg[0][12] : 0;
+  a00=(a00/a06);
+  a09=arg[0]? arg[0][14] : 0;
+  a09=(a09*a01);
+  a01=arg[0]? arg[0][13] : 0;
+  a01=(a09*a01);
+  a03=arg[0]? arg[0][16] : 0;
+  a03=(a03*a06);
+  a01=(a01+a03);
+  a03=(a00*a01);
+  if (res[0]!=0) res[0][6]=a03;
+  a03=arg[0]? arg[0][17] : 0;
+  a03=(a03*a06);
+  a01=(a01+a03);
+  a00=(a00*a01);
+  if (res[0]!=0) res[0][7]=a00;
+  a09=(a09/a06);
+  if (res[0]!=0) res[0][8]=a09;
+  a00=arg[0]? arg[0][0] : 0;
+  a10=(a10*a00);
+  if (res[0]!=0) res[0][9]=a10;
+  a01=(a01/a06);
+  a01=(a01*a11);
+  a01=(a01*a02);
+  if (res[0]!=0) res[0][10]=a01;
+  a07=(a07*a09);
+  a07=(a07*a04);
+  a07=(a07/a05);
+  if (res[0]!=0) res[0][11]=a07;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int twr_lumped_parameters_paper(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f4(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int twr_lumped_parameters_paper_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void twr_lumped_parameters_paper_release(int mem) {
+  (void)mem;
+}
+
+CASADI_SYMBOL_EXPORT void twr_lumped_parameters_paper_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void twr_lumped_parameters_paper_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int twr_lumped_parameters_paper_n_in(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_int twr_lumped_parameters_paper_n_out(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_real twr_lumped_parameters_paper_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* twr_lumped_parameters_paper_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "p";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* twr_lumped_parameters_paper_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "k";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* twr_lumped_parameters_paper_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s2;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* twr_lumped_parameters_paper_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s3;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int twr_lumped_parameters_paper_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 1;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int twr_lumped_parameters_paper_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 1*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* twr_plant_paper_lumped:(x[6],v[2],k[12])->(xdot[6]) */
+static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)iw; (void)w; (void)mem;
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12, a13, a14, a15, a16;
   a00=arg[0]? arg[0][2] : 0;
   if (res[0]!=0) res[0][0]=a00;
   a01=arg[0]? arg[0][3] : 0;
   if (res[0]!=0) res[0][1]=a01;
-  a02=arg[2]? arg[2][8] : 0;
-  a03=arg[2]? arg[2][4] : 0;
-  a04=(a02*a03);
-  a05=arg[2]? arg[2][2] : 0;
+  a02=arg[1]? arg[1][0] : 0;
+  a03=arg[1]? arg[1][1] : 0;
+  a04=(a02+a03);
+  a05=arg[2]? arg[2][8] : 0;
   a06=(a04*a05);
-  a07=casadi_sq(a02);
-  a07=(a03*a07);
-  a08=(a06+a07);
-  a09=arg[2]? arg[2][9] : 0;
-  a08=(a08+a09);
-  a10=arg[2]? arg[2][16] : 0;
-  a11=arg[2]? arg[2][12] : 0;
-  a10=(a10*a11);
+  a07=arg[2]? arg[2][6] : 0;
+  a08=(a07*a01);
+  a06=(a06+a08);
+  a08=arg[2]? arg[2][7] : 0;
+  a08=(a08*a00);
+  a06=(a06-a08);
+  a08=arg[0]? arg[0][1] : 0;
+  a09=sin(a08);
+  a10=arg[2]? arg[2][1] : 0;
+  a11=(a09*a10);
+  a12=casadi_sq(a01);
+  a11=(a11*a12);
+  a06=(a06+a11);
+  a11=arg[2]? arg[2][3] : 0;
+  a12=(a06*a11);
+  a08=cos(a08);
+  a10=(a08*a10);
+  a13=arg[2]? arg[2][2] : 0;
+  a10=(a10-a13);
+  a13=arg[2]? arg[2][9] : 0;
+  a13=(a09*a13);
+  a08=(a08*a09);
+  a14=arg[2]? arg[2][4] : 0;
+  a08=(a08*a14);
+  a15=arg[0]? arg[0][5] : 0;
+  a16=casadi_sq(a15);
+  a16=(a08*a16);
+  a13=(a13+a16);
+  a00=(a00-a01);
+  a07=(a07*a00);
+  a13=(a13+a07);
+  a04=(a04*a05);
+  a13=(a13-a04);
+  a04=(a10*a13);
+  a12=(a12-a04);
+  a04=arg[2]? arg[2][0] : 0;
+  a11=(a04*a11);
+  a05=casadi_sq(a10);
+  a11=(a11-a05);
+  a12=(a12/a11);
+  if (res[0]!=0) res[0][2]=a12;
+  a13=(a13*a04);
+  a06=(a06*a10);
+  a13=(a13-a06);
+  a13=(a13/a11);
+  if (res[0]!=0) res[0][3]=a13;
+  if (res[0]!=0) res[0][4]=a15;
+  a13=arg[2]? arg[2][11] : 0;
+  a03=(a03-a02);
+  a13=(a13*a03);
+  a03=arg[2]? arg[2][10] : 0;
+  a03=(a03*a15);
+  a13=(a13-a03);
+  a03=-2.;
+  a03=(a03*a08);
+  a03=(a03*a15);
+  a03=(a03*a01);
+  a13=(a13+a03);
+  a03=arg[2]? arg[2][5] : 0;
+  a09=casadi_sq(a09);
+  a14=(a14*a09);
+  a03=(a03+a14);
+  a13=(a13/a03);
+  if (res[0]!=0) res[0][5]=a13;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int twr_plant_paper_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f5(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int twr_plant_paper_lumped_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void twr_plant_paper_lumped_release(int mem) {
+  (void)mem;
+}
+
+CASADI_SYMBOL_EXPORT void twr_plant_paper_lumped_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void twr_plant_paper_lumped_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int twr_plant_paper_lumped_n_in(void) { return 3;}
+
+CASADI_SYMBOL_EXPORT casadi_int twr_plant_paper_lumped_n_out(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_real twr_plant_paper_lumped_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* twr_plant_paper_lumped_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "x";
+    case 1: return "v";
+    case 2: return "k";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* twr_plant_paper_lumped_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "xdot";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* twr_plant_paper_lumped_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s0;
+    case 1: return casadi_s1;
+    case 2: return casadi_s3;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* twr_plant_paper_lumped_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s0;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int twr_plant_paper_lumped_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 3;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int twr_plant_paper_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 3*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* twr_plant_linear:(x[6],v[2],p[18])->(xdot[6]) */
+static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)iw; (void)w; (void)mem;
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
+  casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32;
+  a00=arg[0]? arg[0][2] : 0;
+  if (res[0]!=0) res[0][0]=a00;
+  a01=arg[0]? arg[0][3] : 0;
+  if (res[0]!=0) res[0][1]=a01;
+  a02=arg[1]? arg[1][0] : 0;
+  a03=arg[1]? arg[1][1] : 0;
+  a04=(a02+a03);
+  a05=arg[2]? arg[2][8] : 0;
+  a06=arg[2]? arg[2][4] : 0;
+  a07=(a05*a06);
+  a08=arg[2]? arg[2][2] : 0;
+  a09=(a07*a08);
+  a05=casadi_sq(a05);
+  a05=(a06*a05);
+  a10=(a09+a05);
+  a11=arg[2]? arg[2][9] : 0;
+  a10=(a10+a11);
   a12=arg[2]? arg[2][14] : 0;
   a13=arg[2]? arg[2][15] : 0;
-  a14=(a12*a13);
-  a15=arg[2]? arg[2][13] : 0;
-  a15=(a14*a15);
-  a16=(a10+a15);
-  a17=4.;
-  a18=arg[2]? arg[2][11] : 0;
-  a19=casadi_sq(a13);
-  a18=(a18*a19);
-  a17=(a17*a18);
-  a19=(a06*a17);
-  a20=(2.*a18);
-  a21=(a07*a20);
-  a19=(a19+a21);
-  a21=arg[2]? arg[2][3] : 0;
-  a22=(2.*a21);
-  a23=(a07*a22);
-  a19=(a19+a23);
-  a23=casadi_sq(a05);
-  a24=(2.*a23);
-  a25=arg[2]? arg[2][1] : 0;
-  a26=(a24*a25);
-  a27=(a07*a26);
-  a19=(a19+a27);
-  a25=(a23*a25);
-  a27=(a25*a17);
-  a19=(a19+a27);
-  a23=(a23*a03);
-  a27=(a20*a23);
-  a19=(a19+a27);
-  a27=(a20*a09);
-  a19=(a19+a27);
-  a27=(a22*a09);
-  a19=(a19+a27);
-  a27=(a23*a09);
-  a19=(a19+a27);
-  a17=(a17*a21);
-  a19=(a19+a17);
-  a17=(a26*a09);
-  a19=(a19+a17);
-  a17=(1./a19);
-  a17=(a17/a11);
-  a27=(2.*a17);
-  a28=(a16*a27);
+  a12=(a12*a13);
+  a14=4.;
+  a15=arg[2]? arg[2][11] : 0;
+  a13=casadi_sq(a13);
+  a15=(a15*a13);
+  a14=(a14*a15);
+  a13=(a09*a14);
+  a16=(2.*a15);
+  a17=(a05*a16);
+  a13=(a13+a17);
+  a17=arg[2]? arg[2][3] : 0;
+  a18=(2.*a17);
+  a19=(a05*a18);
+  a13=(a13+a19);
+  a19=casadi_sq(a08);
+  a20=(2.*a19);
+  a21=arg[2]? arg[2][1] : 0;
+  a22=(a20*a21);
+  a23=(a05*a22);
+  a13=(a13+a23);
+  a21=(a19*a21);
+  a23=(a21*a14);
+  a13=(a13+a23);
+  a19=(a19*a06);
+  a06=(a16*a19);
+  a13=(a13+a06);
+  a06=(a16*a11);
+  a13=(a13+a06);
+  a06=(a18*a11);
+  a13=(a13+a06);
+  a06=(a19*a11);
+  a13=(a13+a06);
+  a14=(a14*a17);
+  a13=(a13+a14);
+  a14=(a22*a11);
+  a13=(a13+a14);
+  a14=(1./a13);
+  a06=arg[2]? arg[2][12] : 0;
+  a14=(a14/a06);
+  a23=(a12*a14);
+  a24=(a10*a23);
+  a24=(a04*a24);
+  a07=(a07/a13);
+  a13=arg[2]? arg[2][0] : 0;
+  a07=(a07*a13);
+  a13=(a16-a09);
+  a13=(a07*a13);
+  a25=arg[0]? arg[0][1] : 0;
+  a13=(a13*a25);
+  a24=(a24+a13);
+  a13=arg[2]? arg[2][16] : 0;
+  a13=(a13*a06);
+  a26=arg[2]? arg[2][13] : 0;
+  a26=(a12*a26);
+  a27=(a13+a26);
+  a14=(2.*a14);
+  a28=(a27*a14);
+  a10=(a10*a28);
+  a10=(a10*a01);
+  a24=(a24+a10);
+  a10=arg[2]? arg[2][17] : 0;
+  a10=(a10*a06);
+  a29=(a10*a16);
+  a30=(a09*a13);
+  a31=(a09*a26);
+  a30=(a30+a31);
+  a31=(a29+a30);
+  a32=(a05*a13);
+  a31=(a31+a32);
+  a32=(a05*a26);
+  a31=(a31+a32);
+  a05=(a05*a10);
+  a31=(a31+a05);
+  a05=(a13*a11);
+  a31=(a31+a05);
+  a05=(a26*a11);
+  a31=(a31+a05);
+  a11=(a10*a11);
+  a31=(a31+a11);
+  a31=(a14*a31);
+  a31=(a31*a00);
+  a24=(a24-a31);
+  if (res[0]!=0) res[0][2]=a24;
+  a24=(a18+a19);
+  a24=(a24+a22);
+  a16=(a24+a16);
+  a07=(a07*a16);
+  a07=(a07*a25);
+  a30=(a30-a29);
+  a29=(a09*a10);
+  a30=(a30+a29);
+  a29=(a13*a18);
+  a30=(a30+a29);
+  a29=(a13*a19);
+  a30=(a30+a29);
+  a13=(a13*a22);
+  a30=(a30+a13);
+  a18=(a26*a18);
+  a30=(a30+a18);
+  a19=(a26*a19);
+  a30=(a30+a19);
+  a26=(a26*a22);
+  a30=(a30+a26);
+  a14=(a14*a30);
+  a14=(a14*a00);
+  a07=(a07+a14);
+  a09=(a09+a24);
+  a23=(a23*a09);
+  a04=(a04*a23);
+  a07=(a07-a04);
+  a28=(a28*a09);
   a28=(a28*a01);
-  a01=(a08*a28);
-  a17=(a14*a17);
-  a08=(a08*a17);
-  a29=arg[1]? arg[1][0] : 0;
-  a30=(a08*a29);
-  a01=(a01+a30);
-  a30=arg[1]? arg[1][1] : 0;
-  a08=(a08*a30);
-  a01=(a01+a08);
-  a27=(a27*a00);
-  a08=arg[2]? arg[2][17] : 0;
-  a08=(a08*a11);
-  a31=(a08*a20);
-  a32=(a06*a10);
-  a33=(a06*a15);
-  a32=(a32+a33);
-  a33=(a31+a32);
-  a34=(a07*a10);
-  a33=(a33+a34);
-  a34=(a07*a15);
-  a33=(a33+a34);
-  a07=(a07*a08);
-  a33=(a33+a07);
-  a07=(a10*a09);
-  a33=(a33+a07);
-  a07=(a15*a09);
-  a33=(a33+a07);
-  a09=(a08*a09);
-  a33=(a33+a09);
-  a27=(a27*a33);
-  a01=(a01-a27);
-  a04=(a04/a19);
-  a27=arg[0]? arg[0][1] : 0;
-  a04=(a04*a27);
-  a33=arg[2]? arg[2][0] : 0;
-  a04=(a04*a33);
-  a09=(a20-a06);
-  a04=(a04*a09);
-  a01=(a01+a04);
-  if (res[0]!=0) res[0][2]=a01;
-  a01=2.;
-  a01=(a01/a19);
-  a01=(a01/a11);
-  a01=(a01*a00);
-  a32=(a32-a31);
-  a31=(a06*a08);
-  a32=(a32+a31);
-  a31=(a10*a22);
-  a32=(a32+a31);
-  a31=(a10*a23);
-  a32=(a32+a31);
-  a10=(a10*a26);
-  a32=(a32+a10);
-  a10=(a15*a22);
-  a32=(a32+a10);
-  a10=(a15*a23);
-  a32=(a32+a10);
-  a15=(a15*a26);
-  a32=(a32+a15);
-  a01=(a01*a32);
-  a22=(a22+a23);
-  a22=(a22+a26);
-  a06=(a06+a22);
-  a28=(a28*a06);
-  a17=(a17*a06);
-  a06=(a17*a29);
-  a28=(a28+a06);
-  a17=(a17*a30);
-  a28=(a28+a17);
-  a01=(a01-a28);
-  a27=(a27/a19);
-  a27=(a27*a02);
-  a27=(a27*a03);
-  a27=(a27*a33);
-  a22=(a22+a20);
-  a27=(a27*a22);
-  a01=(a01+a27);
-  if (res[0]!=0) res[0][3]=a01;
-  a01=arg[0]? arg[0][5] : 0;
-  if (res[0]!=0) res[0][4]=a01;
-  a11=(1./a11);
-  a27=arg[2]? arg[2][5] : 0;
-  a22=casadi_sq(a27);
-  a25=(a25*a22);
-  a18=(a18*a22);
-  a25=(a25+a18);
-  a21=(a22*a21);
-  a25=(a25+a21);
-  a21=arg[2]? arg[2][10] : 0;
-  a24=(a24*a21);
-  a25=(a25+a24);
-  a24=(a11/a25);
-  a24=(a24*a30);
-  a24=(a24*a12);
-  a24=(a24*a05);
-  a24=(a24*a27);
-  a24=(a24*a13);
-  a11=(a11/a25);
-  a22=(a22*a11);
-  a22=(a22*a01);
-  a16=(a16+a08);
-  a22=(a22*a16);
-  a14=(a14*a11);
-  a14=(a14*a29);
-  a14=(a14*a05);
-  a14=(a14*a27);
-  a22=(a22+a14);
-  a24=(a24-a22);
-  if (res[0]!=0) res[0][5]=a24;
+  a07=(a07-a28);
+  if (res[0]!=0) res[0][3]=a07;
+  a07=arg[0]? arg[0][5] : 0;
+  if (res[0]!=0) res[0][4]=a07;
+  a06=(1./a06);
+  a28=arg[2]? arg[2][5] : 0;
+  a01=casadi_sq(a28);
+  a21=(a21*a01);
+  a15=(a15*a01);
+  a21=(a21+a15);
+  a17=(a01*a17);
+  a21=(a21+a17);
+  a17=arg[2]? arg[2][10] : 0;
+  a20=(a20*a17);
+  a21=(a21+a20);
+  a06=(a06/a21);
+  a12=(a12*a06);
+  a12=(a12*a08);
+  a12=(a12*a28);
+  a03=(a03-a02);
+  a12=(a12*a03);
+  a01=(a01*a06);
+  a27=(a27+a10);
+  a01=(a01*a27);
+  a01=(a01*a07);
+  a12=(a12-a01);
+  if (res[0]!=0) res[0][5]=a12;
   return 0;
 }
 
 CASADI_SYMBOL_EXPORT int twr_plant_linear(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f2(arg, res, iw, w, mem);
+  return casadi_f6(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int twr_plant_linear_checkout(void) {
@@ -856,8 +1398,350 @@ CASADI_SYMBOL_EXPORT int twr_plant_linear_work_bytes(casadi_int *sz_arg, casadi_
   return 0;
 }
 
+/* twr_lumped_parameters_linear:(p[18])->(k[10]) */
+static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)iw; (void)w; (void)mem;
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
+  casadi_real a24, a25, a26;
+  a00=arg[0]? arg[0][8] : 0;
+  a01=arg[0]? arg[0][4] : 0;
+  a02=(a00*a01);
+  a03=arg[0]? arg[0][2] : 0;
+  a04=(a02*a03);
+  a05=4.;
+  a06=arg[0]? arg[0][11] : 0;
+  a07=arg[0]? arg[0][15] : 0;
+  a08=casadi_sq(a07);
+  a06=(a06*a08);
+  a05=(a05*a06);
+  a08=(a04*a05);
+  a00=casadi_sq(a00);
+  a00=(a01*a00);
+  a09=(2.*a06);
+  a10=(a00*a09);
+  a08=(a08+a10);
+  a10=arg[0]? arg[0][3] : 0;
+  a11=(2.*a10);
+  a12=(a00*a11);
+  a08=(a08+a12);
+  a12=casadi_sq(a03);
+  a13=(2.*a12);
+  a14=arg[0]? arg[0][1] : 0;
+  a15=(a13*a14);
+  a16=(a00*a15);
+  a08=(a08+a16);
+  a14=(a12*a14);
+  a16=(a14*a05);
+  a08=(a08+a16);
+  a12=(a12*a01);
+  a01=(a09*a12);
+  a08=(a08+a01);
+  a01=arg[0]? arg[0][9] : 0;
+  a16=(a09*a01);
+  a08=(a08+a16);
+  a16=(a11*a01);
+  a08=(a08+a16);
+  a16=(a12*a01);
+  a08=(a08+a16);
+  a05=(a05*a10);
+  a08=(a08+a05);
+  a05=(a15*a01);
+  a08=(a08+a05);
+  a02=(a02/a08);
+  a05=arg[0]? arg[0][0] : 0;
+  a02=(a02*a05);
+  a05=(a09-a04);
+  a05=(a02*a05);
+  if (res[0]!=0) res[0][0]=a05;
+  a05=(a04+a00);
+  a05=(a05+a01);
+  a16=arg[0]? arg[0][16] : 0;
+  a17=arg[0]? arg[0][12] : 0;
+  a16=(a16*a17);
+  a18=arg[0]? arg[0][14] : 0;
+  a18=(a18*a07);
+  a07=arg[0]? arg[0][13] : 0;
+  a07=(a18*a07);
+  a19=(a16+a07);
+  a08=(1./a08);
+  a08=(a08/a17);
+  a20=(2.*a08);
+  a21=(a19*a20);
+  a22=(a05*a21);
+  if (res[0]!=0) res[0][1]=a22;
+  a22=arg[0]? arg[0][17] : 0;
+  a22=(a22*a17);
+  a23=(a22*a09);
+  a24=(a04*a16);
+  a25=(a04*a07);
+  a24=(a24+a25);
+  a25=(a23+a24);
+  a26=(a00*a16);
+  a25=(a25+a26);
+  a26=(a00*a07);
+  a25=(a25+a26);
+  a00=(a00*a22);
+  a25=(a25+a00);
+  a00=(a16*a01);
+  a25=(a25+a00);
+  a00=(a07*a01);
+  a25=(a25+a00);
+  a01=(a22*a01);
+  a25=(a25+a01);
+  a25=(a20*a25);
+  if (res[0]!=0) res[0][2]=a25;
+  a08=(a18*a08);
+  a05=(a05*a08);
+  if (res[0]!=0) res[0][3]=a05;
+  a05=(a11+a12);
+  a05=(a05+a15);
+  a09=(a05+a09);
+  a02=(a02*a09);
+  if (res[0]!=0) res[0][4]=a02;
+  a05=(a04+a05);
+  a21=(a21*a05);
+  if (res[0]!=0) res[0][5]=a21;
+  a24=(a24-a23);
+  a04=(a04*a22);
+  a24=(a24+a04);
+  a04=(a16*a11);
+  a24=(a24+a04);
+  a04=(a16*a12);
+  a24=(a24+a04);
+  a16=(a16*a15);
+  a24=(a24+a16);
+  a11=(a07*a11);
+  a24=(a24+a11);
+  a12=(a07*a12);
+  a24=(a24+a12);
+  a07=(a07*a15);
+  a24=(a24+a07);
+  a20=(a20*a24);
+  if (res[0]!=0) res[0][6]=a20;
+  a08=(a08*a05);
+  if (res[0]!=0) res[0][7]=a08;
+  a08=arg[0]? arg[0][5] : 0;
+  a05=casadi_sq(a08);
+  a17=(1./a17);
+  a14=(a14*a05);
+  a06=(a06*a05);
+  a14=(a14+a06);
+  a10=(a05*a10);
+  a14=(a14+a10);
+  a10=arg[0]? arg[0][10] : 0;
+  a13=(a13*a10);
+  a14=(a14+a13);
+  a17=(a17/a14);
+  a05=(a05*a17);
+  a19=(a19+a22);
+  a05=(a05*a19);
+  if (res[0]!=0) res[0][8]=a05;
+  a18=(a18*a17);
+  a18=(a18*a03);
+  a18=(a18*a08);
+  if (res[0]!=0) res[0][9]=a18;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int twr_lumped_parameters_linear(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f7(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int twr_lumped_parameters_linear_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void twr_lumped_parameters_linear_release(int mem) {
+  (void)mem;
+}
+
+CASADI_SYMBOL_EXPORT void twr_lumped_parameters_linear_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void twr_lumped_parameters_linear_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int twr_lumped_parameters_linear_n_in(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_int twr_lumped_parameters_linear_n_out(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_real twr_lumped_parameters_linear_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* twr_lumped_parameters_linear_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "p";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* twr_lumped_parameters_linear_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "k";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* twr_lumped_parameters_linear_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s2;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* twr_lumped_parameters_linear_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s4;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int twr_lumped_parameters_linear_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 1;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int twr_lumped_parameters_linear_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 1*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* twr_plant_linear_lumped:(x[6],v[2],k[10])->(xdot[6]) */
+static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)iw; (void)w; (void)mem;
+  casadi_real a0, a1, a2, a3, a4, a5, a6, a7;
+  a0=arg[0]? arg[0][2] : 0;
+  if (res[0]!=0) res[0][0]=a0;
+  a1=arg[0]? arg[0][3] : 0;
+  if (res[0]!=0) res[0][1]=a1;
+  a2=arg[1]? arg[1][0] : 0;
+  a3=arg[1]? arg[1][1] : 0;
+  a4=(a2+a3);
+  a5=arg[2]? arg[2][3] : 0;
+  a5=(a4*a5);
+  a6=arg[2]? arg[2][0] : 0;
+  a7=arg[0]? arg[0][1] : 0;
+  a6=(a6*a7);
+  a5=(a5+a6);
+  a6=arg[2]? arg[2][1] : 0;
+  a6=(a6*a1);
+  a5=(a5+a6);
+  a6=arg[2]? arg[2][2] : 0;
+  a6=(a6*a0);
+  a5=(a5-a6);
+  if (res[0]!=0) res[0][2]=a5;
+  a5=arg[2]? arg[2][4] : 0;
+  a5=(a5*a7);
+  a7=arg[2]? arg[2][6] : 0;
+  a7=(a7*a0);
+  a5=(a5+a7);
+  a7=arg[2]? arg[2][7] : 0;
+  a4=(a4*a7);
+  a5=(a5-a4);
+  a4=arg[2]? arg[2][5] : 0;
+  a4=(a4*a1);
+  a5=(a5-a4);
+  if (res[0]!=0) res[0][3]=a5;
+  a5=arg[0]? arg[0][5] : 0;
+  if (res[0]!=0) res[0][4]=a5;
+  a4=arg[2]? arg[2][9] : 0;
+  a3=(a3-a2);
+  a4=(a4*a3);
+  a3=arg[2]? arg[2][8] : 0;
+  a3=(a3*a5);
+  a4=(a4-a3);
+  if (res[0]!=0) res[0][5]=a4;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int twr_plant_linear_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f8(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int twr_plant_linear_lumped_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void twr_plant_linear_lumped_release(int mem) {
+  (void)mem;
+}
+
+CASADI_SYMBOL_EXPORT void twr_plant_linear_lumped_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void twr_plant_linear_lumped_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int twr_plant_linear_lumped_n_in(void) { return 3;}
+
+CASADI_SYMBOL_EXPORT casadi_int twr_plant_linear_lumped_n_out(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_real twr_plant_linear_lumped_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* twr_plant_linear_lumped_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "x";
+    case 1: return "v";
+    case 2: return "k";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* twr_plant_linear_lumped_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "xdot";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* twr_plant_linear_lumped_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s0;
+    case 1: return casadi_s1;
+    case 2: return casadi_s4;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* twr_plant_linear_lumped_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s0;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int twr_plant_linear_lumped_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 3;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int twr_plant_linear_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 3*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
 /* twr_flat_map:(x[4])->(z[4]) */
-static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)iw; (void)w; (void)mem;
   casadi_real a0, a1, a2, a3;
   a0=arg[0]? arg[0][1] : 0;
@@ -880,7 +1764,7 @@ static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int twr_flat_map(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f3(arg, res, iw, w, mem);
+  return casadi_f9(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int twr_flat_map_checkout(void) {
@@ -923,14 +1807,14 @@ CASADI_SYMBOL_EXPORT const char* twr_flat_map_name_out(casadi_int i) {
 
 CASADI_SYMBOL_EXPORT const casadi_int* twr_flat_map_sparsity_in(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s3;
+    case 0: return casadi_s5;
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* twr_flat_map_sparsity_out(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s3;
+    case 0: return casadi_s5;
     default: return 0;
   }
 }
@@ -952,7 +1836,7 @@ CASADI_SYMBOL_EXPORT int twr_flat_map_work_bytes(casadi_int *sz_arg, casadi_int*
 }
 
 /* twr_flat_inverse:(z[4])->(x[4]) */
-static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)iw; (void)w; (void)mem;
   casadi_real a0, a1, a2, a3, a4;
   a0=-2.8760690405846678e-02;
@@ -978,7 +1862,7 @@ static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int twr_flat_inverse(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f4(arg, res, iw, w, mem);
+  return casadi_f10(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int twr_flat_inverse_checkout(void) {
@@ -1021,14 +1905,14 @@ CASADI_SYMBOL_EXPORT const char* twr_flat_inverse_name_out(casadi_int i) {
 
 CASADI_SYMBOL_EXPORT const casadi_int* twr_flat_inverse_sparsity_in(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s3;
+    case 0: return casadi_s5;
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* twr_flat_inverse_sparsity_out(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s3;
+    case 0: return casadi_s5;
     default: return 0;
   }
 }
@@ -1050,7 +1934,7 @@ CASADI_SYMBOL_EXPORT int twr_flat_inverse_work_bytes(casadi_int *sz_arg, casadi_
 }
 
 /* twr_flat_reference:(yd[5])->(x_ref[4],u_ff) */
-static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f11(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)iw; (void)w; (void)mem;
   casadi_real a0, a1, a2, a3, a4, a5;
   a0=-2.8760690405846678e-02;
@@ -1089,7 +1973,7 @@ static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int twr_flat_reference(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f5(arg, res, iw, w, mem);
+  return casadi_f11(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int twr_flat_reference_checkout(void) {
@@ -1133,15 +2017,15 @@ CASADI_SYMBOL_EXPORT const char* twr_flat_reference_name_out(casadi_int i) {
 
 CASADI_SYMBOL_EXPORT const casadi_int* twr_flat_reference_sparsity_in(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s4;
+    case 0: return casadi_s6;
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* twr_flat_reference_sparsity_out(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s3;
-    case 1: return casadi_s5;
+    case 0: return casadi_s5;
+    case 1: return casadi_s7;
     default: return 0;
   }
 }
@@ -1163,7 +2047,7 @@ CASADI_SYMBOL_EXPORT int twr_flat_reference_work_bytes(casadi_int *sz_arg, casad
 }
 
 /* twr_lqr_pitch:(x[4],yd[5])->(u1) */
-static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)iw; (void)w; (void)mem;
   casadi_real a0, a1, a2;
   a0=-1.8251503533178617e-04;
@@ -1204,7 +2088,7 @@ static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int twr_lqr_pitch(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f6(arg, res, iw, w, mem);
+  return casadi_f12(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int twr_lqr_pitch_checkout(void) {
@@ -1248,15 +2132,15 @@ CASADI_SYMBOL_EXPORT const char* twr_lqr_pitch_name_out(casadi_int i) {
 
 CASADI_SYMBOL_EXPORT const casadi_int* twr_lqr_pitch_sparsity_in(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s3;
-    case 1: return casadi_s4;
+    case 0: return casadi_s5;
+    case 1: return casadi_s6;
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* twr_lqr_pitch_sparsity_out(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s5;
+    case 0: return casadi_s7;
     default: return 0;
   }
 }
@@ -1278,7 +2162,7 @@ CASADI_SYMBOL_EXPORT int twr_lqr_pitch_work_bytes(casadi_int *sz_arg, casadi_int
 }
 
 /* twr_lqr_yaw:(x[2],phid[3])->(u2) */
-static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f13(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)iw; (void)w; (void)mem;
   casadi_real a0, a1, a2;
   a0=1.8839932401982878e-02;
@@ -1301,7 +2185,7 @@ static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int twr_lqr_yaw(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f7(arg, res, iw, w, mem);
+  return casadi_f13(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int twr_lqr_yaw_checkout(void) {
@@ -1346,14 +2230,14 @@ CASADI_SYMBOL_EXPORT const char* twr_lqr_yaw_name_out(casadi_int i) {
 CASADI_SYMBOL_EXPORT const casadi_int* twr_lqr_yaw_sparsity_in(casadi_int i) {
   switch (i) {
     case 0: return casadi_s1;
-    case 1: return casadi_s6;
+    case 1: return casadi_s8;
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* twr_lqr_yaw_sparsity_out(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s5;
+    case 0: return casadi_s7;
     default: return 0;
   }
 }
@@ -1375,7 +2259,7 @@ CASADI_SYMBOL_EXPORT int twr_lqr_yaw_work_bytes(casadi_int *sz_arg, casadi_int* 
 }
 
 /* twr_state_feedback_pitch:(x[4],yd[5],K[4])->(u1) */
-static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f14(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)iw; (void)w; (void)mem;
   casadi_real a0, a1, a2, a3, a4, a5, a6, a7, a8;
   a0=-4.3854143113641351e-02;
@@ -1430,7 +2314,7 @@ static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int twr_state_feedback_pitch(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f8(arg, res, iw, w, mem);
+  return casadi_f14(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int twr_state_feedback_pitch_checkout(void) {
@@ -1475,16 +2359,16 @@ CASADI_SYMBOL_EXPORT const char* twr_state_feedback_pitch_name_out(casadi_int i)
 
 CASADI_SYMBOL_EXPORT const casadi_int* twr_state_feedback_pitch_sparsity_in(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s3;
-    case 1: return casadi_s4;
-    case 2: return casadi_s3;
+    case 0: return casadi_s5;
+    case 1: return casadi_s6;
+    case 2: return casadi_s5;
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* twr_state_feedback_pitch_sparsity_out(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s5;
+    case 0: return casadi_s7;
     default: return 0;
   }
 }
@@ -1506,7 +2390,7 @@ CASADI_SYMBOL_EXPORT int twr_state_feedback_pitch_work_bytes(casadi_int *sz_arg,
 }
 
 /* twr_state_feedback_yaw:(x[2],phid[3],K[2])->(u2) */
-static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f15(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)iw; (void)w; (void)mem;
   casadi_real a0, a1, a2, a3, a4;
   a0=1.8005015772870663e+00;
@@ -1532,7 +2416,7 @@ static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int twr_state_feedback_yaw(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f9(arg, res, iw, w, mem);
+  return casadi_f15(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int twr_state_feedback_yaw_checkout(void) {
@@ -1578,7 +2462,7 @@ CASADI_SYMBOL_EXPORT const char* twr_state_feedback_yaw_name_out(casadi_int i) {
 CASADI_SYMBOL_EXPORT const casadi_int* twr_state_feedback_yaw_sparsity_in(casadi_int i) {
   switch (i) {
     case 0: return casadi_s1;
-    case 1: return casadi_s6;
+    case 1: return casadi_s8;
     case 2: return casadi_s1;
     default: return 0;
   }
@@ -1586,7 +2470,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* twr_state_feedback_yaw_sparsity_in(casadi
 
 CASADI_SYMBOL_EXPORT const casadi_int* twr_state_feedback_yaw_sparsity_out(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s5;
+    case 0: return casadi_s7;
     default: return 0;
   }
 }
@@ -1608,7 +2492,7 @@ CASADI_SYMBOL_EXPORT int twr_state_feedback_yaw_work_bytes(casadi_int *sz_arg, c
 }
 
 /* twr_backstepping_pitch:(x[4],yd[5],c[4])->(u1) */
-static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f16(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22;
@@ -1730,7 +2614,7 @@ static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int twr_backstepping_pitch(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f10(arg, res, iw, w, mem);
+  return casadi_f16(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int twr_backstepping_pitch_checkout(void) {
@@ -1775,16 +2659,16 @@ CASADI_SYMBOL_EXPORT const char* twr_backstepping_pitch_name_out(casadi_int i) {
 
 CASADI_SYMBOL_EXPORT const casadi_int* twr_backstepping_pitch_sparsity_in(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s3;
-    case 1: return casadi_s4;
-    case 2: return casadi_s3;
+    case 0: return casadi_s5;
+    case 1: return casadi_s6;
+    case 2: return casadi_s5;
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* twr_backstepping_pitch_sparsity_out(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s5;
+    case 0: return casadi_s7;
     default: return 0;
   }
 }
@@ -1806,7 +2690,7 @@ CASADI_SYMBOL_EXPORT int twr_backstepping_pitch_work_bytes(casadi_int *sz_arg, c
 }
 
 /* twr_backstepping_yaw:(x[2],phid[3],c[2])->(u2) */
-static int casadi_f11(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f17(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)iw; (void)w; (void)mem;
   casadi_real a0, a1, a2, a3, a4, a5, a6, a7, a8;
   a0=-1.8839932401982878e-02;
@@ -1843,7 +2727,7 @@ static int casadi_f11(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int twr_backstepping_yaw(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f11(arg, res, iw, w, mem);
+  return casadi_f17(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int twr_backstepping_yaw_checkout(void) {
@@ -1889,7 +2773,7 @@ CASADI_SYMBOL_EXPORT const char* twr_backstepping_yaw_name_out(casadi_int i) {
 CASADI_SYMBOL_EXPORT const casadi_int* twr_backstepping_yaw_sparsity_in(casadi_int i) {
   switch (i) {
     case 0: return casadi_s1;
-    case 1: return casadi_s6;
+    case 1: return casadi_s8;
     case 2: return casadi_s1;
     default: return 0;
   }
@@ -1897,7 +2781,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* twr_backstepping_yaw_sparsity_in(casadi_i
 
 CASADI_SYMBOL_EXPORT const casadi_int* twr_backstepping_yaw_sparsity_out(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s5;
+    case 0: return casadi_s7;
     default: return 0;
   }
 }
@@ -1911,6 +2795,924 @@ CASADI_SYMBOL_EXPORT int twr_backstepping_yaw_work(casadi_int *sz_arg, casadi_in
 }
 
 CASADI_SYMBOL_EXPORT int twr_backstepping_yaw_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 3*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* twr_lumped_gains_state_feedback_pitch:(K[4])->(k[7]) */
+static int casadi_f18(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)iw; (void)w; (void)mem;
+  casadi_real a0, a1, a2, a3, a4, a5;
+  a0=arg[0]? arg[0][1] : 0;
+  if (res[0]!=0) res[0][0]=a0;
+  a1=arg[0]? arg[0][3] : 0;
+  if (res[0]!=0) res[0][1]=a1;
+  a2=7.0621468926553673e-17;
+  a3=arg[0]? arg[0][0] : 0;
+  a2=(a2*a3);
+  if (res[0]!=0) res[0][2]=a2;
+  a2=arg[0]? arg[0][2] : 0;
+  if (res[0]!=0) res[0][3]=a2;
+  a4=2.1344444848420037e+00;
+  a5=2.0745762711864404e+00;
+  a5=(a5*a2);
+  a4=(a4+a5);
+  if (res[0]!=0) res[0][4]=a4;
+  a4=-4.9211043362027480e-02;
+  a5=-1.3863404689092761e-02;
+  a0=(a5*a0);
+  a4=(a4+a0);
+  a0=2.8760690405846678e-02;
+  a3=(a0*a3);
+  a4=(a4+a3);
+  if (res[0]!=0) res[0][5]=a4;
+  a4=4.3854143113641351e-02;
+  a5=(a5*a1);
+  a4=(a4+a5);
+  a0=(a0*a2);
+  a4=(a4+a0);
+  if (res[0]!=0) res[0][6]=a4;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int twr_lumped_gains_state_feedback_pitch(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f18(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int twr_lumped_gains_state_feedback_pitch_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void twr_lumped_gains_state_feedback_pitch_release(int mem) {
+  (void)mem;
+}
+
+CASADI_SYMBOL_EXPORT void twr_lumped_gains_state_feedback_pitch_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void twr_lumped_gains_state_feedback_pitch_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int twr_lumped_gains_state_feedback_pitch_n_in(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_int twr_lumped_gains_state_feedback_pitch_n_out(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_real twr_lumped_gains_state_feedback_pitch_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* twr_lumped_gains_state_feedback_pitch_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "K";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* twr_lumped_gains_state_feedback_pitch_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "k";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* twr_lumped_gains_state_feedback_pitch_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s5;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* twr_lumped_gains_state_feedback_pitch_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s9;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int twr_lumped_gains_state_feedback_pitch_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 1;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int twr_lumped_gains_state_feedback_pitch_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 1*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* twr_state_feedback_pitch_lumped:(x[4],yd[5],k[7])->(u) */
+static int casadi_f19(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)iw; (void)w; (void)mem;
+  casadi_real a0, a1, a2, a3, a4;
+  a0=-1.8251503533178617e-04;
+  a1=arg[1]? arg[1][4] : 0;
+  a0=(a0*a1);
+  a1=arg[2]? arg[2][2] : 0;
+  a2=-14160000000000000.;
+  a3=arg[0]? arg[0][0] : 0;
+  a2=(a2*a3);
+  a3=29376000000000000.;
+  a4=arg[1]? arg[1][0] : 0;
+  a3=(a3*a4);
+  a2=(a2+a3);
+  a1=(a1*a2);
+  a0=(a0+a1);
+  a1=arg[2]? arg[2][4] : 0;
+  a2=arg[1]? arg[1][1] : 0;
+  a1=(a1*a2);
+  a0=(a0+a1);
+  a1=arg[2]? arg[2][0] : 0;
+  a2=arg[0]? arg[0][1] : 0;
+  a1=(a1*a2);
+  a0=(a0-a1);
+  a1=arg[2]? arg[2][1] : 0;
+  a2=arg[0]? arg[0][3] : 0;
+  a1=(a1*a2);
+  a0=(a0-a1);
+  a1=arg[2]? arg[2][3] : 0;
+  a2=arg[0]? arg[0][2] : 0;
+  a1=(a1*a2);
+  a0=(a0-a1);
+  a1=arg[2]? arg[2][5] : 0;
+  a2=arg[1]? arg[1][2] : 0;
+  a1=(a1*a2);
+  a0=(a0-a1);
+  a1=arg[2]? arg[2][6] : 0;
+  a2=arg[1]? arg[1][3] : 0;
+  a1=(a1*a2);
+  a0=(a0-a1);
+  if (res[0]!=0) res[0][0]=a0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int twr_state_feedback_pitch_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f19(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int twr_state_feedback_pitch_lumped_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void twr_state_feedback_pitch_lumped_release(int mem) {
+  (void)mem;
+}
+
+CASADI_SYMBOL_EXPORT void twr_state_feedback_pitch_lumped_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void twr_state_feedback_pitch_lumped_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int twr_state_feedback_pitch_lumped_n_in(void) { return 3;}
+
+CASADI_SYMBOL_EXPORT casadi_int twr_state_feedback_pitch_lumped_n_out(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_real twr_state_feedback_pitch_lumped_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* twr_state_feedback_pitch_lumped_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "x";
+    case 1: return "yd";
+    case 2: return "k";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* twr_state_feedback_pitch_lumped_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "u";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* twr_state_feedback_pitch_lumped_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s5;
+    case 1: return casadi_s6;
+    case 2: return casadi_s9;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* twr_state_feedback_pitch_lumped_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s7;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int twr_state_feedback_pitch_lumped_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 3;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int twr_state_feedback_pitch_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 3*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* twr_lumped_gains_state_feedback_yaw:(K[2])->(k[3]) */
+static int casadi_f20(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)iw; (void)w; (void)mem;
+  casadi_real a0, a1;
+  a0=arg[0]? arg[0][0] : 0;
+  if (res[0]!=0) res[0][0]=a0;
+  a0=1.8005015772870663e+00;
+  a1=arg[0]? arg[0][1] : 0;
+  a0=(a0+a1);
+  if (res[0]!=0) res[0][1]=a0;
+  if (res[0]!=0) res[0][2]=a1;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int twr_lumped_gains_state_feedback_yaw(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f20(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int twr_lumped_gains_state_feedback_yaw_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void twr_lumped_gains_state_feedback_yaw_release(int mem) {
+  (void)mem;
+}
+
+CASADI_SYMBOL_EXPORT void twr_lumped_gains_state_feedback_yaw_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void twr_lumped_gains_state_feedback_yaw_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int twr_lumped_gains_state_feedback_yaw_n_in(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_int twr_lumped_gains_state_feedback_yaw_n_out(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_real twr_lumped_gains_state_feedback_yaw_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* twr_lumped_gains_state_feedback_yaw_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "K";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* twr_lumped_gains_state_feedback_yaw_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "k";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* twr_lumped_gains_state_feedback_yaw_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s1;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* twr_lumped_gains_state_feedback_yaw_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s8;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int twr_lumped_gains_state_feedback_yaw_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 1;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int twr_lumped_gains_state_feedback_yaw_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 1*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* twr_state_feedback_yaw_lumped:(x[2],phid[3],k[3])->(u) */
+static int casadi_f21(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)iw; (void)w; (void)mem;
+  casadi_real a0, a1, a2, a3;
+  a0=1.8839932401982878e-02;
+  a1=arg[1]? arg[1][2] : 0;
+  a0=(a0*a1);
+  a1=arg[2]? arg[2][0] : 0;
+  a2=arg[1]? arg[1][0] : 0;
+  a3=arg[0]? arg[0][0] : 0;
+  a2=(a2-a3);
+  a1=(a1*a2);
+  a0=(a0+a1);
+  a1=arg[2]? arg[2][1] : 0;
+  a2=arg[1]? arg[1][1] : 0;
+  a1=(a1*a2);
+  a0=(a0+a1);
+  a1=arg[2]? arg[2][2] : 0;
+  a2=arg[0]? arg[0][1] : 0;
+  a1=(a1*a2);
+  a0=(a0-a1);
+  if (res[0]!=0) res[0][0]=a0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int twr_state_feedback_yaw_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f21(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int twr_state_feedback_yaw_lumped_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void twr_state_feedback_yaw_lumped_release(int mem) {
+  (void)mem;
+}
+
+CASADI_SYMBOL_EXPORT void twr_state_feedback_yaw_lumped_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void twr_state_feedback_yaw_lumped_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int twr_state_feedback_yaw_lumped_n_in(void) { return 3;}
+
+CASADI_SYMBOL_EXPORT casadi_int twr_state_feedback_yaw_lumped_n_out(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_real twr_state_feedback_yaw_lumped_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* twr_state_feedback_yaw_lumped_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "x";
+    case 1: return "phid";
+    case 2: return "k";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* twr_state_feedback_yaw_lumped_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "u";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* twr_state_feedback_yaw_lumped_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s1;
+    case 1: return casadi_s8;
+    case 2: return casadi_s8;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* twr_state_feedback_yaw_lumped_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s7;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int twr_state_feedback_yaw_lumped_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 3;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int twr_state_feedback_yaw_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 3*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* twr_lumped_gains_backstepping_pitch:(c[4])->(k[7]) */
+static int casadi_f22(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)iw; (void)w; (void)mem;
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12, a13, a14, a15;
+  a00=3.5893865802655087e+00;
+  a01=1.3165238945623695e-02;
+  a02=arg[0]? arg[0][1] : 0;
+  a03=arg[0]? arg[0][3] : 0;
+  a04=(a02*a03);
+  a05=(a01*a04);
+  a00=(a00+a05);
+  a05=1.3347753980955480e-02;
+  a06=arg[0]? arg[0][0] : 0;
+  a07=(a06*a03);
+  a08=(a05*a07);
+  a00=(a00+a08);
+  a08=(a05*a02);
+  a09=(a08*a06);
+  a00=(a00+a09);
+  a09=arg[0]? arg[0][2] : 0;
+  a01=(a01*a09);
+  a10=(a01*a06);
+  a00=(a00+a10);
+  a01=(a01*a02);
+  a00=(a00+a01);
+  a01=1.8251503533178617e-04;
+  a10=(a01*a02);
+  a11=(a10*a09);
+  a12=(a07*a11);
+  a00=(a00+a12);
+  a05=(a05*a09);
+  a12=(a05*a03);
+  a00=(a00+a12);
+  if (res[0]!=0) res[0][0]=a00;
+  a00=-1.0288580441640378e+00;
+  a00=(a00+a08);
+  a08=(a07*a10);
+  a12=(a01*a09);
+  a13=(a07*a12);
+  a08=(a08+a13);
+  a13=(a09*a03);
+  a14=(a10*a13);
+  a08=(a08+a14);
+  a14=(a10*a06);
+  a15=(a14*a09);
+  a08=(a08+a15);
+  a00=(a00+a08);
+  a00=(a00+a05);
+  a05=1.3530269016287268e-02;
+  a15=(a05*a06);
+  a00=(a00+a15);
+  a05=(a05*a03);
+  a00=(a00+a05);
+  if (res[0]!=0) res[0][1]=a00;
+  a00=6.2130662898892358e-21;
+  a05=(a00*a07);
+  a05=(a00+a05);
+  a15=(a00*a13);
+  a05=(a05+a15);
+  a00=(a00*a06);
+  a15=(a00*a02);
+  a05=(a05+a15);
+  a00=(a00*a04);
+  a00=(a00*a09);
+  a05=(a05+a00);
+  if (res[0]!=0) res[0][2]=a05;
+  a05=1.0288580441640378e+00;
+  a00=8.7977018664831577e-05;
+  a02=(a00*a02);
+  a05=(a05+a02);
+  a00=(a00*a09);
+  a05=(a05+a00);
+  a04=1.7595403732966315e-04;
+  a15=(a04*a06);
+  a05=(a05+a15);
+  a04=(a04*a03);
+  a05=(a05+a04);
+  a04=(a02*a07);
+  a05=(a05+a04);
+  a13=(a02*a13);
+  a05=(a05+a13);
+  a00=(a00*a07);
+  a05=(a05+a00);
+  a02=(a02*a06);
+  a02=(a02*a09);
+  a05=(a05+a02);
+  if (res[0]!=0) res[0][3]=a05;
+  a05=(a10+a12);
+  a08=(a08+a05);
+  a02=3.6503007066357234e-04;
+  a09=(a02*a06);
+  a08=(a08+a09);
+  a02=(a02*a03);
+  a08=(a08+a02);
+  if (res[0]!=0) res[0][4]=a08;
+  a08=5.4754510599535852e-04;
+  a08=(a08+a11);
+  a08=(a08+a14);
+  a14=(a01*a06);
+  a11=(a14*a03);
+  a08=(a08+a11);
+  a10=(a10*a03);
+  a08=(a08+a10);
+  a06=(a12*a06);
+  a08=(a08+a06);
+  a12=(a12*a03);
+  a08=(a08+a12);
+  if (res[0]!=0) res[0][5]=a08;
+  a05=(a05+a14);
+  a01=(a01*a03);
+  a05=(a05+a01);
+  if (res[0]!=0) res[0][6]=a05;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int twr_lumped_gains_backstepping_pitch(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f22(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int twr_lumped_gains_backstepping_pitch_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void twr_lumped_gains_backstepping_pitch_release(int mem) {
+  (void)mem;
+}
+
+CASADI_SYMBOL_EXPORT void twr_lumped_gains_backstepping_pitch_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void twr_lumped_gains_backstepping_pitch_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int twr_lumped_gains_backstepping_pitch_n_in(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_int twr_lumped_gains_backstepping_pitch_n_out(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_real twr_lumped_gains_backstepping_pitch_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* twr_lumped_gains_backstepping_pitch_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "c";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* twr_lumped_gains_backstepping_pitch_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "k";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* twr_lumped_gains_backstepping_pitch_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s5;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* twr_lumped_gains_backstepping_pitch_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s9;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int twr_lumped_gains_backstepping_pitch_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 1;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int twr_lumped_gains_backstepping_pitch_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 1*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* twr_backstepping_pitch_lumped:(x[4],yd[5],k[7])->(u) */
+static int casadi_f23(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)iw; (void)w; (void)mem;
+  casadi_real a0, a1, a2, a3, a4;
+  a0=-1.8251503533178617e-04;
+  a1=arg[1]? arg[1][4] : 0;
+  a0=(a0*a1);
+  a1=arg[2]? arg[2][0] : 0;
+  a2=arg[0]? arg[0][1] : 0;
+  a1=(a1*a2);
+  a0=(a0+a1);
+  a1=arg[2]? arg[2][1] : 0;
+  a2=arg[0]? arg[0][3] : 0;
+  a1=(a1*a2);
+  a0=(a0+a1);
+  a1=arg[2]? arg[2][2] : 0;
+  a2=-29376000000000000.;
+  a3=arg[1]? arg[1][0] : 0;
+  a2=(a2*a3);
+  a3=14160000000000000.;
+  a4=arg[0]? arg[0][0] : 0;
+  a3=(a3*a4);
+  a2=(a2+a3);
+  a1=(a1*a2);
+  a0=(a0+a1);
+  a1=arg[2]? arg[2][3] : 0;
+  a2=arg[0]? arg[0][2] : 0;
+  a1=(a1*a2);
+  a0=(a0+a1);
+  a1=arg[2]? arg[2][4] : 0;
+  a2=arg[1]? arg[1][1] : 0;
+  a1=(a1*a2);
+  a0=(a0-a1);
+  a1=arg[2]? arg[2][5] : 0;
+  a2=arg[1]? arg[1][2] : 0;
+  a1=(a1*a2);
+  a0=(a0-a1);
+  a1=arg[2]? arg[2][6] : 0;
+  a2=arg[1]? arg[1][3] : 0;
+  a1=(a1*a2);
+  a0=(a0-a1);
+  if (res[0]!=0) res[0][0]=a0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int twr_backstepping_pitch_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f23(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int twr_backstepping_pitch_lumped_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void twr_backstepping_pitch_lumped_release(int mem) {
+  (void)mem;
+}
+
+CASADI_SYMBOL_EXPORT void twr_backstepping_pitch_lumped_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void twr_backstepping_pitch_lumped_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int twr_backstepping_pitch_lumped_n_in(void) { return 3;}
+
+CASADI_SYMBOL_EXPORT casadi_int twr_backstepping_pitch_lumped_n_out(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_real twr_backstepping_pitch_lumped_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* twr_backstepping_pitch_lumped_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "x";
+    case 1: return "yd";
+    case 2: return "k";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* twr_backstepping_pitch_lumped_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "u";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* twr_backstepping_pitch_lumped_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s5;
+    case 1: return casadi_s6;
+    case 2: return casadi_s9;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* twr_backstepping_pitch_lumped_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s7;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int twr_backstepping_pitch_lumped_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 3;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int twr_backstepping_pitch_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 3*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* twr_lumped_gains_backstepping_yaw:(c[2])->(k[3]) */
+static int casadi_f24(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)iw; (void)w; (void)mem;
+  casadi_real a0, a1, a2, a3;
+  a0=1.8839932401982878e-02;
+  a1=arg[0]? arg[0][0] : 0;
+  a1=(a0*a1);
+  a2=arg[0]? arg[0][1] : 0;
+  a3=(a1*a2);
+  a3=(a0+a3);
+  if (res[0]!=0) res[0][0]=a3;
+  a0=(a0*a2);
+  a1=(a1+a0);
+  if (res[0]!=0) res[0][1]=a1;
+  a0=-1.8005015772870663e+00;
+  a0=(a0+a1);
+  if (res[0]!=0) res[0][2]=a0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int twr_lumped_gains_backstepping_yaw(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f24(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int twr_lumped_gains_backstepping_yaw_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void twr_lumped_gains_backstepping_yaw_release(int mem) {
+  (void)mem;
+}
+
+CASADI_SYMBOL_EXPORT void twr_lumped_gains_backstepping_yaw_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void twr_lumped_gains_backstepping_yaw_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int twr_lumped_gains_backstepping_yaw_n_in(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_int twr_lumped_gains_backstepping_yaw_n_out(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_real twr_lumped_gains_backstepping_yaw_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* twr_lumped_gains_backstepping_yaw_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "c";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* twr_lumped_gains_backstepping_yaw_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "k";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* twr_lumped_gains_backstepping_yaw_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s1;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* twr_lumped_gains_backstepping_yaw_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s8;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int twr_lumped_gains_backstepping_yaw_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 1;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int twr_lumped_gains_backstepping_yaw_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 1*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* twr_backstepping_yaw_lumped:(x[2],phid[3],k[3])->(u) */
+static int casadi_f25(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)iw; (void)w; (void)mem;
+  casadi_real a0, a1, a2, a3;
+  a0=1.8839932401982878e-02;
+  a1=arg[1]? arg[1][2] : 0;
+  a0=(a0*a1);
+  a1=arg[2]? arg[2][0] : 0;
+  a2=arg[1]? arg[1][0] : 0;
+  a3=arg[0]? arg[0][0] : 0;
+  a2=(a2-a3);
+  a1=(a1*a2);
+  a0=(a0+a1);
+  a1=arg[2]? arg[2][1] : 0;
+  a2=arg[1]? arg[1][1] : 0;
+  a1=(a1*a2);
+  a0=(a0+a1);
+  a1=arg[2]? arg[2][2] : 0;
+  a2=arg[0]? arg[0][1] : 0;
+  a1=(a1*a2);
+  a0=(a0-a1);
+  if (res[0]!=0) res[0][0]=a0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int twr_backstepping_yaw_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f25(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int twr_backstepping_yaw_lumped_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void twr_backstepping_yaw_lumped_release(int mem) {
+  (void)mem;
+}
+
+CASADI_SYMBOL_EXPORT void twr_backstepping_yaw_lumped_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void twr_backstepping_yaw_lumped_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int twr_backstepping_yaw_lumped_n_in(void) { return 3;}
+
+CASADI_SYMBOL_EXPORT casadi_int twr_backstepping_yaw_lumped_n_out(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_real twr_backstepping_yaw_lumped_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* twr_backstepping_yaw_lumped_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "x";
+    case 1: return "phid";
+    case 2: return "k";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* twr_backstepping_yaw_lumped_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "u";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* twr_backstepping_yaw_lumped_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s1;
+    case 1: return casadi_s8;
+    case 2: return casadi_s8;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* twr_backstepping_yaw_lumped_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s7;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int twr_backstepping_yaw_lumped_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 3;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int twr_backstepping_yaw_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   if (sz_arg) *sz_arg = 3*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 1*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);

@@ -51,6 +51,50 @@ int twr_plant_exact_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_in
 #define twr_plant_exact_SZ_IW 0
 #define twr_plant_exact_SZ_W 0
 
+/* twr_lumped_parameters_exact:(p[18])->(k[12]): The 12 lumped parameters k(p) of
+ * twr_plant_exact_lumped (twr_symbolic.lumped); parameters in the order g m R J_w M W D H
+ * L J_psi J_phi J_m R_m K_b K_t n f_m f_w */
+int twr_lumped_parameters_exact(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int twr_lumped_parameters_exact_checkout(void);
+void twr_lumped_parameters_exact_release(int mem);
+void twr_lumped_parameters_exact_incref(void);
+void twr_lumped_parameters_exact_decref(void);
+casadi_int twr_lumped_parameters_exact_n_in(void);
+casadi_int twr_lumped_parameters_exact_n_out(void);
+casadi_real twr_lumped_parameters_exact_default_in(casadi_int i);
+const char* twr_lumped_parameters_exact_name_in(casadi_int i);
+const char* twr_lumped_parameters_exact_name_out(casadi_int i);
+const casadi_int* twr_lumped_parameters_exact_sparsity_in(casadi_int i);
+const casadi_int* twr_lumped_parameters_exact_sparsity_out(casadi_int i);
+int twr_lumped_parameters_exact_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int twr_lumped_parameters_exact_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define twr_lumped_parameters_exact_SZ_ARG 1
+#define twr_lumped_parameters_exact_SZ_RES 1
+#define twr_lumped_parameters_exact_SZ_IW 0
+#define twr_lumped_parameters_exact_SZ_W 0
+
+/* twr_plant_exact_lumped:(x[6],v[2],k[12])->(xdot[6]): Nonlinear plant, exact form, in
+ * lumped parameters: xdot = F(x, v, k), k = twr_lumped_parameters_exact(p); x = [theta,
+ * psi, theta_dot, psi_dot, phi, phi_dot]; v = [v_l, v_r] motor voltages [V] */
+int twr_plant_exact_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int twr_plant_exact_lumped_checkout(void);
+void twr_plant_exact_lumped_release(int mem);
+void twr_plant_exact_lumped_incref(void);
+void twr_plant_exact_lumped_decref(void);
+casadi_int twr_plant_exact_lumped_n_in(void);
+casadi_int twr_plant_exact_lumped_n_out(void);
+casadi_real twr_plant_exact_lumped_default_in(casadi_int i);
+const char* twr_plant_exact_lumped_name_in(casadi_int i);
+const char* twr_plant_exact_lumped_name_out(casadi_int i);
+const casadi_int* twr_plant_exact_lumped_sparsity_in(casadi_int i);
+const casadi_int* twr_plant_exact_lumped_sparsity_out(casadi_int i);
+int twr_plant_exact_lumped_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int twr_plant_exact_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define twr_plant_exact_lumped_SZ_ARG 3
+#define twr_plant_exact_lumped_SZ_RES 1
+#define twr_plant_exact_lumped_SZ_IW 0
+#define twr_plant_exact_lumped_SZ_W 0
+
 /* twr_plant_paper:(x[6],v[2],p[18])->(xdot[6]): Nonlinear plant, paper form: xdot = F(x,
  * v, p); x = [theta, psi, theta_dot, psi_dot, phi, phi_dot]; v = [v_l, v_r] motor voltages
  * [V]; parameters in the order g m R J_w M W D H L J_psi J_phi J_m R_m K_b K_t n f_m f_w */
@@ -73,10 +117,54 @@ int twr_plant_paper_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_in
 #define twr_plant_paper_SZ_IW 0
 #define twr_plant_paper_SZ_W 0
 
-/* twr_plant_linear:(x[6],v[2],p[18])->(xdot[6]): Linear plant at the upright equilibrium:
- * xdot = A(p) x + B(p) v; x = [theta, psi, theta_dot, psi_dot, phi, phi_dot]; v = [v_l,
- * v_r] motor voltages [V]; parameters in the order g m R J_w M W D H L J_psi J_phi J_m R_m
- * K_b K_t n f_m f_w */
+/* twr_lumped_parameters_paper:(p[18])->(k[12]): The 12 lumped parameters k(p) of
+ * twr_plant_paper_lumped (twr_symbolic.lumped); parameters in the order g m R J_w M W D H
+ * L J_psi J_phi J_m R_m K_b K_t n f_m f_w */
+int twr_lumped_parameters_paper(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int twr_lumped_parameters_paper_checkout(void);
+void twr_lumped_parameters_paper_release(int mem);
+void twr_lumped_parameters_paper_incref(void);
+void twr_lumped_parameters_paper_decref(void);
+casadi_int twr_lumped_parameters_paper_n_in(void);
+casadi_int twr_lumped_parameters_paper_n_out(void);
+casadi_real twr_lumped_parameters_paper_default_in(casadi_int i);
+const char* twr_lumped_parameters_paper_name_in(casadi_int i);
+const char* twr_lumped_parameters_paper_name_out(casadi_int i);
+const casadi_int* twr_lumped_parameters_paper_sparsity_in(casadi_int i);
+const casadi_int* twr_lumped_parameters_paper_sparsity_out(casadi_int i);
+int twr_lumped_parameters_paper_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int twr_lumped_parameters_paper_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define twr_lumped_parameters_paper_SZ_ARG 1
+#define twr_lumped_parameters_paper_SZ_RES 1
+#define twr_lumped_parameters_paper_SZ_IW 0
+#define twr_lumped_parameters_paper_SZ_W 0
+
+/* twr_plant_paper_lumped:(x[6],v[2],k[12])->(xdot[6]): Nonlinear plant, paper form, in
+ * lumped parameters: xdot = F(x, v, k), k = twr_lumped_parameters_paper(p); x = [theta,
+ * psi, theta_dot, psi_dot, phi, phi_dot]; v = [v_l, v_r] motor voltages [V] */
+int twr_plant_paper_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int twr_plant_paper_lumped_checkout(void);
+void twr_plant_paper_lumped_release(int mem);
+void twr_plant_paper_lumped_incref(void);
+void twr_plant_paper_lumped_decref(void);
+casadi_int twr_plant_paper_lumped_n_in(void);
+casadi_int twr_plant_paper_lumped_n_out(void);
+casadi_real twr_plant_paper_lumped_default_in(casadi_int i);
+const char* twr_plant_paper_lumped_name_in(casadi_int i);
+const char* twr_plant_paper_lumped_name_out(casadi_int i);
+const casadi_int* twr_plant_paper_lumped_sparsity_in(casadi_int i);
+const casadi_int* twr_plant_paper_lumped_sparsity_out(casadi_int i);
+int twr_plant_paper_lumped_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int twr_plant_paper_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define twr_plant_paper_lumped_SZ_ARG 3
+#define twr_plant_paper_lumped_SZ_RES 1
+#define twr_plant_paper_lumped_SZ_IW 0
+#define twr_plant_paper_lumped_SZ_W 0
+
+/* twr_plant_linear:(x[6],v[2],p[18])->(xdot[6]): Linear plant at the upright equilibrium,
+ * xdot = A(p) x + B(p) v: xdot = F(x, v, p); x = [theta, psi, theta_dot, psi_dot, phi,
+ * phi_dot]; v = [v_l, v_r] motor voltages [V]; parameters in the order g m R J_w M W D H L
+ * J_psi J_phi J_m R_m K_b K_t n f_m f_w */
 int twr_plant_linear(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int twr_plant_linear_checkout(void);
 void twr_plant_linear_release(int mem);
@@ -95,6 +183,51 @@ int twr_plant_linear_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_i
 #define twr_plant_linear_SZ_RES 1
 #define twr_plant_linear_SZ_IW 0
 #define twr_plant_linear_SZ_W 0
+
+/* twr_lumped_parameters_linear:(p[18])->(k[10]): The 10 lumped parameters k(p) of
+ * twr_plant_linear_lumped (twr_symbolic.lumped); parameters in the order g m R J_w M W D H
+ * L J_psi J_phi J_m R_m K_b K_t n f_m f_w */
+int twr_lumped_parameters_linear(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int twr_lumped_parameters_linear_checkout(void);
+void twr_lumped_parameters_linear_release(int mem);
+void twr_lumped_parameters_linear_incref(void);
+void twr_lumped_parameters_linear_decref(void);
+casadi_int twr_lumped_parameters_linear_n_in(void);
+casadi_int twr_lumped_parameters_linear_n_out(void);
+casadi_real twr_lumped_parameters_linear_default_in(casadi_int i);
+const char* twr_lumped_parameters_linear_name_in(casadi_int i);
+const char* twr_lumped_parameters_linear_name_out(casadi_int i);
+const casadi_int* twr_lumped_parameters_linear_sparsity_in(casadi_int i);
+const casadi_int* twr_lumped_parameters_linear_sparsity_out(casadi_int i);
+int twr_lumped_parameters_linear_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int twr_lumped_parameters_linear_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define twr_lumped_parameters_linear_SZ_ARG 1
+#define twr_lumped_parameters_linear_SZ_RES 1
+#define twr_lumped_parameters_linear_SZ_IW 0
+#define twr_lumped_parameters_linear_SZ_W 0
+
+/* twr_plant_linear_lumped:(x[6],v[2],k[10])->(xdot[6]): Linear plant at the upright
+ * equilibrium, xdot = A(p) x + B(p) v, in lumped parameters: xdot = F(x, v, k), k =
+ * twr_lumped_parameters_linear(p); x = [theta, psi, theta_dot, psi_dot, phi, phi_dot]; v =
+ * [v_l, v_r] motor voltages [V] */
+int twr_plant_linear_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int twr_plant_linear_lumped_checkout(void);
+void twr_plant_linear_lumped_release(int mem);
+void twr_plant_linear_lumped_incref(void);
+void twr_plant_linear_lumped_decref(void);
+casadi_int twr_plant_linear_lumped_n_in(void);
+casadi_int twr_plant_linear_lumped_n_out(void);
+casadi_real twr_plant_linear_lumped_default_in(casadi_int i);
+const char* twr_plant_linear_lumped_name_in(casadi_int i);
+const char* twr_plant_linear_lumped_name_out(casadi_int i);
+const casadi_int* twr_plant_linear_lumped_sparsity_in(casadi_int i);
+const casadi_int* twr_plant_linear_lumped_sparsity_out(casadi_int i);
+int twr_plant_linear_lumped_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int twr_plant_linear_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define twr_plant_linear_lumped_SZ_ARG 3
+#define twr_plant_linear_lumped_SZ_RES 1
+#define twr_plant_linear_lumped_SZ_IW 0
+#define twr_plant_linear_lumped_SZ_W 0
 
 /* twr_flat_map:(x[4])->(z[4]): z = T x, the chain-of-integrators coordinates of eq. (23);
  * x = [theta, psi, theta_dot, psi_dot]; yd = [y_d, y_d', y_d'', y_d''', y_d''''] */
@@ -290,6 +423,174 @@ int twr_backstepping_yaw_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casa
 #define twr_backstepping_yaw_SZ_RES 1
 #define twr_backstepping_yaw_SZ_IW 0
 #define twr_backstepping_yaw_SZ_W 0
+
+/* twr_lumped_gains_state_feedback_pitch:(K[4])->(k[7]): The 7 coefficients k(K) of
+ * twr_state_feedback_pitch_lumped, u = k . [x, yd] */
+int twr_lumped_gains_state_feedback_pitch(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int twr_lumped_gains_state_feedback_pitch_checkout(void);
+void twr_lumped_gains_state_feedback_pitch_release(int mem);
+void twr_lumped_gains_state_feedback_pitch_incref(void);
+void twr_lumped_gains_state_feedback_pitch_decref(void);
+casadi_int twr_lumped_gains_state_feedback_pitch_n_in(void);
+casadi_int twr_lumped_gains_state_feedback_pitch_n_out(void);
+casadi_real twr_lumped_gains_state_feedback_pitch_default_in(casadi_int i);
+const char* twr_lumped_gains_state_feedback_pitch_name_in(casadi_int i);
+const char* twr_lumped_gains_state_feedback_pitch_name_out(casadi_int i);
+const casadi_int* twr_lumped_gains_state_feedback_pitch_sparsity_in(casadi_int i);
+const casadi_int* twr_lumped_gains_state_feedback_pitch_sparsity_out(casadi_int i);
+int twr_lumped_gains_state_feedback_pitch_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int twr_lumped_gains_state_feedback_pitch_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define twr_lumped_gains_state_feedback_pitch_SZ_ARG 1
+#define twr_lumped_gains_state_feedback_pitch_SZ_RES 1
+#define twr_lumped_gains_state_feedback_pitch_SZ_IW 0
+#define twr_lumped_gains_state_feedback_pitch_SZ_W 0
+
+/* twr_state_feedback_pitch_lumped:(x[4],yd[5],k[7])->(u): twr_state_feedback_pitch with
+ * its gains lumped: u = k . [x, yd], k = twr_lumped_gains_state_feedback_pitch(K) */
+int twr_state_feedback_pitch_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int twr_state_feedback_pitch_lumped_checkout(void);
+void twr_state_feedback_pitch_lumped_release(int mem);
+void twr_state_feedback_pitch_lumped_incref(void);
+void twr_state_feedback_pitch_lumped_decref(void);
+casadi_int twr_state_feedback_pitch_lumped_n_in(void);
+casadi_int twr_state_feedback_pitch_lumped_n_out(void);
+casadi_real twr_state_feedback_pitch_lumped_default_in(casadi_int i);
+const char* twr_state_feedback_pitch_lumped_name_in(casadi_int i);
+const char* twr_state_feedback_pitch_lumped_name_out(casadi_int i);
+const casadi_int* twr_state_feedback_pitch_lumped_sparsity_in(casadi_int i);
+const casadi_int* twr_state_feedback_pitch_lumped_sparsity_out(casadi_int i);
+int twr_state_feedback_pitch_lumped_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int twr_state_feedback_pitch_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define twr_state_feedback_pitch_lumped_SZ_ARG 3
+#define twr_state_feedback_pitch_lumped_SZ_RES 1
+#define twr_state_feedback_pitch_lumped_SZ_IW 0
+#define twr_state_feedback_pitch_lumped_SZ_W 0
+
+/* twr_lumped_gains_state_feedback_yaw:(K[2])->(k[3]): The 3 coefficients k(K) of
+ * twr_state_feedback_yaw_lumped, u = k . [x, phid] */
+int twr_lumped_gains_state_feedback_yaw(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int twr_lumped_gains_state_feedback_yaw_checkout(void);
+void twr_lumped_gains_state_feedback_yaw_release(int mem);
+void twr_lumped_gains_state_feedback_yaw_incref(void);
+void twr_lumped_gains_state_feedback_yaw_decref(void);
+casadi_int twr_lumped_gains_state_feedback_yaw_n_in(void);
+casadi_int twr_lumped_gains_state_feedback_yaw_n_out(void);
+casadi_real twr_lumped_gains_state_feedback_yaw_default_in(casadi_int i);
+const char* twr_lumped_gains_state_feedback_yaw_name_in(casadi_int i);
+const char* twr_lumped_gains_state_feedback_yaw_name_out(casadi_int i);
+const casadi_int* twr_lumped_gains_state_feedback_yaw_sparsity_in(casadi_int i);
+const casadi_int* twr_lumped_gains_state_feedback_yaw_sparsity_out(casadi_int i);
+int twr_lumped_gains_state_feedback_yaw_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int twr_lumped_gains_state_feedback_yaw_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define twr_lumped_gains_state_feedback_yaw_SZ_ARG 1
+#define twr_lumped_gains_state_feedback_yaw_SZ_RES 1
+#define twr_lumped_gains_state_feedback_yaw_SZ_IW 0
+#define twr_lumped_gains_state_feedback_yaw_SZ_W 0
+
+/* twr_state_feedback_yaw_lumped:(x[2],phid[3],k[3])->(u): twr_state_feedback_yaw with its
+ * gains lumped: u = k . [x, phid], k = twr_lumped_gains_state_feedback_yaw(K) */
+int twr_state_feedback_yaw_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int twr_state_feedback_yaw_lumped_checkout(void);
+void twr_state_feedback_yaw_lumped_release(int mem);
+void twr_state_feedback_yaw_lumped_incref(void);
+void twr_state_feedback_yaw_lumped_decref(void);
+casadi_int twr_state_feedback_yaw_lumped_n_in(void);
+casadi_int twr_state_feedback_yaw_lumped_n_out(void);
+casadi_real twr_state_feedback_yaw_lumped_default_in(casadi_int i);
+const char* twr_state_feedback_yaw_lumped_name_in(casadi_int i);
+const char* twr_state_feedback_yaw_lumped_name_out(casadi_int i);
+const casadi_int* twr_state_feedback_yaw_lumped_sparsity_in(casadi_int i);
+const casadi_int* twr_state_feedback_yaw_lumped_sparsity_out(casadi_int i);
+int twr_state_feedback_yaw_lumped_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int twr_state_feedback_yaw_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define twr_state_feedback_yaw_lumped_SZ_ARG 3
+#define twr_state_feedback_yaw_lumped_SZ_RES 1
+#define twr_state_feedback_yaw_lumped_SZ_IW 0
+#define twr_state_feedback_yaw_lumped_SZ_W 0
+
+/* twr_lumped_gains_backstepping_pitch:(c[4])->(k[7]): The 7 coefficients k(c) of
+ * twr_backstepping_pitch_lumped, u = k . [x, yd] */
+int twr_lumped_gains_backstepping_pitch(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int twr_lumped_gains_backstepping_pitch_checkout(void);
+void twr_lumped_gains_backstepping_pitch_release(int mem);
+void twr_lumped_gains_backstepping_pitch_incref(void);
+void twr_lumped_gains_backstepping_pitch_decref(void);
+casadi_int twr_lumped_gains_backstepping_pitch_n_in(void);
+casadi_int twr_lumped_gains_backstepping_pitch_n_out(void);
+casadi_real twr_lumped_gains_backstepping_pitch_default_in(casadi_int i);
+const char* twr_lumped_gains_backstepping_pitch_name_in(casadi_int i);
+const char* twr_lumped_gains_backstepping_pitch_name_out(casadi_int i);
+const casadi_int* twr_lumped_gains_backstepping_pitch_sparsity_in(casadi_int i);
+const casadi_int* twr_lumped_gains_backstepping_pitch_sparsity_out(casadi_int i);
+int twr_lumped_gains_backstepping_pitch_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int twr_lumped_gains_backstepping_pitch_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define twr_lumped_gains_backstepping_pitch_SZ_ARG 1
+#define twr_lumped_gains_backstepping_pitch_SZ_RES 1
+#define twr_lumped_gains_backstepping_pitch_SZ_IW 0
+#define twr_lumped_gains_backstepping_pitch_SZ_W 0
+
+/* twr_backstepping_pitch_lumped:(x[4],yd[5],k[7])->(u): twr_backstepping_pitch with its
+ * gains lumped: u = k . [x, yd], k = twr_lumped_gains_backstepping_pitch(c) */
+int twr_backstepping_pitch_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int twr_backstepping_pitch_lumped_checkout(void);
+void twr_backstepping_pitch_lumped_release(int mem);
+void twr_backstepping_pitch_lumped_incref(void);
+void twr_backstepping_pitch_lumped_decref(void);
+casadi_int twr_backstepping_pitch_lumped_n_in(void);
+casadi_int twr_backstepping_pitch_lumped_n_out(void);
+casadi_real twr_backstepping_pitch_lumped_default_in(casadi_int i);
+const char* twr_backstepping_pitch_lumped_name_in(casadi_int i);
+const char* twr_backstepping_pitch_lumped_name_out(casadi_int i);
+const casadi_int* twr_backstepping_pitch_lumped_sparsity_in(casadi_int i);
+const casadi_int* twr_backstepping_pitch_lumped_sparsity_out(casadi_int i);
+int twr_backstepping_pitch_lumped_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int twr_backstepping_pitch_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define twr_backstepping_pitch_lumped_SZ_ARG 3
+#define twr_backstepping_pitch_lumped_SZ_RES 1
+#define twr_backstepping_pitch_lumped_SZ_IW 0
+#define twr_backstepping_pitch_lumped_SZ_W 0
+
+/* twr_lumped_gains_backstepping_yaw:(c[2])->(k[3]): The 3 coefficients k(c) of
+ * twr_backstepping_yaw_lumped, u = k . [x, phid] */
+int twr_lumped_gains_backstepping_yaw(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int twr_lumped_gains_backstepping_yaw_checkout(void);
+void twr_lumped_gains_backstepping_yaw_release(int mem);
+void twr_lumped_gains_backstepping_yaw_incref(void);
+void twr_lumped_gains_backstepping_yaw_decref(void);
+casadi_int twr_lumped_gains_backstepping_yaw_n_in(void);
+casadi_int twr_lumped_gains_backstepping_yaw_n_out(void);
+casadi_real twr_lumped_gains_backstepping_yaw_default_in(casadi_int i);
+const char* twr_lumped_gains_backstepping_yaw_name_in(casadi_int i);
+const char* twr_lumped_gains_backstepping_yaw_name_out(casadi_int i);
+const casadi_int* twr_lumped_gains_backstepping_yaw_sparsity_in(casadi_int i);
+const casadi_int* twr_lumped_gains_backstepping_yaw_sparsity_out(casadi_int i);
+int twr_lumped_gains_backstepping_yaw_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int twr_lumped_gains_backstepping_yaw_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define twr_lumped_gains_backstepping_yaw_SZ_ARG 1
+#define twr_lumped_gains_backstepping_yaw_SZ_RES 1
+#define twr_lumped_gains_backstepping_yaw_SZ_IW 0
+#define twr_lumped_gains_backstepping_yaw_SZ_W 0
+
+/* twr_backstepping_yaw_lumped:(x[2],phid[3],k[3])->(u): twr_backstepping_yaw with its
+ * gains lumped: u = k . [x, phid], k = twr_lumped_gains_backstepping_yaw(c) */
+int twr_backstepping_yaw_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int twr_backstepping_yaw_lumped_checkout(void);
+void twr_backstepping_yaw_lumped_release(int mem);
+void twr_backstepping_yaw_lumped_incref(void);
+void twr_backstepping_yaw_lumped_decref(void);
+casadi_int twr_backstepping_yaw_lumped_n_in(void);
+casadi_int twr_backstepping_yaw_lumped_n_out(void);
+casadi_real twr_backstepping_yaw_lumped_default_in(casadi_int i);
+const char* twr_backstepping_yaw_lumped_name_in(casadi_int i);
+const char* twr_backstepping_yaw_lumped_name_out(casadi_int i);
+const casadi_int* twr_backstepping_yaw_lumped_sparsity_in(casadi_int i);
+const casadi_int* twr_backstepping_yaw_lumped_sparsity_out(casadi_int i);
+int twr_backstepping_yaw_lumped_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int twr_backstepping_yaw_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define twr_backstepping_yaw_lumped_SZ_ARG 3
+#define twr_backstepping_yaw_lumped_SZ_RES 1
+#define twr_backstepping_yaw_lumped_SZ_IW 0
+#define twr_backstepping_yaw_lumped_SZ_W 0
 void twr_generated_casadi_version(int* major, int* minor, int* patch);
 int twr_generated_casadi_int_size(void);
 int twr_generated_casadi_real_size(void);

@@ -10,6 +10,9 @@ from __future__ import annotations
 import ctypes
 import functools
 import importlib.resources
+import os
+from collections.abc import Callable, Iterable
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -17,7 +20,7 @@ import numpy as np
 from . import generated
 from .runtime import LoopSettings, Trajectory
 
-__all__ = ["library", "run", "runtime_sources"]
+__all__ = ["PreparedRun", "library", "run", "run_many", "runtime_sources"]
 
 _PLANT = {"linear": 0, "paper": 1, "exact": 2}
 _CONTROLLER = {"lqr": 0, "backstepping": 1}
@@ -66,37 +69,87 @@ def _pointer(array: np.ndarray):
     return array.ctypes.data_as(_double_p)
 
 
+class PreparedRun:
+    """One closed-loop run with its buffers allocated: call it to run the C loop.
+
+    ``trajectory()`` then cuts the buffers into a :class:`Trajectory`. Calling again
+    runs the same loop again (for timing without the Python set-up).
+    """
+
+    def __init__(self, x0, yd, phid, settings: LoopSettings, p, gains, *, directory=None):
+        self.yd = np.ascontiguousarray(np.atleast_2d(yd), dtype=float)
+        self.phid = np.ascontiguousarray(np.atleast_2d(phid), dtype=float)
+        n = len(self.yd)
+        if settings.sensors.delay >= MAX_DELAY:
+            raise ValueError(f"the C loop supports delays below {MAX_DELAY} samples")
+        self.settings = settings
+        self._arrays = [
+            np.ascontiguousarray(a, dtype=float) for a in (p, *gains, settings.sensors.noise(n), x0)
+        ]
+        p, g_pitch, g_yaw, self._noise, self._x0 = self._arrays
+        self.states, self.voltages = np.zeros((n + 1, 8)), np.zeros((n, 2))
+        self._settings = _Settings(
+            _PLANT[settings.plant],
+            _CONTROLLER[settings.controller],
+            settings.sample_period,
+            settings.substeps,
+            settings.v_max,
+            _pointer(p),
+            _pointer(g_pitch),
+            _pointer(g_yaw),
+            settings.sensors.encoder_counts or 0,
+            settings.sensors.delay,
+        )
+        self._function = library(directory).twr_loop_run
+        self._fell = ctypes.c_int(0)
+        self.done = 0
+
+    def __call__(self) -> int:
+        """Run the loop (the GIL is released meanwhile); the number of samples done."""
+        self.done = self._function(
+            ctypes.byref(self._settings), len(self.yd), _pointer(self._x0),
+            _pointer(self.yd), _pointer(self.phid), _pointer(self._noise),
+            _pointer(self.states), _pointer(self.voltages), ctypes.byref(self._fell),
+        )  # fmt: skip
+        if self.done < 0:
+            raise ValueError("the C loop rejected its settings")
+        return self.done
+
+    def trajectory(self) -> Trajectory:
+        """The last run's trajectory."""
+        return Trajectory.from_loop(
+            self.states, self.voltages, self.yd, self.phid, self.done,
+            bool(self._fell.value), self.settings.sample_period,
+        )  # fmt: skip
+
+
 def run(x0, yd, phid, settings: LoopSettings, p, gains, *, directory=None) -> Trajectory:
     """:func:`twr_symbolic.runtime.run`, in C. Same arguments, same result."""
-    yd = np.ascontiguousarray(np.atleast_2d(yd), dtype=float)
-    phid = np.ascontiguousarray(np.atleast_2d(phid), dtype=float)
-    n = len(yd)
-    if settings.sensors.delay >= MAX_DELAY:
-        raise ValueError(f"the C loop supports delays below {MAX_DELAY} samples")
-    p = np.ascontiguousarray(p, dtype=float)
-    g_pitch, g_yaw = (np.ascontiguousarray(g, dtype=float) for g in gains)
-    noise = np.ascontiguousarray(settings.sensors.noise(n))
-    x0 = np.ascontiguousarray(x0, dtype=float)
-    states, voltages = np.zeros((n + 1, 8)), np.zeros((n, 2))
-    c_settings = _Settings(
-        _PLANT[settings.plant],
-        _CONTROLLER[settings.controller],
-        settings.sample_period,
-        settings.substeps,
-        settings.v_max,
-        _pointer(p),
-        _pointer(g_pitch),
-        _pointer(g_yaw),
-        settings.sensors.encoder_counts or 0,
-        settings.sensors.delay,
-    )
-    fell = ctypes.c_int(0)
-    done = library(directory).twr_loop_run(
-        ctypes.byref(c_settings), n, _pointer(x0), _pointer(yd), _pointer(phid),
-        _pointer(noise), _pointer(states), _pointer(voltages), ctypes.byref(fell),
-    )  # fmt: skip
-    if done < 0:
-        raise ValueError("the C loop rejected its settings")
-    return Trajectory.from_loop(
-        states, voltages, yd, phid, done, bool(fell.value), settings.sample_period
-    )
+    prepared = PreparedRun(x0, yd, phid, settings, p, gains, directory=directory)
+    prepared()
+    return prepared.trajectory()
+
+
+def run_many(
+    runs: Iterable[tuple],
+    *,
+    reduce: Callable[[Trajectory], object] | None = None,
+    threads: int | None = None,
+    directory=None,
+) -> list:
+    """:func:`run` over many argument tuples ``(x0, yd, phid, settings, p, gains)``.
+
+    The loop releases the GIL (``ctypes``), so ``threads`` (default: one per core)
+    run in parallel in one process. ``reduce`` maps each trajectory to what is kept
+    (say its metrics) in the worker thread, so a large batch need not hold every
+    trajectory. Returns the results in the order of ``runs``.
+    """
+    threads = threads or os.cpu_count() or 1
+    library(directory)  # compile (once) before the threads start
+
+    def one(args):
+        trajectory = run(*args, directory=directory)
+        return trajectory if reduce is None else reduce(trajectory)
+
+    with ThreadPoolExecutor(threads) as pool:
+        return list(pool.map(one, runs))

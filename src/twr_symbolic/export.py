@@ -19,9 +19,10 @@ import sympy as sp
 from . import flatness
 from .design import FLAT_STATE, PITCH_REFERENCE, YAW_REFERENCE, ControllerDesign
 from .flatness import reference_state
-from .linearization import PITCH_STATE, YAW_STATE, linearize
+from .linearization import PITCH_STATE, YAW_STATE
 from .lqr import tracking_law
-from .mechanics import INPUTS, STATE, derive
+from .lumped import lump_expressions, lumped_plant
+from .mechanics import INPUTS, STATE
 from .parameters import NAMES, SYMBOLS
 
 __all__ = [
@@ -93,7 +94,12 @@ def _convert(expr: sp.Expr, env: dict) -> ca.SX:
 
 
 def to_casadi(
-    name: str, inputs: Sequence[Argument], outputs: Sequence[Argument], doc: str = ""
+    name: str,
+    inputs: Sequence[Argument],
+    outputs: Sequence[Argument],
+    doc: str = "",
+    *,
+    definitions: Sequence[tuple[sp.Symbol, sp.Expr]] = (),
 ) -> ca.Function:
     """A ``casadi.Function`` ``name(inputs) -> outputs`` from SymPy expressions.
 
@@ -107,6 +113,9 @@ def to_casadi(
         Slots of SymPy expressions in those symbols.
     doc
         Stored in the manifest and the C header, not in CasADi.
+    definitions
+        Intermediate symbols (such as lumped parameters) the outputs use, each
+        defined in the inputs and the earlier definitions; computed first.
 
     Raises
     ------
@@ -119,15 +128,15 @@ def to_casadi(
         for i, symbol in enumerate(slot.entries):
             env[symbol] = sx[i]
     provided = set(env)
+    for symbol, value in definitions:
+        _check_provided(name, [value], provided)
+        provided.add(symbol)
     expressions = [sp.sympify(e) for slot in outputs for e in slot.entries]
-    free = set().union(*(e.free_symbols for e in expressions)) - provided
-    if free:
-        names = ", ".join(sorted(str(s) for s in free))
-        raise FreeSymbolError(f"{name}: no argument provides the symbol(s) {names}")
-    replacements, reduced = sp.cse(expressions, order="canonical")
-    for symbol, value in replacements:
-        env[symbol] = _convert(value, env)
-    flat = [_convert(e, env) for e in reduced]
+    _check_provided(name, expressions, provided)
+    if definitions:
+        values = _cse([v for _, v in definitions], env, "d")
+        env.update(zip((s for s, _ in definitions), values))
+    flat = _cse(expressions, env, "x")
     results, start = [], 0
     for slot in outputs:
         results.append(ca.vertcat(*flat[start : start + len(slot.entries)]))
@@ -140,6 +149,25 @@ def to_casadi(
         [slot.name for slot in inputs],
         [slot.name for slot in outputs],
     )
+
+
+def _check_provided(name: str, expressions, provided: set) -> None:
+    free = set().union(*(sp.sympify(e).free_symbols for e in expressions)) - provided
+    if free:
+        names = ", ".join(sorted(str(s) for s in free))
+        raise FreeSymbolError(f"{name}: no argument provides the symbol(s) {names}")
+
+
+def _cse(expressions: list, env: dict, prefix: str) -> list:
+    """CasADi nodes of ``expressions``, their shared subexpressions computed once.
+
+    ``prefix`` names the subexpressions apart from those of another call.
+    """
+    names = sp.numbered_symbols(prefix)
+    replacements, reduced = sp.cse(expressions, symbols=names, order="canonical")
+    for symbol, value in replacements:
+        env[symbol] = _convert(value, env)
+    return [_convert(e, env) for e in reduced]
 
 
 _STATE_DOC = "x = [theta, psi, theta_dot, psi_dot, phi, phi_dot]"
@@ -165,31 +193,55 @@ def _exported(name: str, inputs, outputs, doc: str) -> tuple[str, Exported]:
 def plant_functions() -> dict[str, Exported]:
     """The plants, with the parameter vector as an input (for mismatched-plant studies).
 
-    ``twr_plant_exact`` and ``twr_plant_paper``: (x[6], v[2], p[18]) → xdot[6] of the
-    two forms of the equations of motion; ``twr_plant_linear``: xdot = A(p) x + B(p) v,
-    the linearization at the upright equilibrium (eqs. 21–22 in symbols).
+    For each form (``exact``, ``paper`` and ``linear``: xdot = A(p) x + B(p) v, the
+    linearization at the upright equilibrium, eqs. 21–22 in symbols) three functions
+    of :func:`twr_symbolic.lumped.lumped_plant`:
+
+    * ``twr_plant_<form>``: (x[6], v[2], p[18]) → xdot[6];
+    * ``twr_lumped_parameters_<form>``: p[18] → k, once per parameter vector;
+    * ``twr_plant_<form>_lumped``: (x[6], v[2], k) → xdot[6], the same plant with k
+      given (what the C loop calls at every RK4 stage).
     """
     x, v = Argument("x", tuple(STATE)), Argument("v", tuple(INPUTS))
-    functions = dict(
-        _exported(
-            f"twr_plant_{form}",
-            [x, v, _PARAMS],
-            [Argument("xdot", tuple(derive(form).state_derivative))],
-            f"Nonlinear plant, {form} form: xdot = F(x, v, p); {_STATE_DOC}; {_INPUT_DOC}; "
-            + _PARAMS.doc,
-        )
-        for form in ("exact", "paper")
-    )
-    linear = linearize(derive("exact"))
-    xdot = linear.A * sp.Matrix(STATE) + linear.B * sp.Matrix(INPUTS)
-    name, exported = _exported(
-        "twr_plant_linear",
-        [x, v, _PARAMS],
-        [Argument("xdot", tuple(xdot))],
-        f"Linear plant at the upright equilibrium: xdot = A(p) x + B(p) v; {_STATE_DOC}; "
-        f"{_INPUT_DOC}; " + _PARAMS.doc,
-    )
-    functions[name] = exported
+    what = {
+        "exact": "Nonlinear plant, exact form",
+        "paper": "Nonlinear plant, paper form",
+        "linear": "Linear plant at the upright equilibrium, xdot = A(p) x + B(p) v",
+    }
+    functions = {}
+    for form, title in what.items():
+        model = lumped_plant(form)
+        k = Argument("k", model.symbols, f"lumped parameters, from twr_lumped_parameters_{form}")
+        xdot = [Argument("xdot", tuple(model.state_derivative))]
+        common = f"{_STATE_DOC}; {_INPUT_DOC}"
+        rows = [
+            (
+                f"twr_plant_{form}",
+                [x, v, _PARAMS],
+                xdot,
+                f"{title}: xdot = F(x, v, p); {common}; {_PARAMS.doc}",
+                tuple(zip(model.symbols, model.definitions)),
+            ),
+            (
+                f"twr_lumped_parameters_{form}",
+                [_PARAMS],
+                [Argument("k", model.definitions)],
+                f"The {len(model.symbols)} lumped parameters k(p) of twr_plant_{form}_lumped "
+                f"(twr_symbolic.lumped); {_PARAMS.doc}",
+                (),
+            ),
+            (
+                f"twr_plant_{form}_lumped",
+                [x, v, k],
+                xdot,
+                f"{title}, in lumped parameters: xdot = F(x, v, k), "
+                f"k = twr_lumped_parameters_{form}(p); {common}",
+                (),
+            ),
+        ]
+        for name, inputs, outputs, doc, definitions in rows:
+            function = to_casadi(name, inputs, outputs, definitions=definitions)
+            functions[name] = Exported(function, doc)
     return functions
 
 
@@ -271,7 +323,44 @@ def controller_functions(design: ControllerDesign) -> dict[str, Exported]:
             "c[2] > 0; " + _YAW_DOC,
         ),
     ]
-    return dict(_exported(*row) for row in table)
+    functions = dict(_exported(*row) for row in table)
+    laws = {
+        "twr_state_feedback_pitch": (x4, yd, Argument("K", tuple(K4))),
+        "twr_state_feedback_yaw": (x2, phid, Argument("K", tuple(K2))),
+        "twr_backstepping_pitch": (x4, yd, Argument("c", design.pitch.gains)),
+        "twr_backstepping_yaw": (x2, phid, Argument("c", design.yaw.gains)),
+    }
+    laws_table = {row[0]: row for row in table}
+    for name, (state, reference, gains) in laws.items():
+        law = laws_table[name][2][0].entries[0]
+        functions.update(_lumped_law(name, state, reference, gains, law))
+    return functions
+
+
+def _lumped_law(name: str, state: Argument, reference: Argument, gains: Argument, law):
+    """A law linear in (x, reference) as u = k · [x, reference] with k(gains) apart.
+
+    ``twr_lumped_gains_<law>``: gains → k, once per tuning; ``<name>_lumped``: u from
+    k, the 2n − 1 operations of a linear law (what the C loop calls every sample).
+    """
+    variables = [*state.entries, *reference.entries]
+    if any(sum(powers) != 1 for powers in sp.Poly(sp.expand(law), *variables).monoms()):
+        raise AssertionError(f"{name}: expected a law linear in the state and the reference")
+    [lumped], symbols, definitions = lump_expressions([law], variables)
+    law_name = name.removeprefix("twr_")
+    k = Argument("k", tuple(symbols), f"from twr_lumped_gains_{law_name}")
+    return {
+        f"twr_lumped_gains_{law_name}": Exported(
+            to_casadi(f"twr_lumped_gains_{law_name}", [gains], [Argument("k", tuple(definitions))]),
+            f"The {len(symbols)} coefficients k({gains.name}) of {name}_lumped, "
+            f"u = k . [{state.name}, {reference.name}]",
+        ),
+        f"{name}_lumped": Exported(
+            to_casadi(f"{name}_lumped", [state, reference, k], [Argument("u", (lumped,))]),
+            f"{name} with its gains lumped: u = k . [{state.name}, {reference.name}], "
+            f"k = twr_lumped_gains_{law_name}({gains.name})",
+        ),
+    }
 
 
 def yaw_flat_transform(design: ControllerDesign) -> flatness.FlatTransform:

@@ -35,6 +35,7 @@ __all__ = [
     "STATE_NAMES",
     "Energies",
     "EquationsOfMotion",
+    "accelerations",
     "derive",
     "energies",
     "euler_lagrange",
@@ -50,6 +51,7 @@ __all__ = [
     "q",
     "q_ddot",
     "q_dot",
+    "state_derivative",
     "theta",
     "theta_ddot",
     "theta_dot",
@@ -247,21 +249,32 @@ class EquationsOfMotion:
 
     @property
     def accelerations(self) -> sp.Matrix:
-        """q̈ = M⁻¹ f, exploiting the block structure (φ̈ decouples)."""
-        Mpp = self.mass_matrix[:2, :2]
-        pitch = Mpp.adjugate() * self.forcing[:2, :] / Mpp.det()
-        return sp.Matrix([pitch[0], pitch[1], self.forcing[2] / self.mass_matrix[2, 2]])
+        """q̈ = M⁻¹ f (see :func:`accelerations`)."""
+        return accelerations(self.mass_matrix, self.forcing)
 
     @property
     def state_derivative(self) -> sp.Matrix:
         """ẋ = F(x, v) for x = [θ, ψ, θ̇, ψ̇, φ, φ̇]."""
-        a = self.accelerations
-        return sp.Matrix([theta_dot, psi_dot, a[0], a[1], phi_dot, a[2]])
+        return state_derivative(self.mass_matrix, self.forcing)
 
     @property
     def residual(self) -> sp.Matrix:
         """M q̈ − f, zero along every motion."""
         return self.mass_matrix * q_ddot - self.forcing
+
+
+def accelerations(mass_matrix: sp.Matrix, forcing: sp.Matrix) -> sp.Matrix:
+    """q̈ = M⁻¹ f by Cramer's rule on the 2×2 pitch/drive block (φ̈ decouples)."""
+    Mpp = mass_matrix[:2, :2]
+    det = Mpp[0, 0] * Mpp[1, 1] - Mpp[0, 1] * Mpp[1, 0]  # not expanded: M12 is shared
+    pitch = Mpp.adjugate() * forcing[:2, :] / det
+    return sp.Matrix([pitch[0], pitch[1], forcing[2] / mass_matrix[2, 2]])
+
+
+def state_derivative(mass_matrix: sp.Matrix, forcing: sp.Matrix) -> sp.Matrix:
+    """ẋ = [θ̇, ψ̇, θ̈, ψ̈, φ̇, φ̈] of M(q) q̈ = f."""
+    a = accelerations(mass_matrix, forcing)
+    return sp.Matrix([theta_dot, psi_dot, a[0], a[1], phi_dot, a[2]])
 
 
 def _split(residual: sp.Matrix, kinetic: sp.Expr, potential: sp.Expr, form: str):

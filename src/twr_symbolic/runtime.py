@@ -164,11 +164,18 @@ _CONTROL_FUNCTIONS = {
 @functools.cache
 def _controller(controller: str, v_max: float, backend: str, directory) -> ca.Function:
     """(x_meas[6], yd[5], phid[3], g_pitch[4], g_yaw[2]) → v[2], mixed and clipped."""
-    pitch, yaw = (generated.load(n, backend, directory) for n in _CONTROL_FUNCTIONS[controller])
+    # As the C loop does: the laws with their gains lumped (twr_symbolic.export).
+    pitch, yaw = (
+        (
+            generated.load(f"twr_lumped_gains_{law.removeprefix('twr_')}", backend, directory),
+            generated.load(f"{law}_lumped", backend, directory),
+        )
+        for law in _CONTROL_FUNCTIONS[controller]
+    )
     x, yd, phid = ca.MX.sym("x", 6), ca.MX.sym("yd", 5), ca.MX.sym("phid", 3)
     g_pitch, g_yaw = ca.MX.sym("g_pitch", 4), ca.MX.sym("g_yaw", 2)
-    u1 = pitch(x[:4], yd, g_pitch)
-    u2 = yaw(x[4:], phid, g_yaw)
+    u1 = pitch[1](x[:4], yd, pitch[0](g_pitch))
+    u2 = yaw[1](x[4:], phid, yaw[0](g_yaw))
     v = ca.vertcat((u1 - u2) / 2, (u1 + u2) / 2)
     v = ca.fmin(ca.fmax(v, -v_max), v_max)
     return ca.Function("twr_control", [x, yd, phid, g_pitch, g_yaw], [v])
@@ -177,13 +184,15 @@ def _controller(controller: str, v_max: float, backend: str, directory) -> ca.Fu
 @functools.cache
 def _step(plant: str, h: float, substeps: int, backend: str, directory) -> ca.Function:
     """(s[8] = [x, X, Y], v[2], p[18]) → s after one sample period of RK4 substeps."""
-    f = generated.load(f"twr_plant_{plant}", backend, directory)
+    lumped = generated.load(f"twr_lumped_parameters_{plant}", backend, directory)
+    f = generated.load(f"twr_plant_{plant}_lumped", backend, directory)
     s, v, p = ca.MX.sym("s", 8), ca.MX.sym("v", 2), ca.MX.sym("p", 18)
+    k = lumped(p)  # as the C loop does: the same k at every stage
 
     def rate(state):
         x = state[:6]
         speed = p[_R] * x[2]
-        return ca.vertcat(f(x, v, p), speed * ca.cos(x[4]), speed * ca.sin(x[4]))
+        return ca.vertcat(f(x, v, k), speed * ca.cos(x[4]), speed * ca.sin(x[4]))
 
     dt = h / substeps
     state = s

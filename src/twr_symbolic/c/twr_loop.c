@@ -8,47 +8,67 @@
 typedef int (*twr_function)(const casadi_real **arg, casadi_real **res, casadi_int *iw,
                             casadi_real *w, int mem);
 
-enum { R_INDEX = 2, W_INDEX = 5 };
+enum { R_INDEX = 2, W_INDEX = 5, MAX_LUMPED = 64 };
 
 static const casadi_real FALL_ANGLE = 1.5707963267948966;
 
-static twr_function plant_function(int plant) {
-  switch (plant) {
-    case TWR_PLANT_LINEAR: return twr_plant_linear;
-    case TWR_PLANT_PAPER: return twr_plant_paper;
-    case TWR_PLANT_EXACT: return twr_plant_exact;
-    default: return NULL;
+/* The plant in lumped parameters: k = lumped(p) once per run, then plant(x, v, k). */
+typedef struct {
+  twr_function lumped, plant;
+  const casadi_int *(*lumped_sparsity)(casadi_int);
+  const casadi_real *k;
+  casadi_real R;
+} plant_model;
+
+static int select_plant(int which, plant_model *model) {
+  switch (which) {
+    case TWR_PLANT_LINEAR:
+      model->lumped = twr_lumped_parameters_linear;
+      model->lumped_sparsity = twr_lumped_parameters_linear_sparsity_out;
+      model->plant = twr_plant_linear_lumped;
+      return 1;
+    case TWR_PLANT_PAPER:
+      model->lumped = twr_lumped_parameters_paper;
+      model->lumped_sparsity = twr_lumped_parameters_paper_sparsity_out;
+      model->plant = twr_plant_paper_lumped;
+      return 1;
+    case TWR_PLANT_EXACT:
+      model->lumped = twr_lumped_parameters_exact;
+      model->lumped_sparsity = twr_lumped_parameters_exact_sparsity_out;
+      model->plant = twr_plant_exact_lumped;
+      return 1;
+    default: return 0;
   }
 }
 
 /* d/dt [x, X, Y] with v held. */
-static void rate(twr_function plant, const casadi_real *s, const casadi_real *v,
-                 const casadi_real *p, casadi_real *ds) {
+static void rate(const plant_model *model, const casadi_real *s, const casadi_real *v,
+                 casadi_real *ds) {
   const casadi_real *arg[3];
   casadi_real *res[1];
-  casadi_real speed = p[R_INDEX] * s[2];
+  casadi_real speed = model->R * s[2];
   arg[0] = s;
   arg[1] = v;
-  arg[2] = p;
+  arg[2] = model->k;
   res[0] = ds;
-  plant(arg, res, NULL, NULL, 0);
+  model->plant(arg, res, NULL, NULL, 0);
   ds[6] = speed * cos(s[4]);
   ds[7] = speed * sin(s[4]);
 }
 
-static void rk4_step(twr_function plant, casadi_real dt, const casadi_real *v,
-                     const casadi_real *p, casadi_real *s) {
+static void rk4_step(const plant_model *model, casadi_real dt, const casadi_real *v,
+                     casadi_real *s) {
   casadi_real k1[TWR_LOOP_STATE], k2[TWR_LOOP_STATE], k3[TWR_LOOP_STATE], k4[TWR_LOOP_STATE];
   casadi_real tmp[TWR_LOOP_STATE];
   casadi_real half = dt / 2, sixth = dt / 6;
   int i;
-  rate(plant, s, v, p, k1);
+  rate(model, s, v, k1);
   for (i = 0; i < TWR_LOOP_STATE; ++i) tmp[i] = s[i] + half * k1[i];
-  rate(plant, tmp, v, p, k2);
+  rate(model, tmp, v, k2);
   for (i = 0; i < TWR_LOOP_STATE; ++i) tmp[i] = s[i] + half * k2[i];
-  rate(plant, tmp, v, p, k3);
+  rate(model, tmp, v, k3);
   for (i = 0; i < TWR_LOOP_STATE; ++i) tmp[i] = s[i] + dt * k3[i];
-  rate(plant, tmp, v, p, k4);
+  rate(model, tmp, v, k4);
   for (i = 0; i < TWR_LOOP_STATE; ++i)
     s[i] = s[i] + sixth * (k1[i] + 2 * k2[i] + 2 * k3[i] + k4[i]);
 }
@@ -71,23 +91,61 @@ static casadi_real clip(casadi_real v, casadi_real limit) {
   return v > limit ? limit : (v < -limit ? -limit : v);
 }
 
-static void control(const twr_loop_settings *st, const casadi_real *y, const casadi_real *yd,
-                    const casadi_real *phid, casadi_real *v) {
+/* A law with its gains lumped: k = gains(g) once per run, then u = law(x, r, k). */
+typedef struct {
+  twr_function gains, law;
+  const casadi_int *(*gains_sparsity)(casadi_int);
+  casadi_real k[MAX_LUMPED];
+} lumped_law;
+
+static int select_laws(int controller, lumped_law *pitch, lumped_law *yaw) {
+  if (controller == TWR_LQR) {
+    pitch->gains = twr_lumped_gains_state_feedback_pitch;
+    pitch->gains_sparsity = twr_lumped_gains_state_feedback_pitch_sparsity_out;
+    pitch->law = twr_state_feedback_pitch_lumped;
+    yaw->gains = twr_lumped_gains_state_feedback_yaw;
+    yaw->gains_sparsity = twr_lumped_gains_state_feedback_yaw_sparsity_out;
+    yaw->law = twr_state_feedback_yaw_lumped;
+    return 1;
+  }
+  if (controller == TWR_BACKSTEPPING) {
+    pitch->gains = twr_lumped_gains_backstepping_pitch;
+    pitch->gains_sparsity = twr_lumped_gains_backstepping_pitch_sparsity_out;
+    pitch->law = twr_backstepping_pitch_lumped;
+    yaw->gains = twr_lumped_gains_backstepping_yaw;
+    yaw->gains_sparsity = twr_lumped_gains_backstepping_yaw_sparsity_out;
+    yaw->law = twr_backstepping_yaw_lumped;
+    return 1;
+  }
+  return 0;
+}
+
+/* Evaluates f(in) -> out for a one-input, one-output generated function. */
+static void call1(twr_function f, const casadi_real *in, casadi_real *out) {
+  const casadi_real *arg[1];
+  casadi_real *res[1];
+  arg[0] = in;
+  res[0] = out;
+  f(arg, res, NULL, NULL, 0);
+}
+
+static casadi_real evaluate_law(const lumped_law *law, const casadi_real *x,
+                                const casadi_real *r) {
   const casadi_real *arg[3];
   casadi_real *res[1];
-  casadi_real u1, u2;
-  arg[0] = y;
-  arg[1] = yd;
-  arg[2] = st->pitch_gains;
-  res[0] = &u1;
-  if (st->controller == TWR_LQR) twr_state_feedback_pitch(arg, res, NULL, NULL, 0);
-  else twr_backstepping_pitch(arg, res, NULL, NULL, 0);
-  arg[0] = y + 4;
-  arg[1] = phid;
-  arg[2] = st->yaw_gains;
-  res[0] = &u2;
-  if (st->controller == TWR_LQR) twr_state_feedback_yaw(arg, res, NULL, NULL, 0);
-  else twr_backstepping_yaw(arg, res, NULL, NULL, 0);
+  casadi_real u;
+  arg[0] = x;
+  arg[1] = r;
+  arg[2] = law->k;
+  res[0] = &u;
+  law->law(arg, res, NULL, NULL, 0);
+  return u;
+}
+
+static void control(const twr_loop_settings *st, const lumped_law *pitch,
+                    const lumped_law *yaw, const casadi_real *y, const casadi_real *yd,
+                    const casadi_real *phid, casadi_real *v) {
+  casadi_real u1 = evaluate_law(pitch, y, yd), u2 = evaluate_law(yaw, y + 4, phid);
   v[0] = clip((u1 - u2) / 2, st->v_max);
   v[1] = clip((u1 + u2) / 2, st->v_max);
 }
@@ -97,14 +155,23 @@ long twr_loop_run(const twr_loop_settings *st, long n, const casadi_real *x0,
                   const casadi_real *gyro_noise, casadi_real *states,
                   casadi_real *voltages, int *fell) {
   casadi_real measured[TWR_MAX_DELAY][6];
-  twr_function plant = plant_function(st->plant);
+  casadi_real lumped[MAX_LUMPED];
+  plant_model model;
+  lumped_law pitch, yaw;
   casadi_real dt;
   long k;
   int i;
   *fell = 0;
-  if (plant == NULL || st->substeps < 1 || st->delay < 0 || st->delay >= TWR_MAX_DELAY ||
-      (st->controller != TWR_LQR && st->controller != TWR_BACKSTEPPING))
+  if (!select_plant(st->plant, &model) || model.lumped_sparsity(0)[0] > MAX_LUMPED ||
+      !select_laws(st->controller, &pitch, &yaw) || pitch.gains_sparsity(0)[0] > MAX_LUMPED ||
+      yaw.gains_sparsity(0)[0] > MAX_LUMPED || st->substeps < 1 || st->delay < 0 ||
+      st->delay >= TWR_MAX_DELAY)
     return -1;
+  call1(model.lumped, st->p, lumped);
+  call1(pitch.gains, st->pitch_gains, pitch.k);
+  call1(yaw.gains, st->yaw_gains, yaw.k);
+  model.k = lumped;
+  model.R = st->p[R_INDEX];
   dt = st->sample_period / st->substeps;
   memcpy(states, x0, 6 * sizeof(casadi_real));
   states[6] = 0;
@@ -114,9 +181,10 @@ long twr_loop_run(const twr_loop_settings *st, long n, const casadi_real *x0,
     long seen = k - st->delay < 0 ? 0 : k - st->delay;
     measure(st, states + k * TWR_LOOP_STATE, gyro_noise ? gyro_noise[k] : 0,
             measured[k % TWR_MAX_DELAY]);
-    control(st, measured[seen % TWR_MAX_DELAY], yd + 5 * k, phid + 3 * k, voltages + 2 * k);
+    control(st, &pitch, &yaw, measured[seen % TWR_MAX_DELAY], yd + 5 * k, phid + 3 * k,
+            voltages + 2 * k);
     memcpy(s, states + k * TWR_LOOP_STATE, TWR_LOOP_STATE * sizeof(casadi_real));
-    for (i = 0; i < st->substeps; ++i) rk4_step(plant, dt, voltages + 2 * k, st->p, s);
+    for (i = 0; i < st->substeps; ++i) rk4_step(&model, dt, voltages + 2 * k, s);
     if (!(fabs(s[1]) <= FALL_ANGLE)) {
       *fell = 1;
       return k + 1;
