@@ -47,10 +47,9 @@ c-demo:
 	$(BUILD)/c-demo/twr_demo 0.1 3 > $(BUILD)/c-demo/trajectory.csv
 	@echo "wrote $(BUILD)/c-demo/trajectory.csv ($$(wc -l < $(BUILD)/c-demo/trajectory.csv) lines)"
 
-# Benchmarks; results under docs/benchmarks/.
+# Benchmarks; results in docs/benchmarks.md.
 bench: $(STAMP)
-	$(PY) bench/bench_codegen.py
-	$(PY) bench/bench_closed_loop.py
+	$(PY) bench/run_benchmarks.py
 
 report: $(STAMP)
 	$(VENV)/bin/twr-symbolic report --params $(PARAMS)

@@ -1,40 +1,56 @@
-"""Closed-loop benchmark (issue 6, first part): exact plant + backstepping pitch and yaw,
-10 s at 1 kHz with RK4, through
+"""Closed-loop benchmark: exact plant + backstepping pitch and yaw, 10 s at 1 kHz, RK4.
 
-(a) our plain-C loop (``engine="c"``), (b) our Python runtime over the generated
-functions, (c) the plain SymPy way: ``lambdify`` (with CSE) of the same symbolic plant
-and laws and a Python RK4 loop; and a batch of runs with randomized parameters on
-all cores through (a). The final states are checked to agree.
+One RK4 step per 1 ms sample with the voltages held (zero-order hold), ±8 V, from
+ψ0 = 0.1 rad and φ0 = 0.3 rad (so that both laws act), through
 
-Still missing (issue 6): python-control's ``input_output_response`` and the
-hand-written C floor. Run with ``python bench/bench_closed_loop.py [--quick]``.
+(a) our plain-C loop (``twr_symbolic.cloop``): the raw call, and ``cloop.run`` with
+    its Python set-up and the returned trajectory;
+(b) our Python runtime over the generated functions (CasADi and C backends);
+(c) the plain SymPy way: ``lambdify`` (with CSE) of the same symbolic plant and laws
+    and a Python RK4 loop;
+(d) python-control's ``input_output_response`` on the same sampled loop: a
+    discrete-time ``nlsys`` whose update is one control sample and one RK4 step of (c)'s
+    lambdified functions (a continuous-time interconnection would not be the same
+    loop: its controller would not be sampled);
+(e) the floor: ``bench/c/floor.c``, the same plant and laws written by hand in C
+    (``bench/handwritten.py``).
+
+Every path's final state is compared with (a). (a) against (e) is timed in paired,
+alternating runs (the machine drifts). The batch: 1000 runs of 10 s with every
+parameter but g uniform within ±20 % (seeded), through ``cloop.run_batch`` on all
+cores, against the floor on one core and on all cores.
+
+Part of ``make bench``; ``python bench/bench_closed_loop.py [--quick]`` prints this
+section alone.
 """
 
 from __future__ import annotations
 
-import argparse
+import math
 import os
-import statistics
 import time
-from concurrent.futures import ProcessPoolExecutor
-from pathlib import Path
+from concurrent.futures import ThreadPoolExecutor
 
+import control
 import numpy as np
 import sympy as sp
-from bench_codegen import machine
+from bench_codegen import section_main, spread
+from handwritten import backstepping_coefficients, run_floor
 
-from twr_symbolic import design, mechanics, parameters, runtime, scenarios
+from twr_symbolic import cloop, design, mechanics, parameters, runtime, scenarios
 from twr_symbolic.linearization import PITCH_STATE, YAW_STATE
 
-ROOT = Path(__file__).resolve().parents[1]
-PSI0 = 0.1
+X0 = np.array([0.0, 0.1, 0.0, 0.0, 0.3, 0.0])
+SETTINGS = runtime.LoopSettings(plant="exact", controller="backstepping", substeps=1)
+H, V_MAX = SETTINGS.sample_period, SETTINGS.v_max
 
 
-def sympy_baseline():
-    """What a user would write without twr-symbolic's export: lambdify + a Python RK4.
+def samples(duration: float) -> int:
+    return round(duration / H)
 
-    Returns the loop as a function of the duration (the lambdify set-up is not timed).
-    """
+
+def lambdified():
+    """(plant, pitch law, yaw law, p) by SymPy's lambdify, what a user would write."""
     params = parameters.load("paper")
     d = design.design_controllers(params)
     p_symbols = [parameters.SYMBOLS[k] for k in parameters.NAMES]
@@ -49,114 +65,211 @@ def sympy_baseline():
     yaw_law = d.yaw.law.xreplace(dict(zip(d.yaw.gains, d.yaw_gains)))
     pitch = sp.lambdify([list(PITCH_STATE), list(design.PITCH_REFERENCE)], pitch_law, "math")
     yaw = sp.lambdify([list(YAW_STATE), list(design.YAW_REFERENCE)], yaw_law, "math")
-    p = list(params.as_vector())
-    h, substeps = runtime.DEFAULT_SAMPLE_PERIOD, runtime.DEFAULT_SUBSTEPS
-    dt, zero5, zero3 = h / substeps, [0.0] * 5, [0.0] * 3
-    v_max = runtime.DEFAULT_V_MAX
+    return plant, pitch, yaw, list(params.as_vector())
+
+
+def _sample_step(plant, pitch, yaw, p):
+    """One sample of the loop in plain Python: the control, then one RK4 step."""
+    zero5, zero3 = [0.0] * 5, [0.0] * 3
+
+    def step(x: list) -> list:
+        u1, u2 = pitch(x[:4], zero5), yaw(x[4:6], zero3)
+        v = [min(max((u1 - u2) / 2, -V_MAX), V_MAX), min(max((u1 + u2) / 2, -V_MAX), V_MAX)]
+
+        def rate(s):  # [x (6), X, Y]
+            speed = p[2] * s[2]
+            return [*plant(s[:6], v, p), speed * math.cos(s[4]), speed * math.sin(s[4])]
+
+        k1 = rate(x)
+        k2 = rate([a + H / 2 * b for a, b in zip(x, k1)])
+        k3 = rate([a + H / 2 * b for a, b in zip(x, k2)])
+        k4 = rate([a + H * b for a, b in zip(x, k3)])
+        return [a + H / 6 * (b + 2 * c + 2 * e + f) for a, b, c, e, f in zip(x, k1, k2, k3, k4)]
+
+    return step
+
+
+def sympy_baseline(functions):
+    """(c): the loop as a function of the duration (the lambdify set-up is not timed)."""
+    step = _sample_step(*functions)
 
     def loop(duration: float) -> np.ndarray:
-        x = [0.0, PSI0, 0.0, 0.0, 0.0, 0.0]
-        for _ in range(round(duration / h)):
-            u1, u2 = pitch(x[:4], zero5), yaw(x[4:], zero3)
-            v = [min(max((u1 - u2) / 2, -v_max), v_max), min(max((u1 + u2) / 2, -v_max), v_max)]
-            for _ in range(substeps):
-                k1 = plant(x, v, p)
-                k2 = plant([a + dt / 2 * b for a, b in zip(x, k1)], v, p)
-                k3 = plant([a + dt / 2 * b for a, b in zip(x, k2)], v, p)
-                k4 = plant([a + dt * b for a, b in zip(x, k3)], v, p)
-                x = [
-                    a + dt / 6 * (b + 2 * c + 2 * e + f) for a, b, c, e, f in zip(x, k1, k2, k3, k4)
-                ]
+        x = [*X0, 0.0, 0.0]
+        for _ in range(samples(duration)):
+            x = step(x)
         return np.array(x)
 
     return loop
 
 
-def ours(engine: str, duration: float, backend: str = "casadi") -> np.ndarray:
-    run = scenarios.simulate(
-        "balance", "backstepping", "exact", psi0=PSI0, duration=duration, engine=engine,
-        backend=backend,
-    )  # fmt: skip
-    return run.trajectory.x[-1]
+def python_control_baseline(functions):
+    """(d): a discrete-time nlsys (dt = h) of the same sample, input_output_response."""
+    step = _sample_step(*functions)
+    system = control.nlsys(
+        lambda t, x, u, params: step(list(x)), None, inputs=0, states=8, outputs=8, dt=H
+    )
+
+    def loop(duration: float) -> np.ndarray:
+        n = samples(duration)
+        response = control.input_output_response(system, np.arange(n + 1) * H, 0, [*X0, 0, 0])
+        return np.asarray(response.states)[:, -1]
+
+    return loop
 
 
-def _batch_chunk(args) -> int:
-    seeds, duration = args
-    nominal = scenarios.design_parameters()
-    upright = 0
-    for seed in seeds:
-        rng = np.random.default_rng(seed)
-        p = nominal * rng.uniform(0.8, 1.2, nominal.size)
-        run = scenarios.simulate(
-            "balance", "backstepping", "exact", psi0=PSI0, duration=duration, engine="c", params=p
-        )
-        upright += run.trajectory.status == "ok"
-    return upright
+def _zero_references(duration: float):
+    n = samples(duration)
+    return np.zeros((n, 5)), np.zeros((n, 3))
 
 
-def batch(runs: int, duration: float, workers: int) -> tuple[float, int]:
-    chunks = [(range(i, runs, workers), duration) for i in range(workers)]
-    start = time.perf_counter()
-    with ProcessPoolExecutor(workers) as pool:
-        upright = sum(pool.map(_batch_chunk, chunks))
-    return time.perf_counter() - start, upright
+def ours_c(duration: float) -> np.ndarray:
+    """(a) with cloop.run: set-up, the C loop, the trajectory."""
+    gains = runtime.controller_gains("backstepping")
+    p = scenarios.design_parameters()
+    trajectory = cloop.run(X0, *_zero_references(duration), SETTINGS, p, gains)
+    return np.concatenate([trajectory.x[-1], trajectory.position[-1]])
+
+
+def ours_python(duration: float, backend: str) -> np.ndarray:
+    """(b): twr_symbolic.runtime.run."""
+    gains = runtime.controller_gains("backstepping")
+    p = scenarios.design_parameters()
+    trajectory = runtime.run(X0, *_zero_references(duration), SETTINGS, p, gains, backend=backend)
+    return np.concatenate([trajectory.x[-1], trajectory.position[-1]])
 
 
 def timed(fn, repeats: int):
-    samples, result = [], None
+    """(median, min, max) wall time of ``repeats`` calls, and the last result."""
+    times, result = [], None
     for _ in range(repeats):
         start = time.perf_counter()
         result = fn()
-        samples.append(time.perf_counter() - start)
-    return statistics.median(samples), min(samples), max(samples), result
+        times.append(time.perf_counter() - start)
+    return (*spread(times), result)
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="1 s runs, few repetitions")
-    parser.add_argument(
-        "--output", type=Path, default=ROOT / "docs" / "benchmarks" / "closed_loop.md"
-    )
-    args = parser.parse_args(argv)
-    duration, repeats, runs = (1.0, 1, 8) if args.quick else (10.0, 5, 1000)
-    ours("c", 0.01)  # compile and load once, outside the timings
-    ours("python", 0.01)
-    baseline = sympy_baseline()
+def paired(first, second, repeats: int):
+    """Alternating runs of two callables: (median, min, max) of each and of the ratio."""
+    a, b = [], []
+    for _ in range(repeats):
+        for fn, store in ((first, a), (second, b)):
+            start = time.perf_counter()
+            fn()
+            store.append(time.perf_counter() - start)
+    return spread(a), spread(b), spread([x / y for x, y in zip(a, b)])
+
+
+def random_parameters(runs: int, seed: int = 0) -> np.ndarray:
+    """(runs, 18) parameter vectors, each but g uniform within ±20 % of nominal."""
+    nominal = scenarios.design_parameters()
+    scale = np.random.default_rng(seed).uniform(0.8, 1.2, (runs, nominal.size))
+    scale[:, parameters.NAMES.index("g")] = 1.0
+    return nominal * scale
+
+
+def batch_ours(p: np.ndarray, duration: float, threads: int) -> cloop.Batch:
+    gains = runtime.controller_gains("backstepping")
+    x0 = np.tile(X0, (len(p), 1))
+    return cloop.run_batch(x0, p, *_zero_references(duration), SETTINGS, gains, threads=threads)
+
+
+def batch_floor(p: np.ndarray, duration: float, threads: int) -> int:
+    """The floor over the same batch (ctypes releases the GIL, so threads run in parallel)."""
+    kp, ky = backstepping_coefficients()
+    n = samples(duration)
+    with ThreadPoolExecutor(threads) as pool:
+        runs = pool.map(lambda q: run_floor(q, kp, ky, X0, n), p)
+        return sum(not fell for _, _, fell in runs)
+
+
+def _verdict(holds: bool) -> str:
+    return "holds" if holds else "MISSED"
+
+
+def section(quick: bool) -> str:
+    """This benchmark's part of docs/benchmarks.md."""
+    duration, repeats, pairs, runs = (1.0, 1, 3, 40) if quick else (10.0, 5, 21, 1000)
+    n = samples(duration)
+    functions = lambdified()
+    ours_c(0.01)  # compile and load once, outside the timings
+    ours_python(0.01, "casadi")
+    ours_python(0.01, "c")
+    kp, ky = backstepping_coefficients()
+    p = scenarios.design_parameters()
+    gains = runtime.controller_gains("backstepping")
+    prepared = cloop.PreparedRun(X0, *_zero_references(duration), SETTINGS, p, gains)
+    prepared()
+    reference = prepared.states[prepared.done]
+
+    def floor():
+        return run_floor(p, kp, ky, X0, n)
+
+    ours_raw, floor_time, ratio = paired(prepared, floor, pairs)
     rows = {
-        "(a) our C loop": timed(lambda: ours("c", duration), repeats),
-        "(b) our Python runtime, CasADi": timed(lambda: ours("python", duration), repeats),
-        "(b) our Python runtime, C backend": timed(lambda: ours("python", duration, "c"), repeats),
-        "(c) SymPy lambdify + Python RK4": timed(lambda: baseline(duration), 1),
+        "(a) our C loop, raw call": (*ours_raw, reference),
+        "(a) our C loop, `cloop.run`": timed(lambda: ours_c(duration), repeats),
+        "(b) our Python runtime, CasADi": timed(lambda: ours_python(duration, "casadi"), repeats),
+        "(b) our Python runtime, C backend": timed(lambda: ours_python(duration, "c"), repeats),
+        "(c) SymPy lambdify + Python RK4": timed(lambda: sympy_baseline(functions)(duration), 1),
+        "(d) python-control `input_output_response`": timed(
+            lambda: python_control_baseline(functions)(duration), 1
+        ),
+        "(e) hand-written C (the floor)": (*floor_time, floor()[0]),
     }
-    floor = rows["(a) our C loop"][0]
-    reference = rows["(a) our C loop"][3]
+    base = ours_raw[0]
+    scale = np.maximum(np.abs(reference), 1.0)
     lines = [
-        "# Benchmark: closed loop (exact plant, backstepping pitch + yaw, RK4, 1 kHz)",
+        "## Closed loop (exact plant, backstepping pitch + yaw, RK4, 1 kHz)",
         "",
-        f"Machine: {machine()}.",
-        f"Command: `make bench` (bench/bench_closed_loop.py), {time.strftime('%Y-%m-%d')}.",
-        f"{duration:g} s simulated from ψ0 = {PSI0} rad; medians of {repeats} runs (min-max).",
+        f"{duration:g} s simulated from ψ0 = {X0[1]} rad, φ0 = {X0[4]} rad, one RK4 step per",
+        f"sample; medians of {repeats} runs (min-max); (a, raw) and (e) from {pairs} paired,",
+        "alternating runs. Last column: the largest of the 8 final states [x, X, Y] of",
+        "|final − final of (a)| / max(1, |final of (a)|).",
         "",
-        "| path | wall [s] | × (a) | simulated s per wall s | max |final state − (a)| |",
+        "| path | wall [s] | × (a, raw) | simulated s per wall s | final state vs (a) |",
         "|---|---|---|---|---|",
     ]
     for name, (med, lo, hi, final) in rows.items():
         lines.append(
-            f"| {name} | {med:.4f} ({lo:.4f}-{hi:.4f}) | {med / floor:.1f} | "
-            f"{duration / med:.0f} | {np.abs(final - reference).max():.1e} |"
+            f"| {name} | {med:.4f} ({lo:.4f}-{hi:.4f}) | {med / base:.1f} | "
+            f"{duration / med:.0f} | {np.max(np.abs(final - reference) / scale):.1e} |"
         )
-    workers = os.cpu_count() or 1
-    wall, upright = batch(runs, duration, workers)
+    speedup = rows["(c) SymPy lambdify + Python RK4"][0] / base
     lines += [
         "",
-        f"Batch: {runs} runs of {duration:g} s, parameters uniform in ±20 % (seeded), "
-        f"{workers} processes over (a): {wall:.2f} s wall, {upright}/{runs} stayed upright.",
+        f"- (a, raw) / (e), paired: median {ratio[0]:.2f} (min-max {ratio[1]:.2f}-{ratio[2]:.2f});"
+        f" target ≤ 1.2: {_verdict(ratio[0] <= 1.2)}.",
+        f"- (c) / (a, raw): {speedup:.0f}×; target ≥ 150×: {_verdict(speedup >= 150)}.",
     ]
-    text = "\n".join(lines) + "\n"
-    print(text)
-    if not args.quick:
-        args.output.write_text(text)
-    return 0
+    workers = os.cpu_count() or 1
+    p_runs = random_parameters(runs)
+    batch_repeats = 1 if quick else 3
+    ours = timed(lambda: batch_ours(p_runs, duration, workers), batch_repeats)
+    upright = int((~ours[3].fell).sum())
+    one = timed(lambda: batch_floor(p_runs, duration, 1), batch_repeats)
+    every = timed(lambda: batch_floor(p_runs, duration, workers), batch_repeats)
+    verdict = (
+        f"{_verdict(ours[0] < 0.6)} ({ours[0]:.3f} s)." if not quick else "not judged (--quick)."
+    )
+    lines += [
+        "",
+        f"### Batch: {runs} runs of {duration:g} s, parameters (but g) uniform within ±20 %",
+        "",
+        "| path | wall [s] | upright |",
+        "|---|---|---|",
+        f"| `cloop.run_batch`, {workers} threads | {ours[0]:.3f} ({ours[1]:.3f}-{ours[2]:.3f}) "
+        f"| {upright}/{runs} |",
+        f"| floor, 1 thread | {one[0]:.3f} ({one[1]:.3f}-{one[2]:.3f}) | {one[3]}/{runs} |",
+        f"| floor, {workers} threads | {every[0]:.3f} ({every[1]:.3f}-{every[2]:.3f}) | "
+        f"{every[3]}/{runs} |",
+        "",
+        f"Target < 0.6 s on both cores (1000 runs of 10 s): {verdict}",
+    ]
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    return section_main(section, __doc__.splitlines()[0], argv)
 
 
 if __name__ == "__main__":

@@ -1,9 +1,9 @@
 """Code-generation benchmark: cold regeneration, per-call cost, operation counts.
 
-Run with ``make bench`` (writes docs/benchmarks/codegen.md) or
-``python bench/bench_codegen.py --quick`` (few repetitions, prints only; the tests
-run this so it cannot rot). Timings are medians over repeated runs with min-max,
-because the machine is shared and noisy.
+Part of ``make bench`` (bench/run_benchmarks.py writes docs/benchmarks.md);
+``python bench/bench_codegen.py [--quick]`` prints this section alone (the tests run
+it with ``--quick`` so it cannot rot). Timings are medians over repeated runs with
+min-max, because the machine is shared and noisy.
 """
 
 from __future__ import annotations
@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import os
 import platform
+import shutil
 import statistics
 import subprocess
 import sys
@@ -23,7 +24,7 @@ import casadi as ca
 import numpy as np
 import sympy as sp
 
-from twr_symbolic import design, export, generated, parameters
+from twr_symbolic import codegen, design, export, generated, mechanics, parameters
 from twr_symbolic.linearization import PITCH_STATE, YAW_STATE
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -114,26 +115,113 @@ def operation_counts() -> list[tuple[str, int, str]]:
             [export.Argument("u", (at_gains,))],
         )
         rows.append((name + " at the default gains", arithmetic_operations(f), f"{2 * terms - 1}"))
-    minimum = {"twr_lqr_pitch": 2 * 9 - 1, "twr_lqr_yaw": 2 * 5 - 1}
+    pitch, yaw = 2 * 9 - 1, 2 * 5 - 1  # 4 states + 5 reference terms; 2 + 3
+    minimum = {
+        "twr_lqr_pitch": pitch,
+        "twr_lqr_yaw": yaw,
+        "twr_state_feedback_pitch_lumped": pitch,
+        "twr_state_feedback_yaw_lumped": yaw,
+        "twr_backstepping_pitch_lumped": pitch,
+        "twr_backstepping_yaw_lumped": yaw,
+    }
     return [(n, ops, note or str(minimum.get(n, ""))) for n, ops, note in rows]
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="few repetitions, print only")
-    parser.add_argument("--output", type=Path, default=ROOT / "docs" / "benchmarks" / "codegen.md")
-    args = parser.parse_args(argv)
-    repeats, calls = (1, 200) if args.quick else (5, 20000)
+def _inputs(name: str, rng: np.random.Generator) -> list[np.ndarray]:
+    """Plausible inputs: nominal parameters, the lumped k of them, states in (0.5, 1)."""
+    f = generated.load(name)
+    p = np.array(list(generated.manifest()["parameters"].values()))
+    values = []
+    for i in range(f.n_in()):
+        slot, size = f.name_in(i), f.size1_in(i)
+        if slot == "p":
+            values.append(p)
+        elif slot == "k" and name.startswith("twr_plant_"):
+            form = name.removeprefix("twr_plant_").removesuffix("_lumped")
+            values.append(np.array(generated.load(f"twr_lumped_parameters_{form}")(p)).ravel())
+        elif slot == "k":
+            law = name.removeprefix("twr_").removesuffix("_lumped")
+            gains = generated.load(f"twr_lumped_gains_{law}")
+            values.append(np.array(gains(rng.uniform(5, 20, gains.size1_in(0)))).ravel())
+        else:
+            values.append(rng.uniform(0.5, 1.0, size))
+    return values
 
-    walls, stages = cold_regeneration(1 if args.quick else 5)
+
+def inside_c(calls: int, repeats: int) -> dict[str, tuple[float, float, float]]:
+    """ns per call of each generated function inside C (tests/c/evaluate.c --time)."""
+    names = generated.names()
+    with tempfile.TemporaryDirectory() as tmp:
+        build = Path(tmp)
+        for source in ("twr_generated.c", "twr_generated.h"):
+            shutil.copy(generated.artefacts() / "c" / source, build / source)
+        shutil.copy(ROOT / "tests" / "c" / "evaluate.c", build / "evaluate.c")
+        (build / "functions.inc").write_text("".join(f"F({n})\n" for n in names))
+        driver = codegen.compile_c(
+            [build / "evaluate.c", build / "twr_generated.c"], build / "evaluate",
+            shared=False, extra_flags=[f"-I{build}", "-lm"],
+        )  # fmt: skip
+        rng = np.random.default_rng(1)
+        lines = [
+            f"{i} " + " ".join(repr(float(v)) for v in np.concatenate(_inputs(n, rng)))
+            for i, n in enumerate(names)
+        ]
+        samples = {n: [] for n in names}
+        for _ in range(repeats):
+            out = subprocess.run(
+                [str(driver), "--time", str(calls)], input="\n".join(lines) + "\n",
+                capture_output=True, text=True, check=True,
+            )  # fmt: skip
+            for name, value in zip(names, out.stdout.split()):
+                samples[name].append(float(value))
+    return {name: spread(values) for name, values in samples.items()}
+
+
+def straight_from_sympy(form: str) -> ca.Function:
+    """The plant as SymPy's explicit ẋ straight into CasADi: no CSE, no lumping.
+
+    Identical SymPy subtrees still become one node (CasADi SX is built from a cache).
+    """
+    env: dict = {}
+    x, v, p = ca.SX.sym("x", 6), ca.SX.sym("v", 2), ca.SX.sym("p", 18)
+    symbols = [
+        *mechanics.STATE,
+        *mechanics.INPUTS,
+        *(parameters.SYMBOLS[k] for k in parameters.NAMES),
+    ]
+    env.update(zip(symbols, ca.vertsplit(ca.vertcat(x, v, p))))
+    xdot = [export._convert(e, env) for e in mechanics.derive(form).state_derivative]
+    return ca.Function("straight", [x, v, p], [ca.vertcat(*xdot)])
+
+
+def plant_operations() -> list[tuple[str, int, float]]:
+    """The exact plant's operations: generated, straight from SymPy, hand-written."""
+    from handwritten import handwritten_plant
+
+    hand = arithmetic_operations(handwritten_plant())
+    rows = [
+        ("`twr_plant_exact` (generated, k(p) inlined)", generated.load("twr_plant_exact")),
+        ("`twr_plant_exact_lumped` (per call, k given)", generated.load("twr_plant_exact_lumped")),
+        (
+            "`twr_lumped_parameters_exact` (once per p)",
+            generated.load("twr_lumped_parameters_exact"),
+        ),
+        ("SymPy ẋ straight into CasADi (no CSE, no lumping)", straight_from_sympy("exact")),
+    ]
+    counted = [(label, arithmetic_operations(f)) for label, f in rows]
+    return [("hand-written CasADi (bench/handwritten.py)", hand, 1.0)] + [
+        (label, ops, ops / hand) for label, ops in counted
+    ]
+
+
+def section(quick: bool) -> str:
+    """This benchmark's part of docs/benchmarks.md."""
+    repeats, calls, c_calls = (1, 200, 20000) if quick else (5, 20000, 2000000)
+    walls, stages = cold_regeneration(1 if quick else 5)
     lines = [
-        "# Benchmark: code generation",
+        "## Code generation",
         "",
-        f"Machine: {machine()}.",
-        f"Command: `make bench` (`python bench/bench_codegen.py`), {time.strftime('%Y-%m-%d')}.",
-        "Times are medians over repeated runs, min-max in brackets.",
-        "",
-        "## Cold regeneration (`twr-symbolic regenerate`, new process, empty compile cache)",
+        "### Cold regeneration (`twr-symbolic regenerate`, new process, empty compile cache)",
         "",
         "| stage | median [s] | min-max [s] |",
         "|---|---|---|",
@@ -141,41 +229,65 @@ def main(argv: list[str] | None = None) -> int:
     for name, samples in [*stages.items(), ("total wall time", walls)]:
         med, lo, hi = spread(samples)
         lines.append(f"| {name} | {med:.2f} | {lo:.2f}-{hi:.2f} |")
+    total = spread(walls)[0]
+    lines += ["", f"Target < 10 s: {'holds' if total < 10 else 'MISSED'} ({total:.2f} s).", ""]
     lines += [
+        "### Per-call cost",
         "",
-        "## Per-call cost from Python",
+        "From Python, each call passes numpy arrays and returns `casadi.DM`: the",
+        "Python-CasADi call overhead, not the arithmetic. Inside C: the generated",
+        "function called in a loop by `tests/c/evaluate.c --time` (-O2, nominal inputs).",
         "",
-        "Each call passes numpy arrays and returns `casadi.DM`: this is dominated by the",
-        "Python-CasADi call overhead, not by the arithmetic.",
-        "",
-        "| function | CasADi serialized [µs] | C via casadi.external [µs] |",
-        "|---|---|---|",
+        "| function | CasADi serialized [µs] | C via casadi.external [µs] | inside C [ns] |",
+        "|---|---|---|---|",
     ]
+    native = inside_c(c_calls, repeats)
     for name in generated.names():
         cost = per_call(name, calls, repeats)
         cells = [
             f"{1e6 * cost[b][0]:.2f} ({1e6 * cost[b][1]:.2f}-{1e6 * cost[b][2]:.2f})"
             for b in generated.BACKENDS
         ]
+        med, lo, hi = native[name]
+        cells.append(f"{med:.1f} ({lo:.1f}-{hi:.1f})")
         lines.append(f"| `{name}` | " + " | ".join(cells) + " |")
+    plant = plant_operations()
+    generated_ratio = plant[1][2]
     lines += [
         "",
-        "## Operations per evaluation",
+        "### Operations per evaluation",
         "",
         "Arithmetic instructions of the CasADi function (inputs, outputs and constants",
-        "not counted). The minimum of a linear law in n inputs with generic coefficients",
-        "is 2n − 1 (n multiplications, n − 1 additions).",
+        "not counted). The exact plant against a hand-written CasADi expression of it",
+        "(parameters are inputs, so their products count):",
+        "",
+        "| exact plant | operations | × hand-written |",
+        "|---|---|---|",
+        *(f"| {label} | {ops} | {ratio:.2f} |" for label, ops, ratio in plant),
+        "",
+        f"Target ≤ 1.5× hand-written: {'holds' if generated_ratio <= 1.5 else 'MISSED'} "
+        f"({generated_ratio:.2f}×).",
+        "",
+        "Every generated function, and the minimum of each linear law: n multiplications",
+        "and n − 1 additions in n inputs with generic coefficients, 2n − 1.",
         "",
         "| function | operations | minimum of its law |",
         "|---|---|---|",
     ]
     lines += [f"| `{name}` | {ops} | {minimum} |" for name, ops, minimum in operation_counts()]
-    text = "\n".join(lines) + "\n"
-    print(text)
-    if not args.quick:
-        args.output.parent.mkdir(parents=True, exist_ok=True)
-        args.output.write_text(text)
+    return "\n".join(lines) + "\n"
+
+
+def section_main(section, description: str, argv: list[str] | None) -> int:
+    """A benchmark module's command line: print its section (``--quick``: reduced)."""
+    parser = argparse.ArgumentParser(description=description)
+    parser.add_argument("--quick", action="store_true", help="few repetitions")
+    print(section(parser.parse_args(argv).quick))
     return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    return section_main(section, __doc__.splitlines()[0], argv)
 
 
 if __name__ == "__main__":

@@ -11,6 +11,14 @@ from twr_symbolic.export import yaw_flat_transform
 from twr_symbolic.linearization import PITCH_STATE, YAW_STATE
 
 
+@pytest.fixture(scope="session", autouse=True)
+def private_cache(tmp_path_factory):
+    """Compile into a throw-away cache, never the user's (notebook kernels inherit it)."""
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("TWR_SYMBOLIC_CACHE", str(tmp_path_factory.mktemp("cache")))
+        yield
+
+
 @pytest.fixture
 def rng() -> np.random.Generator:
     return np.random.default_rng(20261213)
@@ -86,7 +94,9 @@ def symbolic_sources(paper_design, linear):
     for law in ("state_feedback_pitch", "state_feedback_yaw", "backstepping_pitch",
                 "backstepping_yaw"):  # fmt: skip
         (state, reference, gains), [expr] = sources[f"twr_{law}"]
-        [lumped_law], k, definitions = lumped.lump_expressions([expr], [*state, *reference])
+        [lumped_law], k, definitions = lumped.lump_expressions(
+            [expr], [*state, *reference], share_multiples=False
+        )
         sources[f"twr_lumped_gains_{law}"] = ([gains], definitions)
         sources[f"twr_{law}_lumped"] = ([state, reference, k], [lumped_law])
     return sources

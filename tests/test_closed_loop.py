@@ -11,16 +11,9 @@ import pytest
 import sympy as sp
 from scipy.linalg import expm
 
-from twr_symbolic import cli, demo, design, metrics, runtime, scenarios
+from twr_symbolic import cli, cloop, demo, design, metrics, runtime, scenarios
 
 ROOT = Path(__file__).resolve().parents[1]
-
-
-@pytest.fixture(scope="module", autouse=True)
-def private_cache(tmp_path_factory):
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setenv("TWR_SYMBOLIC_CACHE", str(tmp_path_factory.mktemp("cache")))
-        yield
 
 
 def test_backstepping_follows_the_analytic_error_dynamics(paper_design):
@@ -84,6 +77,57 @@ def test_backends_and_loops_agree_with_sensors():
     clean = scenarios.simulate("sine", "backstepping", "exact")
     # The sensors matter: quantization, noise and delay change the run.
     assert np.abs(clean.trajectory.v - runs[0].trajectory.v).max() > 0.01
+
+
+@pytest.mark.parametrize("controller", runtime.CONTROLLERS)
+def test_a_batch_is_its_runs_one_by_one(controller):
+    """cloop.run_batch: each run's final state, samples done and fall as cloop.run's."""
+    rng = np.random.default_rng(3)
+    runs, n = 7, 1500
+    nominal = scenarios.design_parameters()
+    p = nominal * rng.uniform(0.8, 1.2, (runs, nominal.size))
+    x0 = np.zeros((runs, 6))
+    x0[:, 1] = np.linspace(0.05, 1.3, runs)  # the largest tilts fall
+    sensors = runtime.Sensors(encoder_counts=720, gyro_noise=0.02, delay=1)
+    settings = runtime.LoopSettings(controller=controller, sensors=sensors)
+    noise = rng.normal(0, 0.02, (runs, n))
+    yd, phid = scenarios.references("sine", np.arange(n) * settings.sample_period, nominal)
+    gains = runtime.controller_gains(controller)
+    batches = [
+        cloop.run_batch(x0, p, yd, phid, settings, gains, gyro_noise=noise, threads=threads)
+        for threads in (1, 2)
+    ]
+    np.testing.assert_array_equal(batches[0].final_states, batches[1].final_states)
+    for i in range(runs):
+        one = cloop.PreparedRun(x0[i], yd, phid, settings, p[i], gains)
+        one._noise[:] = noise[i]  # the batch's noise, in place of the seeded one
+        one()
+        tr = one.trajectory()
+        assert (batches[0].done[i], batches[0].fell[i]) == (len(tr.v), tr.status == "fell")
+        np.testing.assert_array_equal(batches[0].final_states[i, :6], tr.x[-1])
+        np.testing.assert_array_equal(batches[0].final_states[i, 6:], tr.position[-1])
+    assert 0 < batches[0].fell.sum() < runs
+
+
+def test_batch_and_many_runs_check_their_arguments():
+    settings = runtime.LoopSettings()
+    p = scenarios.design_parameters()
+    gains = runtime.controller_gains("backstepping")
+    with pytest.raises(ValueError, match="x0 \\(runs, 6\\) and p \\(runs, 18\\)"):
+        cloop.run_batch(np.zeros((2, 6)), np.tile(p, (3, 1)), np.zeros((5, 5)),
+                        np.zeros((5, 3)), settings, gains)  # fmt: skip
+    with pytest.raises(ValueError, match="expected yd \\(n, 5\\) and phid \\(n, 3\\)"):
+        cloop.run(np.zeros(6), np.zeros((5, 4)), np.zeros((5, 3)), settings, p, gains)
+    with pytest.raises(ValueError, match="gyro noise of each run"):
+        noisy = runtime.LoopSettings(sensors=runtime.Sensors(gyro_noise=0.1))
+        cloop.run_batch(np.zeros((1, 6)), p, np.zeros((5, 5)), np.zeros((5, 3)), noisy, gains)
+    with pytest.raises(ValueError, match="gyro_noise must be"):
+        cloop.run_batch(np.zeros((1, 6)), p, np.zeros((5, 5)), np.zeros((5, 3)), settings,
+                        gains, gyro_noise=np.zeros((1, 4)))  # fmt: skip
+    x0 = np.array([0, 0.1, 0, 0, 0, 0.0])
+    args = (x0, np.zeros((50, 5)), np.zeros((50, 3)), settings, p, gains)
+    tilts = cloop.run_many([args] * 3, reduce=lambda tr: tr.x[-1, 1], threads=2)
+    assert tilts == [cloop.run(*args).x[-1, 1]] * 3
 
 
 def test_lqr_on_the_paper_plant_agrees_across_loops():

@@ -29,14 +29,6 @@ COMMITTED = ROOT / "generated"
 N_POINTS = 1000
 
 
-@pytest.fixture(scope="module", autouse=True)
-def private_cache(tmp_path_factory):
-    """Compile into a throw-away cache, never the user's."""
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setenv("TWR_SYMBOLIC_CACHE", str(tmp_path_factory.mktemp("cache")))
-        yield
-
-
 @pytest.fixture(scope="module")
 def manifest():
     return generated.manifest(COMMITTED)

@@ -20,6 +20,7 @@ def test_the_notebooks_are_there():
         "04_lqr",
         "05_backstepping",
         "06_closed_loop_results",
+        "07_robustness",
     ]
 
 

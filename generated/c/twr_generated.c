@@ -104,7 +104,7 @@ static const casadi_int casadi_s5[3] = {4, 1, 1};
 static const casadi_int casadi_s6[3] = {5, 1, 1};
 static const casadi_int casadi_s7[3] = {1, 1, 1};
 static const casadi_int casadi_s8[3] = {3, 1, 1};
-static const casadi_int casadi_s9[3] = {7, 1, 1};
+static const casadi_int casadi_s9[3] = {9, 1, 1};
 
 /* twr_plant_exact:(x[6],v[2],p[18])->(xdot[6]) */
 static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
@@ -2802,39 +2802,45 @@ CASADI_SYMBOL_EXPORT int twr_backstepping_yaw_work_bytes(casadi_int *sz_arg, cas
   return 0;
 }
 
-/* twr_lumped_gains_state_feedback_pitch:(K[4])->(k[7]) */
+/* twr_lumped_gains_state_feedback_pitch:(K[4])->(k[9]) */
 static int casadi_f18(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)iw; (void)w; (void)mem;
   casadi_real a0, a1, a2, a3, a4, a5;
   a0=arg[0]? arg[0][1] : 0;
-  if (res[0]!=0) res[0][0]=a0;
+  a1=(-a0);
+  if (res[0]!=0) res[0][0]=a1;
   a1=arg[0]? arg[0][3] : 0;
-  if (res[0]!=0) res[0][1]=a1;
-  a2=7.0621468926553673e-17;
-  a3=arg[0]? arg[0][0] : 0;
-  a2=(a2*a3);
-  if (res[0]!=0) res[0][2]=a2;
-  a2=arg[0]? arg[0][2] : 0;
-  if (res[0]!=0) res[0][3]=a2;
-  a4=2.1344444848420037e+00;
-  a5=2.0745762711864404e+00;
-  a5=(a5*a2);
-  a4=(a4+a5);
-  if (res[0]!=0) res[0][4]=a4;
-  a4=-4.9211043362027480e-02;
-  a5=-1.3863404689092761e-02;
-  a0=(a5*a0);
-  a4=(a4+a0);
-  a0=2.8760690405846678e-02;
-  a3=(a0*a3);
-  a4=(a4+a3);
-  if (res[0]!=0) res[0][5]=a4;
-  a4=4.3854143113641351e-02;
-  a5=(a5*a1);
-  a4=(a4+a5);
-  a0=(a0*a2);
-  a4=(a4+a0);
-  if (res[0]!=0) res[0][6]=a4;
+  a2=(-a1);
+  if (res[0]!=0) res[0][1]=a2;
+  a2=arg[0]? arg[0][0] : 0;
+  a3=(-a2);
+  if (res[0]!=0) res[0][2]=a3;
+  a3=arg[0]? arg[0][2] : 0;
+  a4=(-a3);
+  if (res[0]!=0) res[0][3]=a4;
+  a4=2.0745762711864404e+00;
+  a5=(a4*a2);
+  if (res[0]!=0) res[0][4]=a5;
+  a5=2.1344444848420037e+00;
+  a4=(a4*a3);
+  a5=(a5+a4);
+  if (res[0]!=0) res[0][5]=a5;
+  a5=4.9211043362027480e-02;
+  a4=-2.8760690405846678e-02;
+  a2=(a4*a2);
+  a5=(a5+a2);
+  a2=1.3863404689092761e-02;
+  a0=(a2*a0);
+  a5=(a5+a0);
+  if (res[0]!=0) res[0][6]=a5;
+  a5=-4.3854143113641351e-02;
+  a4=(a4*a3);
+  a5=(a5+a4);
+  a2=(a2*a1);
+  a5=(a5+a2);
+  if (res[0]!=0) res[0][7]=a5;
+  a5=-1.8251503533178617e-04;
+  if (res[0]!=0) res[0][8]=a5;
   return 0;
 }
 
@@ -2910,47 +2916,45 @@ CASADI_SYMBOL_EXPORT int twr_lumped_gains_state_feedback_pitch_work_bytes(casadi
   return 0;
 }
 
-/* twr_state_feedback_pitch_lumped:(x[4],yd[5],k[7])->(u) */
+/* twr_state_feedback_pitch_lumped:(x[4],yd[5],k[9])->(u) */
 static int casadi_f19(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)iw; (void)w; (void)mem;
-  casadi_real a0, a1, a2, a3, a4;
-  a0=-1.8251503533178617e-04;
-  a1=arg[1]? arg[1][4] : 0;
+  casadi_real a0, a1, a2;
+  a0=arg[2]? arg[2][0] : 0;
+  a1=arg[0]? arg[0][1] : 0;
   a0=(a0*a1);
-  a1=arg[2]? arg[2][2] : 0;
-  a2=-14160000000000000.;
-  a3=arg[0]? arg[0][0] : 0;
-  a2=(a2*a3);
-  a3=29376000000000000.;
-  a4=arg[1]? arg[1][0] : 0;
-  a3=(a3*a4);
-  a2=(a2+a3);
-  a1=(a1*a2);
-  a0=(a0+a1);
-  a1=arg[2]? arg[2][4] : 0;
-  a2=arg[1]? arg[1][1] : 0;
-  a1=(a1*a2);
-  a0=(a0+a1);
-  a1=arg[2]? arg[2][0] : 0;
-  a2=arg[0]? arg[0][1] : 0;
-  a1=(a1*a2);
-  a0=(a0-a1);
   a1=arg[2]? arg[2][1] : 0;
   a2=arg[0]? arg[0][3] : 0;
   a1=(a1*a2);
-  a0=(a0-a1);
+  a0=(a0+a1);
+  a1=arg[2]? arg[2][2] : 0;
+  a2=arg[0]? arg[0][0] : 0;
+  a1=(a1*a2);
+  a0=(a0+a1);
   a1=arg[2]? arg[2][3] : 0;
   a2=arg[0]? arg[0][2] : 0;
   a1=(a1*a2);
-  a0=(a0-a1);
+  a0=(a0+a1);
+  a1=arg[2]? arg[2][4] : 0;
+  a2=arg[1]? arg[1][0] : 0;
+  a1=(a1*a2);
+  a0=(a0+a1);
   a1=arg[2]? arg[2][5] : 0;
+  a2=arg[1]? arg[1][1] : 0;
+  a1=(a1*a2);
+  a0=(a0+a1);
+  a1=arg[2]? arg[2][6] : 0;
   a2=arg[1]? arg[1][2] : 0;
   a1=(a1*a2);
-  a0=(a0-a1);
-  a1=arg[2]? arg[2][6] : 0;
+  a0=(a0+a1);
+  a1=arg[2]? arg[2][7] : 0;
   a2=arg[1]? arg[1][3] : 0;
   a1=(a1*a2);
-  a0=(a0-a1);
+  a0=(a0+a1);
+  a1=arg[2]? arg[2][8] : 0;
+  a2=arg[1]? arg[1][4] : 0;
+  a1=(a1*a2);
+  a0=(a0+a1);
   if (res[0]!=0) res[0][0]=a0;
   return 0;
 }
@@ -3031,17 +3035,22 @@ CASADI_SYMBOL_EXPORT int twr_state_feedback_pitch_lumped_work_bytes(casadi_int *
   return 0;
 }
 
-/* twr_lumped_gains_state_feedback_yaw:(K[2])->(k[3]) */
+/* twr_lumped_gains_state_feedback_yaw:(K[2])->(k[5]) */
 static int casadi_f20(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)iw; (void)w; (void)mem;
   casadi_real a0, a1;
   a0=arg[0]? arg[0][0] : 0;
-  if (res[0]!=0) res[0][0]=a0;
+  a1=(-a0);
+  if (res[0]!=0) res[0][0]=a1;
+  if (res[0]!=0) res[0][1]=a0;
   a0=1.8005015772870663e+00;
   a1=arg[0]? arg[0][1] : 0;
   a0=(a0+a1);
-  if (res[0]!=0) res[0][1]=a0;
-  if (res[0]!=0) res[0][2]=a1;
+  if (res[0]!=0) res[0][2]=a0;
+  a0=1.8839932401982878e-02;
+  if (res[0]!=0) res[0][3]=a0;
+  a1=(-a1);
+  if (res[0]!=0) res[0][4]=a1;
   return 0;
 }
 
@@ -3096,7 +3105,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* twr_lumped_gains_state_feedback_yaw_spars
 
 CASADI_SYMBOL_EXPORT const casadi_int* twr_lumped_gains_state_feedback_yaw_sparsity_out(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s8;
+    case 0: return casadi_s6;
     default: return 0;
   }
 }
@@ -3117,27 +3126,29 @@ CASADI_SYMBOL_EXPORT int twr_lumped_gains_state_feedback_yaw_work_bytes(casadi_i
   return 0;
 }
 
-/* twr_state_feedback_yaw_lumped:(x[2],phid[3],k[3])->(u) */
+/* twr_state_feedback_yaw_lumped:(x[2],phid[3],k[5])->(u) */
 static int casadi_f21(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)iw; (void)w; (void)mem;
-  casadi_real a0, a1, a2, a3;
-  a0=1.8839932401982878e-02;
-  a1=arg[1]? arg[1][2] : 0;
+  casadi_real a0, a1, a2;
+  a0=arg[2]? arg[2][0] : 0;
+  a1=arg[0]? arg[0][0] : 0;
   a0=(a0*a1);
-  a1=arg[2]? arg[2][0] : 0;
-  a2=arg[1]? arg[1][0] : 0;
-  a3=arg[0]? arg[0][0] : 0;
-  a2=(a2-a3);
-  a1=(a1*a2);
-  a0=(a0+a1);
   a1=arg[2]? arg[2][1] : 0;
-  a2=arg[1]? arg[1][1] : 0;
+  a2=arg[1]? arg[1][0] : 0;
   a1=(a1*a2);
   a0=(a0+a1);
   a1=arg[2]? arg[2][2] : 0;
+  a2=arg[1]? arg[1][1] : 0;
+  a1=(a1*a2);
+  a0=(a0+a1);
+  a1=arg[2]? arg[2][3] : 0;
+  a2=arg[1]? arg[1][2] : 0;
+  a1=(a1*a2);
+  a0=(a0+a1);
+  a1=arg[2]? arg[2][4] : 0;
   a2=arg[0]? arg[0][1] : 0;
   a1=(a1*a2);
-  a0=(a0-a1);
+  a0=(a0+a1);
   if (res[0]!=0) res[0][0]=a0;
   return 0;
 }
@@ -3190,7 +3201,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* twr_state_feedback_yaw_lumped_sparsity_in
   switch (i) {
     case 0: return casadi_s1;
     case 1: return casadi_s8;
-    case 2: return casadi_s8;
+    case 2: return casadi_s6;
     default: return 0;
   }
 }
@@ -3218,119 +3229,120 @@ CASADI_SYMBOL_EXPORT int twr_state_feedback_yaw_lumped_work_bytes(casadi_int *sz
   return 0;
 }
 
-/* twr_lumped_gains_backstepping_pitch:(c[4])->(k[7]) */
+/* twr_lumped_gains_backstepping_pitch:(c[4])->(k[9]) */
 static int casadi_f22(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
-  casadi_real a12, a13, a14, a15;
+  casadi_real a12, a13, a14, a15, a16;
   a00=3.5893865802655087e+00;
-  a01=1.3165238945623695e-02;
-  a02=arg[0]? arg[0][1] : 0;
-  a03=arg[0]? arg[0][3] : 0;
-  a04=(a02*a03);
-  a05=(a01*a04);
-  a00=(a00+a05);
-  a05=1.3347753980955480e-02;
-  a06=arg[0]? arg[0][0] : 0;
-  a07=(a06*a03);
-  a08=(a05*a07);
-  a00=(a00+a08);
-  a08=(a05*a02);
-  a09=(a08*a06);
+  a01=arg[0]? arg[0][0] : 0;
+  a02=arg[0]? arg[0][3] : 0;
+  a03=(a01*a02);
+  a04=1.8251503533178617e-04;
+  a05=arg[0]? arg[0][1] : 0;
+  a06=(a04*a05);
+  a07=arg[0]? arg[0][2] : 0;
+  a08=(a06*a07);
+  a09=(a03*a08);
   a00=(a00+a09);
-  a09=arg[0]? arg[0][2] : 0;
-  a01=(a01*a09);
-  a10=(a01*a06);
-  a00=(a00+a10);
-  a01=(a01*a02);
-  a00=(a00+a01);
-  a01=1.8251503533178617e-04;
-  a10=(a01*a02);
-  a11=(a10*a09);
-  a12=(a07*a11);
+  a10=1.3347753980955480e-02;
+  a11=(a10*a03);
+  a00=(a00+a11);
+  a11=(a10*a05);
+  a12=(a11*a01);
   a00=(a00+a12);
-  a05=(a05*a09);
-  a12=(a05*a03);
+  a12=1.3165238945623695e-02;
+  a13=(a12*a07);
+  a14=(a13*a01);
+  a00=(a00+a14);
+  a13=(a13*a05);
+  a00=(a00+a13);
+  a10=(a10*a07);
+  a13=(a10*a02);
+  a00=(a00+a13);
+  a12=(a12*a05);
+  a12=(a12*a02);
   a00=(a00+a12);
   if (res[0]!=0) res[0][0]=a00;
   a00=-1.0288580441640378e+00;
-  a00=(a00+a08);
-  a08=(a07*a10);
-  a12=(a01*a09);
-  a13=(a07*a12);
-  a08=(a08+a13);
-  a13=(a09*a03);
-  a14=(a10*a13);
-  a08=(a08+a14);
-  a14=(a10*a06);
-  a15=(a14*a09);
-  a08=(a08+a15);
-  a00=(a00+a08);
-  a00=(a00+a05);
-  a05=1.3530269016287268e-02;
-  a15=(a05*a06);
-  a00=(a00+a15);
-  a05=(a05*a03);
-  a00=(a00+a05);
+  a00=(a00+a11);
+  a00=(a00+a10);
+  a10=(a03*a06);
+  a11=(a04*a07);
+  a12=(a03*a11);
+  a10=(a10+a12);
+  a12=(a08*a02);
+  a10=(a10+a12);
+  a12=(a06*a01);
+  a13=(a12*a07);
+  a10=(a10+a13);
+  a00=(a00+a10);
+  a13=1.3530269016287268e-02;
+  a14=(a13*a01);
+  a00=(a00+a14);
+  a13=(a13*a02);
+  a00=(a00+a13);
   if (res[0]!=0) res[0][1]=a00;
-  a00=6.2130662898892358e-21;
-  a05=(a00*a07);
-  a05=(a00+a05);
-  a15=(a00*a13);
-  a05=(a05+a15);
-  a00=(a00*a06);
-  a15=(a00*a02);
-  a05=(a05+a15);
-  a00=(a00*a04);
-  a00=(a00*a09);
-  a05=(a05+a00);
-  if (res[0]!=0) res[0][2]=a05;
-  a05=1.0288580441640378e+00;
   a00=8.7977018664831577e-05;
-  a02=(a00*a02);
-  a05=(a05+a02);
-  a00=(a00*a09);
-  a05=(a05+a00);
-  a04=1.7595403732966315e-04;
-  a15=(a04*a06);
-  a05=(a05+a15);
-  a04=(a04*a03);
-  a05=(a05+a04);
-  a04=(a02*a07);
-  a05=(a05+a04);
-  a13=(a02*a13);
-  a05=(a05+a13);
+  a05=(a00*a05);
+  a13=(a05*a01);
+  a14=(a00+a13);
+  a15=(a00*a03);
+  a14=(a14+a15);
   a00=(a00*a07);
-  a05=(a05+a00);
-  a02=(a02*a06);
-  a02=(a02*a09);
-  a05=(a05+a02);
-  if (res[0]!=0) res[0][3]=a05;
-  a05=(a10+a12);
-  a08=(a08+a05);
-  a02=3.6503007066357234e-04;
-  a09=(a02*a06);
-  a08=(a08+a09);
-  a02=(a02*a03);
-  a08=(a08+a02);
-  if (res[0]!=0) res[0][4]=a08;
-  a08=5.4754510599535852e-04;
-  a08=(a08+a11);
-  a08=(a08+a14);
-  a14=(a01*a06);
-  a11=(a14*a03);
-  a08=(a08+a11);
-  a10=(a10*a03);
-  a08=(a08+a10);
-  a06=(a12*a06);
-  a08=(a08+a06);
-  a12=(a12*a03);
-  a08=(a08+a12);
-  if (res[0]!=0) res[0][5]=a08;
-  a05=(a05+a14);
-  a01=(a01*a03);
-  a05=(a05+a01);
-  if (res[0]!=0) res[0][6]=a05;
+  a15=(a00*a02);
+  a14=(a14+a15);
+  a15=(a05*a03);
+  a16=(a15*a07);
+  a14=(a14+a16);
+  if (res[0]!=0) res[0][2]=a14;
+  a14=1.0288580441640378e+00;
+  a14=(a14+a05);
+  a14=(a14+a00);
+  a14=(a14+a15);
+  a15=1.7595403732966315e-04;
+  a16=(a15*a01);
+  a14=(a14+a16);
+  a15=(a15*a02);
+  a14=(a14+a15);
+  a13=(a13*a07);
+  a14=(a14+a13);
+  a00=(a00*a03);
+  a14=(a14+a00);
+  a05=(a05*a07);
+  a05=(a05*a02);
+  a14=(a14+a05);
+  if (res[0]!=0) res[0][3]=a14;
+  a14=-1.8251503533178617e-04;
+  a04=(a04*a01);
+  a05=(a04*a02);
+  a12=(a12+a05);
+  a05=(a11*a02);
+  a12=(a12+a05);
+  a05=(a14-a12);
+  a05=(a05-a09);
+  if (res[0]!=0) res[0][4]=a05;
+  a05=-3.6503007066357234e-04;
+  a09=(a05*a01);
+  a07=(a06+a11);
+  a10=(a07+a10);
+  a09=(a09-a10);
+  a05=(a05*a02);
+  a09=(a09+a05);
+  if (res[0]!=0) res[0][5]=a09;
+  a09=-5.4754510599535852e-04;
+  a09=(a09-a12);
+  a09=(a09-a08);
+  a06=(a06*a02);
+  a09=(a09-a06);
+  a11=(a11*a01);
+  a09=(a09-a11);
+  if (res[0]!=0) res[0][6]=a09;
+  a02=(a14*a02);
+  a04=(a04+a07);
+  a02=(a02-a04);
+  if (res[0]!=0) res[0][7]=a02;
+  if (res[0]!=0) res[0][8]=a14;
   return 0;
 }
 
@@ -3406,29 +3418,19 @@ CASADI_SYMBOL_EXPORT int twr_lumped_gains_backstepping_pitch_work_bytes(casadi_i
   return 0;
 }
 
-/* twr_backstepping_pitch_lumped:(x[4],yd[5],k[7])->(u) */
+/* twr_backstepping_pitch_lumped:(x[4],yd[5],k[9])->(u) */
 static int casadi_f23(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)iw; (void)w; (void)mem;
-  casadi_real a0, a1, a2, a3, a4;
-  a0=-1.8251503533178617e-04;
-  a1=arg[1]? arg[1][4] : 0;
+  casadi_real a0, a1, a2;
+  a0=arg[2]? arg[2][0] : 0;
+  a1=arg[0]? arg[0][1] : 0;
   a0=(a0*a1);
-  a1=arg[2]? arg[2][0] : 0;
-  a2=arg[0]? arg[0][1] : 0;
-  a1=(a1*a2);
-  a0=(a0+a1);
   a1=arg[2]? arg[2][1] : 0;
   a2=arg[0]? arg[0][3] : 0;
   a1=(a1*a2);
   a0=(a0+a1);
   a1=arg[2]? arg[2][2] : 0;
-  a2=-29376000000000000.;
-  a3=arg[1]? arg[1][0] : 0;
-  a2=(a2*a3);
-  a3=14160000000000000.;
-  a4=arg[0]? arg[0][0] : 0;
-  a3=(a3*a4);
-  a2=(a2+a3);
+  a2=arg[0]? arg[0][0] : 0;
   a1=(a1*a2);
   a0=(a0+a1);
   a1=arg[2]? arg[2][3] : 0;
@@ -3436,17 +3438,25 @@ static int casadi_f23(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a1=(a1*a2);
   a0=(a0+a1);
   a1=arg[2]? arg[2][4] : 0;
+  a2=arg[1]? arg[1][0] : 0;
+  a1=(a1*a2);
+  a0=(a0+a1);
+  a1=arg[2]? arg[2][5] : 0;
   a2=arg[1]? arg[1][1] : 0;
   a1=(a1*a2);
-  a0=(a0-a1);
-  a1=arg[2]? arg[2][5] : 0;
+  a0=(a0+a1);
+  a1=arg[2]? arg[2][6] : 0;
   a2=arg[1]? arg[1][2] : 0;
   a1=(a1*a2);
-  a0=(a0-a1);
-  a1=arg[2]? arg[2][6] : 0;
+  a0=(a0+a1);
+  a1=arg[2]? arg[2][7] : 0;
   a2=arg[1]? arg[1][3] : 0;
   a1=(a1*a2);
-  a0=(a0-a1);
+  a0=(a0+a1);
+  a1=arg[2]? arg[2][8] : 0;
+  a2=arg[1]? arg[1][4] : 0;
+  a1=(a1*a2);
+  a0=(a0+a1);
   if (res[0]!=0) res[0][0]=a0;
   return 0;
 }
@@ -3527,23 +3537,26 @@ CASADI_SYMBOL_EXPORT int twr_backstepping_pitch_lumped_work_bytes(casadi_int *sz
   return 0;
 }
 
-/* twr_lumped_gains_backstepping_yaw:(c[2])->(k[3]) */
+/* twr_lumped_gains_backstepping_yaw:(c[2])->(k[5]) */
 static int casadi_f24(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)iw; (void)w; (void)mem;
-  casadi_real a0, a1, a2, a3;
+  casadi_real a0, a1, a2, a3, a4;
   a0=1.8839932401982878e-02;
   a1=arg[0]? arg[0][0] : 0;
   a1=(a0*a1);
   a2=arg[0]? arg[0][1] : 0;
   a3=(a1*a2);
   a3=(a0+a3);
-  if (res[0]!=0) res[0][0]=a3;
-  a0=(a0*a2);
-  a1=(a1+a0);
-  if (res[0]!=0) res[0][1]=a1;
-  a0=-1.8005015772870663e+00;
-  a0=(a0+a1);
-  if (res[0]!=0) res[0][2]=a0;
+  a4=(-a3);
+  if (res[0]!=0) res[0][0]=a4;
+  if (res[0]!=0) res[0][1]=a3;
+  a2=(a0*a2);
+  a1=(a1+a2);
+  if (res[0]!=0) res[0][2]=a1;
+  if (res[0]!=0) res[0][3]=a0;
+  a0=1.8005015772870663e+00;
+  a0=(a0-a1);
+  if (res[0]!=0) res[0][4]=a0;
   return 0;
 }
 
@@ -3598,7 +3611,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* twr_lumped_gains_backstepping_yaw_sparsit
 
 CASADI_SYMBOL_EXPORT const casadi_int* twr_lumped_gains_backstepping_yaw_sparsity_out(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s8;
+    case 0: return casadi_s6;
     default: return 0;
   }
 }
@@ -3619,27 +3632,29 @@ CASADI_SYMBOL_EXPORT int twr_lumped_gains_backstepping_yaw_work_bytes(casadi_int
   return 0;
 }
 
-/* twr_backstepping_yaw_lumped:(x[2],phid[3],k[3])->(u) */
+/* twr_backstepping_yaw_lumped:(x[2],phid[3],k[5])->(u) */
 static int casadi_f25(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)iw; (void)w; (void)mem;
-  casadi_real a0, a1, a2, a3;
-  a0=1.8839932401982878e-02;
-  a1=arg[1]? arg[1][2] : 0;
+  casadi_real a0, a1, a2;
+  a0=arg[2]? arg[2][0] : 0;
+  a1=arg[0]? arg[0][0] : 0;
   a0=(a0*a1);
-  a1=arg[2]? arg[2][0] : 0;
-  a2=arg[1]? arg[1][0] : 0;
-  a3=arg[0]? arg[0][0] : 0;
-  a2=(a2-a3);
-  a1=(a1*a2);
-  a0=(a0+a1);
   a1=arg[2]? arg[2][1] : 0;
-  a2=arg[1]? arg[1][1] : 0;
+  a2=arg[1]? arg[1][0] : 0;
   a1=(a1*a2);
   a0=(a0+a1);
   a1=arg[2]? arg[2][2] : 0;
+  a2=arg[1]? arg[1][1] : 0;
+  a1=(a1*a2);
+  a0=(a0+a1);
+  a1=arg[2]? arg[2][3] : 0;
+  a2=arg[1]? arg[1][2] : 0;
+  a1=(a1*a2);
+  a0=(a0+a1);
+  a1=arg[2]? arg[2][4] : 0;
   a2=arg[0]? arg[0][1] : 0;
   a1=(a1*a2);
-  a0=(a0-a1);
+  a0=(a0+a1);
   if (res[0]!=0) res[0][0]=a0;
   return 0;
 }
@@ -3692,7 +3707,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* twr_backstepping_yaw_lumped_sparsity_in(c
   switch (i) {
     case 0: return casadi_s1;
     case 1: return casadi_s8;
-    case 2: return casadi_s8;
+    case 2: return casadi_s6;
     default: return 0;
   }
 }

@@ -424,7 +424,7 @@ int twr_backstepping_yaw_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casa
 #define twr_backstepping_yaw_SZ_IW 0
 #define twr_backstepping_yaw_SZ_W 0
 
-/* twr_lumped_gains_state_feedback_pitch:(K[4])->(k[7]): The 7 coefficients k(K) of
+/* twr_lumped_gains_state_feedback_pitch:(K[4])->(k[9]): The 9 coefficients k(K) of
  * twr_state_feedback_pitch_lumped, u = k . [x, yd] */
 int twr_lumped_gains_state_feedback_pitch(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int twr_lumped_gains_state_feedback_pitch_checkout(void);
@@ -445,7 +445,7 @@ int twr_lumped_gains_state_feedback_pitch_work_bytes(casadi_int *sz_arg, casadi_
 #define twr_lumped_gains_state_feedback_pitch_SZ_IW 0
 #define twr_lumped_gains_state_feedback_pitch_SZ_W 0
 
-/* twr_state_feedback_pitch_lumped:(x[4],yd[5],k[7])->(u): twr_state_feedback_pitch with
+/* twr_state_feedback_pitch_lumped:(x[4],yd[5],k[9])->(u): twr_state_feedback_pitch with
  * its gains lumped: u = k . [x, yd], k = twr_lumped_gains_state_feedback_pitch(K) */
 int twr_state_feedback_pitch_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int twr_state_feedback_pitch_lumped_checkout(void);
@@ -466,7 +466,7 @@ int twr_state_feedback_pitch_lumped_work_bytes(casadi_int *sz_arg, casadi_int* s
 #define twr_state_feedback_pitch_lumped_SZ_IW 0
 #define twr_state_feedback_pitch_lumped_SZ_W 0
 
-/* twr_lumped_gains_state_feedback_yaw:(K[2])->(k[3]): The 3 coefficients k(K) of
+/* twr_lumped_gains_state_feedback_yaw:(K[2])->(k[5]): The 5 coefficients k(K) of
  * twr_state_feedback_yaw_lumped, u = k . [x, phid] */
 int twr_lumped_gains_state_feedback_yaw(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int twr_lumped_gains_state_feedback_yaw_checkout(void);
@@ -487,7 +487,7 @@ int twr_lumped_gains_state_feedback_yaw_work_bytes(casadi_int *sz_arg, casadi_in
 #define twr_lumped_gains_state_feedback_yaw_SZ_IW 0
 #define twr_lumped_gains_state_feedback_yaw_SZ_W 0
 
-/* twr_state_feedback_yaw_lumped:(x[2],phid[3],k[3])->(u): twr_state_feedback_yaw with its
+/* twr_state_feedback_yaw_lumped:(x[2],phid[3],k[5])->(u): twr_state_feedback_yaw with its
  * gains lumped: u = k . [x, phid], k = twr_lumped_gains_state_feedback_yaw(K) */
 int twr_state_feedback_yaw_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int twr_state_feedback_yaw_lumped_checkout(void);
@@ -508,7 +508,7 @@ int twr_state_feedback_yaw_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_
 #define twr_state_feedback_yaw_lumped_SZ_IW 0
 #define twr_state_feedback_yaw_lumped_SZ_W 0
 
-/* twr_lumped_gains_backstepping_pitch:(c[4])->(k[7]): The 7 coefficients k(c) of
+/* twr_lumped_gains_backstepping_pitch:(c[4])->(k[9]): The 9 coefficients k(c) of
  * twr_backstepping_pitch_lumped, u = k . [x, yd] */
 int twr_lumped_gains_backstepping_pitch(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int twr_lumped_gains_backstepping_pitch_checkout(void);
@@ -529,7 +529,7 @@ int twr_lumped_gains_backstepping_pitch_work_bytes(casadi_int *sz_arg, casadi_in
 #define twr_lumped_gains_backstepping_pitch_SZ_IW 0
 #define twr_lumped_gains_backstepping_pitch_SZ_W 0
 
-/* twr_backstepping_pitch_lumped:(x[4],yd[5],k[7])->(u): twr_backstepping_pitch with its
+/* twr_backstepping_pitch_lumped:(x[4],yd[5],k[9])->(u): twr_backstepping_pitch with its
  * gains lumped: u = k . [x, yd], k = twr_lumped_gains_backstepping_pitch(c) */
 int twr_backstepping_pitch_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int twr_backstepping_pitch_lumped_checkout(void);
@@ -550,7 +550,7 @@ int twr_backstepping_pitch_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_
 #define twr_backstepping_pitch_lumped_SZ_IW 0
 #define twr_backstepping_pitch_lumped_SZ_W 0
 
-/* twr_lumped_gains_backstepping_yaw:(c[2])->(k[3]): The 3 coefficients k(c) of
+/* twr_lumped_gains_backstepping_yaw:(c[2])->(k[5]): The 5 coefficients k(c) of
  * twr_backstepping_yaw_lumped, u = k . [x, phid] */
 int twr_lumped_gains_backstepping_yaw(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int twr_lumped_gains_backstepping_yaw_checkout(void);
@@ -571,7 +571,7 @@ int twr_lumped_gains_backstepping_yaw_work_bytes(casadi_int *sz_arg, casadi_int*
 #define twr_lumped_gains_backstepping_yaw_SZ_IW 0
 #define twr_lumped_gains_backstepping_yaw_SZ_W 0
 
-/* twr_backstepping_yaw_lumped:(x[2],phid[3],k[3])->(u): twr_backstepping_yaw with its
+/* twr_backstepping_yaw_lumped:(x[2],phid[3],k[5])->(u): twr_backstepping_yaw with its
  * gains lumped: u = k . [x, phid], k = twr_lumped_gains_backstepping_yaw(c) */
 int twr_backstepping_yaw_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int twr_backstepping_yaw_lumped_checkout(void);

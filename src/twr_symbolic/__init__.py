@@ -10,13 +10,15 @@ The package reads like the pipeline (SPEC §1):
 ``lqr``            continuous and sampled LQR, flat tracking
 ``backstepping``   recursive backstepping with Lyapunov certificates
 ``design``         all designs for one parameter set
+``lumped``         plants and laws in lumped parameters (k once per run)
 ``export``         SymPy → CasADi functions
 ``codegen``        C through CasADi's code generator, strict compile
 ``regenerate``     ``make regenerate-model``: all artefacts, atomically
 ``generated``      load the artefacts (CasADi or compiled C)
-``runtime``        the closed loop over generated functions (``cloop``: in C)
+``runtime``        the closed loop over generated functions (``cloop``: in C, batches)
 ``metrics``        settling time, errors, voltages
 ``scenarios``      the paper's scenarios, region of attraction, tuning
+``robustness``     Monte Carlo over plant mismatch and sensors, both controllers
 ``demo``           ``make demo``: the table and the figures
 ``report``         the numbers a user checks against the paper
 ``cli``            the ``twr-symbolic`` command

@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import json
 import sys
 from pathlib import Path
 
-from . import __version__, demo, parameters, report, runtime, scenarios
+from . import __version__, demo, parameters, report, robustness, runtime, scenarios
 from .codegen import CompileError
 from .design import DEFAULT_PITCH_GAINS, DEFAULT_YAW_GAINS
 from .errors import DesignError
@@ -104,6 +105,33 @@ def _parser() -> argparse.ArgumentParser:
     dem = commands.add_parser("demo", help="all scenarios, figures and the metrics table")
     dem.add_argument("--out", type=Path, default=Path("build/demo"), metavar="DIR")
     dem.add_argument("--engine", choices=("python", "c"), default="c")
+
+    rob = commands.add_parser(
+        "robustness",
+        help="Monte Carlo over plant mismatch and sensor imperfections, both controllers",
+    )
+    study = robustness.RobustnessSettings()  # the defaults, in one place
+    rob.add_argument("--runs", type=int, default=study.runs, metavar="N", help="samples")
+    rob.add_argument("--seed", type=int, default=study.seed, metavar="S")
+    rob.add_argument(
+        "--mismatch", type=float, default=study.mismatch, metavar="F",
+        help="relative plant-parameter mismatch, uniform in ±F (default: %(default)s)",
+    )  # fmt: skip
+    rob.add_argument(
+        "--gyro-noise", type=float, default=study.gyro_noise, metavar="SIGMA",
+        help="std of the noise on the pitch rate [rad/s] (default: %(default)s)",
+    )  # fmt: skip
+    rob.add_argument(
+        "--encoder-counts", type=int, default=study.encoder_counts, metavar="N",
+        help="counts per wheel revolution, 0 for exact encoders (default: %(default)s)",
+    )  # fmt: skip
+    rob.add_argument(
+        "--delay", type=int, default=study.delay, metavar="K",
+        help="samples between measuring and acting (default: %(default)s)",
+    )  # fmt: skip
+    rob.add_argument("--threads", type=int, default=None, metavar="N", help="default: one per core")
+    rob.add_argument("--plot", type=Path, default=None, metavar="DIR", help="write the histograms")
+    rob.add_argument("--json", action="store_true", help="print one JSON object")
     return parser
 
 
@@ -126,6 +154,22 @@ def _simulate(args: argparse.Namespace) -> None:
     for key, value in summary["metrics"].items():
         print(f"  {key:<28} {'—' if value is None else f'{value:.6g}'}")
     print("  final state", " ".join(f"{v:.4g}" for v in summary["final_state"]))
+
+
+def _robustness(args: argparse.Namespace) -> None:
+    if args.plot is not None and importlib.util.find_spec("matplotlib") is None:
+        raise DesignError("--plot needs matplotlib: pip install 'twr-symbolic[notebooks]'")
+    settings = robustness.RobustnessSettings(
+        runs=args.runs, seed=args.seed, mismatch=args.mismatch, gyro_noise=args.gyro_noise,
+        encoder_counts=args.encoder_counts or None, delay=args.delay,
+    )  # fmt: skip
+    result = robustness.run_study(settings, threads=args.threads)
+    if args.plot is not None:
+        robustness.figures(result, args.plot)
+    if args.json:
+        print(json.dumps(result.to_json(), indent=2))
+    else:
+        print(robustness.markdown(result), end="")
 
 
 def _plot(result, path: Path) -> None:
@@ -186,6 +230,8 @@ def main(argv: list[str] | None = None) -> int:
             _simulate(args)
         elif args.command == "demo":
             print(demo.run_demo(args.out, args.engine), end="")
+        elif args.command == "robustness":
+            _robustness(args)
         elif args.command == "regenerate":
             regenerate(
                 args.params, args.out, _options(args), compile_check=not args.no_compile_check

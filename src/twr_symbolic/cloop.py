@@ -14,13 +14,14 @@ import os
 from collections.abc import Callable, Iterable
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
 from . import generated
 from .runtime import LoopSettings, Trajectory
 
-__all__ = ["PreparedRun", "library", "run", "run_many", "runtime_sources"]
+__all__ = ["Batch", "PreparedRun", "library", "run", "run_batch", "run_many", "runtime_sources"]
 
 _PLANT = {"linear": 0, "paper": 1, "exact": 2}
 _CONTROLLER = {"lqr": 0, "backstepping": 1}
@@ -51,6 +52,12 @@ def runtime_sources() -> Path:
 @functools.cache
 def _load(path: str) -> ctypes.CDLL:
     lib = ctypes.CDLL(path)
+    lib.twr_loop_batch.restype = ctypes.c_int
+    lib.twr_loop_batch.argtypes = [
+        ctypes.POINTER(_Settings), ctypes.c_long, ctypes.c_long, _double_p, _double_p,
+        _double_p, _double_p, _double_p, _double_p, ctypes.POINTER(ctypes.c_long),
+        ctypes.POINTER(ctypes.c_int),
+    ]  # fmt: skip
     lib.twr_loop_run.restype = ctypes.c_long
     lib.twr_loop_run.argtypes = [
         ctypes.POINTER(_Settings), ctypes.c_long, _double_p, _double_p, _double_p,
@@ -65,6 +72,15 @@ def library(directory=None) -> ctypes.CDLL:
     return _load(str(path))
 
 
+def _references(yd, phid) -> tuple[np.ndarray, np.ndarray]:
+    """(n, 5) and (n, 3) contiguous arrays, or a ValueError (the C reads whole rows)."""
+    yd = np.ascontiguousarray(np.atleast_2d(yd), dtype=float)
+    phid = np.ascontiguousarray(np.atleast_2d(phid), dtype=float)
+    if yd.shape[1:] != (5,) or phid.shape != (len(yd), 3):
+        raise ValueError(f"expected yd (n, 5) and phid (n, 3), got {yd.shape} and {phid.shape}")
+    return yd, phid
+
+
 def _pointer(array: np.ndarray):
     return array.ctypes.data_as(_double_p)
 
@@ -77,8 +93,7 @@ class PreparedRun:
     """
 
     def __init__(self, x0, yd, phid, settings: LoopSettings, p, gains, *, directory=None):
-        self.yd = np.ascontiguousarray(np.atleast_2d(yd), dtype=float)
-        self.phid = np.ascontiguousarray(np.atleast_2d(phid), dtype=float)
+        self.yd, self.phid = _references(yd, phid)
         n = len(self.yd)
         if settings.sensors.delay >= MAX_DELAY:
             raise ValueError(f"the C loop supports delays below {MAX_DELAY} samples")
@@ -153,3 +168,80 @@ def run_many(
 
     with ThreadPoolExecutor(threads) as pool:
         return list(pool.map(one, runs))
+
+
+class Batch(NamedTuple):
+    """Final states (runs, 8: [x, X, Y]), samples done (runs,) and falls (runs,) of a batch."""
+
+    final_states: np.ndarray
+    done: np.ndarray
+    fell: np.ndarray
+
+
+def run_batch(
+    x0,
+    p,
+    yd,
+    phid,
+    settings: LoopSettings,
+    gains,
+    *,
+    gyro_noise=None,
+    threads: int | None = None,
+    directory=None,
+) -> Batch:
+    """Many runs that differ in their parameters and initial states, all in C.
+
+    Parameters
+    ----------
+    x0, p
+        (runs, 6) initial states and (runs, 18) plant parameters.
+    yd, phid
+        The references of every run, (n, 5) and (n, 3).
+    settings, gains
+        As for :func:`run`, but the noise of each run is ``gyro_noise`` (runs, n)
+        (``settings.sensors.gyro_noise`` > 0 without it is an error).
+    threads
+        Contiguous chunks of runs, one ``twr_loop_batch`` call per thread (the GIL is
+        released); default one per core. No trajectory is stored.
+    """
+    x0 = np.ascontiguousarray(np.atleast_2d(x0), dtype=float)
+    p = np.ascontiguousarray(np.atleast_2d(p), dtype=float)
+    yd, phid = _references(yd, phid)
+    runs, n = len(p), len(yd)
+    if x0.shape != (runs, 6) or p.shape[1] != 18:
+        raise ValueError(f"expected x0 (runs, 6) and p (runs, 18), got {x0.shape} and {p.shape}")
+    if gyro_noise is None and settings.sensors.gyro_noise > 0:
+        raise ValueError("run_batch takes the gyro noise of each run as gyro_noise (runs, n)")
+    if gyro_noise is not None:
+        gyro_noise = np.ascontiguousarray(gyro_noise, dtype=float)
+        if gyro_noise.shape != (runs, n):
+            raise ValueError(f"gyro_noise must be (runs, n) = {(runs, n)}, got {gyro_noise.shape}")
+    if settings.sensors.delay >= MAX_DELAY:
+        raise ValueError(f"the C loop supports delays below {MAX_DELAY} samples")
+    g_pitch, g_yaw = (np.ascontiguousarray(g, dtype=float) for g in gains)
+    final = np.zeros((runs, 8))
+    done, fell = np.zeros(runs, dtype=ctypes.c_long), np.zeros(runs, dtype=ctypes.c_int)
+    c_settings = _Settings(
+        _PLANT[settings.plant], _CONTROLLER[settings.controller], settings.sample_period,
+        settings.substeps, settings.v_max, _pointer(p), _pointer(g_pitch), _pointer(g_yaw),
+        settings.sensors.encoder_counts or 0, settings.sensors.delay,
+    )  # fmt: skip
+    function = library(directory).twr_loop_batch
+    threads = max(1, min(threads or os.cpu_count() or 1, runs))
+    bounds = np.linspace(0, runs, threads + 1).astype(int)
+
+    def chunk(start: int, stop: int) -> int:
+        noise = None if gyro_noise is None else _pointer(gyro_noise[start:])
+        return function(
+            ctypes.byref(c_settings), stop - start, n, _pointer(x0[start:]), _pointer(p[start:]),
+            _pointer(yd), _pointer(phid), noise, _pointer(final[start:]),
+            done[start:].ctypes.data_as(ctypes.POINTER(ctypes.c_long)),
+            fell[start:].ctypes.data_as(ctypes.POINTER(ctypes.c_int)),
+        )  # fmt: skip
+
+    with ThreadPoolExecutor(threads) as pool:
+        codes = list(pool.map(chunk, bounds[:-1], bounds[1:]))
+    if any(code < 0 for code in codes):
+        raise ValueError("the C loop rejected its settings")
+    return Batch(final, done.astype(int), fell.astype(bool))

@@ -27,6 +27,7 @@ __all__ = [
     "CompileError",
     "c_sources",
     "compile_c",
+    "compile_flags",
     "compiler",
     "defaults_header",
 ]
@@ -124,6 +125,18 @@ def compiler() -> str:
     return cc
 
 
+def compile_flags(shared: bool = True, single_precision: bool = False) -> list[str]:
+    """The flags :func:`compile_c` passes before the sources."""
+    flags = [*STRICT_FLAGS, "-O2"]
+    if shared:
+        # Without it every call to an exported function of the same library, CasADi's
+        # casadi_sq included, goes through the PLT (measured: the C loop 15 % slower).
+        flags += ["-fPIC", "-shared", "-fno-semantic-interposition"]
+    if single_precision:
+        flags.append("-Dcasadi_real=float")
+    return flags
+
+
 def compile_c(
     sources: Sequence[Path],
     output: Path,
@@ -152,11 +165,7 @@ def compile_c(
     """
     output = Path(output)
     output.parent.mkdir(parents=True, exist_ok=True)
-    command = [compiler(), *STRICT_FLAGS, "-O2"]
-    if shared:
-        command += ["-fPIC", "-shared"]
-    if single_precision:
-        command.append("-Dcasadi_real=float")
+    command = [compiler(), *compile_flags(shared, single_precision)]
     partial = output.with_name(f".{output.name}.{os.getpid()}.tmp")
     command += [*map(str, sources), "-o", str(partial), *extra_flags]
     result = subprocess.run(command, capture_output=True, text=True, check=False)

@@ -346,7 +346,7 @@ def _lumped_law(name: str, state: Argument, reference: Argument, gains: Argument
     variables = [*state.entries, *reference.entries]
     if any(sum(powers) != 1 for powers in sp.Poly(sp.expand(law), *variables).monoms()):
         raise AssertionError(f"{name}: expected a law linear in the state and the reference")
-    [lumped], symbols, definitions = lump_expressions([law], variables)
+    [lumped], symbols, definitions = lump_expressions([law], variables, share_multiples=False)
     law_name = name.removeprefix("twr_")
     k = Argument("k", tuple(symbols), f"from twr_lumped_gains_{law_name}")
     return {

@@ -132,13 +132,24 @@ def shared_library(
     """
     c_dir = artefacts(directory) / "c"
     sources = [c_dir / f"{codegen.C_NAME}.c", *map(Path, extra_sources)]
-    digest = hashlib.sha256(" ".join(codegen.STRICT_FLAGS).encode())
-    for path in sorted({*sources, *c_dir.glob("*.h"), *(s.with_suffix(".h") for s in sources)}):
-        if path.is_file():
-            digest.update(path.name.encode() + path.read_bytes())
+    files = sorted({*sources, *c_dir.glob("*.h"), *(s.with_suffix(".h") for s in sources)})
+    files = [path for path in files if path.is_file()]
+    build = [os.environ.get("CC", "cc"), *codegen.compile_flags()]
+    # Hashing the sources costs more than a short closed-loop run: remember the
+    # answer while no file changes (by path, size and modification time).
+    key = (cache_directory(), *build, *((p, p.stat().st_size, p.stat().st_mtime_ns) for p in files))
+    if key in _LIBRARIES and _LIBRARIES[key].is_file():
+        return _LIBRARIES[key]
+    digest = hashlib.sha256(" ".join(build).encode())
+    for path in files:
+        digest.update(path.name.encode() + path.read_bytes())
     name = "twr_loop" if extra_sources else codegen.C_NAME
     library = cache_directory() / digest.hexdigest()[:20] / f"lib{name}.so"
     if not library.is_file():
         includes = sorted({f"-I{c_dir}", *(f"-I{Path(s).parent}" for s in extra_sources)})
         codegen.compile_c(sources, library, extra_flags=[*includes, "-lm"])
+    _LIBRARIES[key] = library
     return library
+
+
+_LIBRARIES: dict[tuple, Path] = {}

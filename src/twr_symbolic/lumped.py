@@ -57,12 +57,17 @@ class LumpedModel:
 
 
 def lump_expressions(
-    expressions: Sequence[sp.Expr], variables: Sequence[sp.Symbol], start: int = 1
+    expressions: Sequence[sp.Expr],
+    variables: Sequence[sp.Symbol],
+    start: int = 1,
+    share_multiples: bool = True,
 ) -> tuple[list[sp.Expr], list[sp.Symbol], list[sp.Expr]]:
     """Rewrite each expression as Σ r · k_i · monomial(variables, their functions).
 
     Returns (the expressions in k, the k symbols, k(p)). ``r`` is rational, so a
-    coefficient and its double or negative share one k.
+    coefficient and its double or negative share one k; with ``share_multiples``
+    false each distinct coefficient is its own k (r = 1: a linear law then costs
+    exactly its 2n − 1 operations).
     """
     variables = set(variables)
     symbols: list[sp.Symbol] = []
@@ -81,6 +86,8 @@ def lump_expressions(
         groups: dict[sp.Expr, list[sp.Expr]] = {}  # k → its monomials
         for powers, coefficient in polynomial.terms():
             rational, rest = sp.factor(coefficient).as_coeff_Mul()
+            if not share_multiples:
+                rational, rest = sp.S.One, rational * rest
             if rest != 1 and rest not in index:
                 index[rest] = sp.Symbol(f"k_{start + len(symbols)}", real=True)
                 symbols.append(index[rest])

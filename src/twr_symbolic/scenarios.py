@@ -39,6 +39,7 @@ __all__ = [
     "references",
     "region_of_attraction",
     "simulate",
+    "tracked_signal",
 ]
 
 SCENARIOS = ("balance", "sine", "yaw-ramp", "xy")
@@ -173,15 +174,27 @@ def design_parameters(directory=None) -> np.ndarray:
     return np.array(list(generated.manifest(directory)["parameters"].values()), dtype=float)
 
 
-def _tracked(scenario: str, tr: Trajectory, psi0: float, directory) -> tuple[np.ndarray, float]:
+def tracked_signal(
+    scenario: str, tr: Trajectory, psi0: float, flat: np.ndarray | None = None
+) -> tuple[np.ndarray, float]:
+    """The signal a scenario's metrics are computed on, and its scale (the 2 % band's 100 %).
+
+    ψ for ``balance`` (scale ψ0), the flat-output error for ``sine`` (scale: the
+    amplitude; ``flat`` = :func:`flat_coefficients`), the yaw error otherwise (scale:
+    the final φ_d).
+    """
     n = len(tr.v)
     if scenario == "balance":
         return tr.x[:n, 1], psi0 if psi0 else 1.0
     if scenario == "sine":
-        y = tr.x[:n, :4] @ flat_coefficients(directory)
-        return y - tr.yd[:, 0], SINE_AMPLITUDE
+        return tr.x[:n, :4] @ flat - tr.yd[:, 0], SINE_AMPLITUDE
     final = YAW_RATE * DURATION[scenario] if n == 0 else max(abs(tr.phid[-1, 0]), 1e-12)
     return tr.x[:n, 4] - tr.phid[:, 0], final
+
+
+def _tracked(scenario: str, tr: Trajectory, psi0: float, directory) -> tuple[np.ndarray, float]:
+    flat = flat_coefficients(directory) if scenario == "sine" else None
+    return tracked_signal(scenario, tr, psi0, flat)
 
 
 def _metrics(tr: Trajectory, tracked: np.ndarray, scale: float) -> dict:

@@ -46,14 +46,16 @@ static void rate(const plant_model *model, const casadi_real *s, const casadi_re
                  casadi_real *ds) {
   const casadi_real *arg[3];
   casadi_real *res[1];
-  casadi_real speed = model->R * s[2];
+  /* Read before the plant writes ds (which might alias s), so that sin and cos of
+   * the one heading can be computed together. */
+  casadi_real speed = model->R * s[2], heading = s[4];
   arg[0] = s;
   arg[1] = v;
   arg[2] = model->k;
   res[0] = ds;
   model->plant(arg, res, NULL, NULL, 0);
-  ds[6] = speed * cos(s[4]);
-  ds[7] = speed * sin(s[4]);
+  ds[6] = speed * cos(heading);
+  ds[7] = speed * sin(heading);
 }
 
 static void rk4_step(const plant_model *model, casadi_real dt, const casadi_real *v,
@@ -150,10 +152,12 @@ static void control(const twr_loop_settings *st, const lumped_law *pitch,
   v[1] = clip((u1 + u2) / 2, st->v_max);
 }
 
-long twr_loop_run(const twr_loop_settings *st, long n, const casadi_real *x0,
-                  const casadi_real *yd, const casadi_real *phid,
-                  const casadi_real *gyro_noise, casadi_real *states,
-                  casadi_real *voltages, int *fell) {
+/* The loop; state k is states[k * state_stride], the voltages of sample k
+ * voltages[k * voltage_stride] (stride 0: one row, overwritten, for batch runs). */
+static long loop(const twr_loop_settings *st, long n, const casadi_real *x0,
+                 const casadi_real *yd, const casadi_real *phid,
+                 const casadi_real *gyro_noise, casadi_real *states, long state_stride,
+                 casadi_real *voltages, long voltage_stride, int *fell) {
   casadi_real measured[TWR_MAX_DELAY][6];
   casadi_real lumped[MAX_LUMPED];
   plant_model model;
@@ -177,18 +181,40 @@ long twr_loop_run(const twr_loop_settings *st, long n, const casadi_real *x0,
   states[6] = 0;
   states[7] = 0;
   for (k = 0; k < n; ++k) {
-    casadi_real *s = states + (k + 1) * TWR_LOOP_STATE;
+    casadi_real *now = states + k * state_stride, *s = now + state_stride;
+    casadi_real *v = voltages + k * voltage_stride;
     long seen = k - st->delay < 0 ? 0 : k - st->delay;
-    measure(st, states + k * TWR_LOOP_STATE, gyro_noise ? gyro_noise[k] : 0,
-            measured[k % TWR_MAX_DELAY]);
-    control(st, &pitch, &yaw, measured[seen % TWR_MAX_DELAY], yd + 5 * k, phid + 3 * k,
-            voltages + 2 * k);
-    memcpy(s, states + k * TWR_LOOP_STATE, TWR_LOOP_STATE * sizeof(casadi_real));
-    for (i = 0; i < st->substeps; ++i) rk4_step(&model, dt, voltages + 2 * k, s);
+    measure(st, now, gyro_noise ? gyro_noise[k] : 0, measured[k % TWR_MAX_DELAY]);
+    control(st, &pitch, &yaw, measured[seen % TWR_MAX_DELAY], yd + 5 * k, phid + 3 * k, v);
+    if (s != now) memcpy(s, now, TWR_LOOP_STATE * sizeof(casadi_real));
+    for (i = 0; i < st->substeps; ++i) rk4_step(&model, dt, v, s);
     if (!(fabs(s[1]) <= FALL_ANGLE)) {
       *fell = 1;
       return k + 1;
     }
   }
   return n;
+}
+
+long twr_loop_run(const twr_loop_settings *st, long n, const casadi_real *x0,
+                  const casadi_real *yd, const casadi_real *phid,
+                  const casadi_real *gyro_noise, casadi_real *states,
+                  casadi_real *voltages, int *fell) {
+  return loop(st, n, x0, yd, phid, gyro_noise, states, TWR_LOOP_STATE, voltages, 2, fell);
+}
+
+int twr_loop_batch(const twr_loop_settings *st, long runs, long n, const casadi_real *x0,
+                   const casadi_real *p, const casadi_real *yd, const casadi_real *phid,
+                   const casadi_real *gyro_noise, casadi_real *final_states, long *done,
+                   int *fell) {
+  twr_loop_settings one = *st;
+  casadi_real v[2];
+  long r;
+  for (r = 0; r < runs; ++r) {
+    one.p = p + 18 * r;
+    done[r] = loop(&one, n, x0 + 6 * r, yd, phid, gyro_noise ? gyro_noise + n * r : NULL,
+                   final_states + TWR_LOOP_STATE * r, 0, v, 0, fell + r);
+    if (done[r] < 0) return -1;
+  }
+  return 0;
 }

@@ -5,8 +5,9 @@
  * a delay of `delay` samples); u1 = pitch law, u2 = yaw law; v_l = (u1 - u2) / 2,
  * v_r = (u1 + u2) / 2, each clipped to +-v_max; RK4 over [t_k, t_k + h] in
  * `substeps` steps with v held, the planar position integrated alongside; a fall
- * (|psi| > pi/2) ends the run. The Python runtime (twr_symbolic.runtime) does the
- * same, step for step. */
+ * (|psi| > pi/2) ends the run. The plant and the laws are the generated `_lumped`
+ * functions, their k computed once per run from p and the gains. The Python runtime
+ * (twr_symbolic.runtime) does the same, step for step. */
 #ifndef TWR_LOOP_H
 #define TWR_LOOP_H
 
@@ -43,6 +44,16 @@ long twr_loop_run(const twr_loop_settings *settings, long n, const casadi_real *
                   const casadi_real *yd, const casadi_real *phid,
                   const casadi_real *gyro_noise, casadi_real *states,
                   casadi_real *voltages, int *fell);
+
+/* Runs `runs` loops that differ in their parameters (p: runs x 18 rows, replacing
+ * settings->p) and initial states (x0: runs x 6), sharing the references; gyro_noise:
+ * runs x n values, or NULL. Stores no trajectory: final_states (runs x 8) gets each
+ * run's last state, done and fell what twr_loop_run returns and sets. Returns 0, or -1
+ * for invalid settings. For batches on several cores: one call per thread. */
+int twr_loop_batch(const twr_loop_settings *settings, long runs, long n, const casadi_real *x0,
+                   const casadi_real *p, const casadi_real *yd, const casadi_real *phid,
+                   const casadi_real *gyro_noise, casadi_real *final_states, long *done,
+                   int *fell);
 
 #ifdef __cplusplus
 }

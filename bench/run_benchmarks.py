@@ -1,0 +1,43 @@
+"""``make bench``: every benchmark, written to docs/benchmarks.md with the machine.
+
+``python bench/run_benchmarks.py --quick`` runs them in a reduced form and prints
+only (the tests do this so that the benchmarks cannot rot; they assert no timing).
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+import bench_closed_loop
+import bench_codegen
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="few repetitions, print only")
+    parser.add_argument("--output", type=Path, default=ROOT / "docs" / "benchmarks.md")
+    args = parser.parse_args(argv)
+    header = [
+        "# Benchmarks",
+        "",
+        f"Machine: {bench_codegen.machine()}.",
+        f"Command: `make bench` (bench/run_benchmarks.py), {time.strftime('%Y-%m-%d')}.",
+        "The machine is shared and drifts: times are medians over repeated runs, min-max in",
+        "brackets, ratios from runs of the alternatives in the same process. Each target of",
+        "issue 6 is stated with whether it holds on this run.",
+        "",
+    ]
+    sections = [bench_codegen.section(args.quick), bench_closed_loop.section(args.quick)]
+    text = "\n".join(header) + "\n" + "\n".join(sections)
+    print(text)
+    if not args.quick:
+        args.output.write_text(text)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

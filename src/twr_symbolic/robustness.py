@@ -1,0 +1,447 @@
+"""Monte Carlo robustness of LQR and backstepping: model mismatch and imperfect sensors.
+
+The controllers are designed once, on the nominal model (their laws are baked into
+the generated functions); each Monte Carlo sample perturbs only the simulated plant
+and the sensors the controllers see:
+
+* **mismatch:** every parameter of the plant except g and n is multiplied by its own
+  factor 1 + δ u, u uniform in [−1, 1] (δ = 0.2: ±20 %). g is not uncertain, and n is
+  a gear ratio (a ratio of tooth counts, 1 here: the NXT motors' gearing is inside
+  K_t and K_b). The derived parameters (J_w, L, J_psi, J_phi) are drawn on their own,
+  not recomputed: the design's J_psi = M L²/3 and L = H/2 are themselves idealizations
+  of the real body. f_w is 0 in the ``paper`` preset, so it stays 0.
+* **gyro noise:** white noise of σ = 0.02 rad/s (≈ 1.1 °/s) on ψ̇, about one step of
+  the 1 °/s HiTechnic gyro the NXTway-GS (whose parameters these are) uses, and
+  well above a modern MEMS gyro's white noise at 1 kHz (≈ 0.002 rad/s); the margin
+  stands for vibration and the estimation of ψ, which the loop takes as exact.
+* **encoders:** 360 counts per wheel revolution, the NXT motor encoder's 1°.
+* **delay:** one sample (1 ms) between measuring and acting.
+
+Each sample is run for every controller with the same plant and the same noise (a
+paired comparison), on the scenarios ``balance`` (from ψ0 = 0.1 rad, 3 s) and
+``sine`` (the flat output tracking 0.5 sin(π t), 8 s) of :mod:`scenarios`, through
+the multi-threaded C loop (:func:`cloop.run_many`).
+
+Sample i is drawn from the i-th child of ``numpy.random.SeedSequence(seed)``: the same
+seed gives the same study whatever the number of threads, and the first k samples of
+a study are those of any longer study with that seed. The factors u are drawn even
+for δ = 0, so studies at different δ perturb each sample in the same direction.
+
+Per run (:class:`RunRecord`): *upright* = never fell (|ψ| ≤ π/2 throughout);
+*settled* = the scenario's tracked signal (ψ, or the flat-output error) is inside its
+2 % band for good from before the last 10 % of the run, the window its steady-state
+error is averaged over (so an error hovering at the band's edge does not count as
+settled for entering it in the last samples); the settling time, the steady-state
+error (mean |error| over that window), the RMS error and the peak voltage. The
+statistics (:func:`summary_table`) are over the upright runs (settling time: over
+the settled ones).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import numbers
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from . import metrics, runtime, scenarios
+from .parameters import NAMES
+from .runtime import CONTROLLERS, PLANTS, LoopSettings, Sensors, Trajectory
+
+__all__ = [
+    "STUDY_SCENARIOS",
+    "UNCERTAIN",
+    "RobustnessSettings",
+    "RunRecord",
+    "StudyResult",
+    "draw_samples",
+    "figures",
+    "markdown",
+    "run_study",
+    "summary_table",
+]
+
+#: The parameters the mismatch perturbs (all but gravity and the gear ratio).
+UNCERTAIN: tuple[str, ...] = tuple(name for name in NAMES if name not in ("g", "n"))
+#: The scenarios of the study: regulation (settling of ψ) and tracking (flat output).
+STUDY_SCENARIOS = ("balance", "sine")
+DEFAULT_GYRO_NOISE = 0.02  # rad/s
+DEFAULT_ENCODER_COUNTS = 360  # per wheel revolution
+STEADY_STATE_TAIL = 0.1  # the last 10 % of a run, as metrics.steady_state_error
+_UNCERTAIN_INDEX = np.array([NAMES.index(name) for name in UNCERTAIN])
+
+
+@dataclass(frozen=True)
+class RobustnessSettings:
+    """What the study perturbs and how much.
+
+    Parameters
+    ----------
+    runs
+        Monte Carlo samples (each run for every controller and scenario).
+    seed
+        Seed of the whole study.
+    mismatch
+        δ: each uncertain plant parameter is scaled by 1 + δ u, u ~ U(−1, 1); 0 ≤ δ < 1.
+    gyro_noise
+        Standard deviation of the white noise on ψ̇ [rad/s].
+    encoder_counts
+        Counts per wheel revolution; ``None``: exact wheel angles.
+    delay
+        Samples between measuring and acting.
+    controllers, scenarios
+        Subsets of :data:`runtime.CONTROLLERS` and :data:`STUDY_SCENARIOS`.
+    plant
+        The simulated plant form (:data:`runtime.PLANTS`).
+    gains
+        controller → (pitch, yaw) gains; default: the recorded ones
+        (:func:`runtime.controller_gains`).
+    """
+
+    runs: int = 200
+    seed: int = 0
+    mismatch: float = 0.2
+    gyro_noise: float = DEFAULT_GYRO_NOISE
+    encoder_counts: int | None = DEFAULT_ENCODER_COUNTS
+    delay: int = 1
+    controllers: tuple[str, ...] = CONTROLLERS
+    scenarios: tuple[str, ...] = STUDY_SCENARIOS
+    plant: str = "exact"
+    gains: Mapping[str, tuple] | None = None
+
+    def __post_init__(self):
+        if not _is_int(self.runs) or self.runs < 1:
+            raise ValueError(f"runs must be an integer >= 1, got {self.runs!r}")
+        if not _is_int(self.seed) or self.seed < 0:
+            raise ValueError(f"seed must be an integer >= 0, got {self.seed!r}")
+        if not 0 <= self.mismatch < 1:  # also rejects NaN; δ ≥ 1 could zero a mass
+            raise ValueError(f"mismatch must be in [0, 1), got {self.mismatch!r}")
+        if not (np.isfinite(self.gyro_noise) and self.gyro_noise >= 0):
+            raise ValueError(f"gyro_noise must be >= 0 rad/s, got {self.gyro_noise!r}")
+        if self.encoder_counts is not None and (
+            not _is_int(self.encoder_counts) or self.encoder_counts < 1
+        ):
+            raise ValueError(
+                f"encoder_counts must be an integer >= 1 (or None), got {self.encoder_counts!r}"
+            )
+        if not _is_int(self.delay) or self.delay < 0:
+            raise ValueError(f"delay must be an integer >= 0 samples, got {self.delay!r}")
+        _check_subset("controllers", self.controllers, CONTROLLERS)
+        _check_subset("scenarios", self.scenarios, STUDY_SCENARIOS)
+        if self.plant not in PLANTS:
+            raise ValueError(f"unknown plant {self.plant!r} (expected one of {', '.join(PLANTS)})")
+        unknown = sorted(set(self.gains or {}) - set(self.controllers))
+        if unknown:
+            raise ValueError(f"gains given for controllers not in the study: {', '.join(unknown)}")
+
+    def sensors(self, seed: int) -> Sensors:
+        """The sensor model of one sample (its noise drawn from ``seed``)."""
+        return Sensors(self.encoder_counts, float(self.gyro_noise), self.delay, seed)
+
+
+@dataclass(frozen=True)
+class RunRecord:
+    """One closed-loop run of the study: a sample on a controller and a scenario.
+
+    ``upright``: never fell. ``settled``: in the 2 % band for good from before the
+    last 10 % of the run (where the steady-state error is taken); ``settling_time``
+    is that of :func:`metrics.settling_time` (``None`` if never). The error fields
+    are in the tracked signal's unit (rad: ψ, or the flat output y = c·x); they and
+    ``settling_time`` are ``None`` after a fall.
+    """
+
+    controller: str
+    scenario: str
+    sample: int
+    upright: bool
+    settled: bool
+    fell_at: float | None
+    settling_time: float | None
+    steady_state_error: float | None
+    rms_error: float | None
+    peak_voltage: float
+
+
+@dataclass(frozen=True)
+class StudyResult:
+    """The runs of a study, with the plants and sensor seeds they were drawn from.
+
+    ``plants`` (runs, 18) holds each sample's plant parameters (order of
+    ``parameters.NAMES``), ``nominal`` (18,) the design model's.
+    """
+
+    settings: RobustnessSettings
+    nominal: np.ndarray
+    plants: np.ndarray
+    sensor_seeds: tuple[int, ...]
+    records: tuple[RunRecord, ...]
+
+    def select(self, controller: str, scenario: str) -> list[RunRecord]:
+        """The runs of one controller on one scenario, in sample order."""
+        return [r for r in self.records if r.controller == controller and r.scenario == scenario]
+
+    def to_json(self) -> dict:
+        """Settings, summary rows and every run, as JSON-ready values."""
+        settings = dataclasses.asdict(self.settings)
+        if self.settings.gains is not None:
+            settings["gains"] = {
+                name: [np.asarray(g, dtype=float).tolist() for g in pair]
+                for name, pair in self.settings.gains.items()
+            }
+        return {
+            "settings": settings,
+            "summary": summary_table(self),
+            "runs": [dataclasses.asdict(r) for r in self.records],
+        }
+
+
+def draw_samples(settings: RobustnessSettings, nominal: np.ndarray) -> tuple[np.ndarray, list]:
+    """Each sample's plant parameters (runs, 18) and sensor seed.
+
+    Sample i uses only the i-th child of ``SeedSequence(settings.seed)``: first the
+    factors u of :data:`UNCERTAIN`, then the sensor seed.
+    """
+    nominal = np.asarray(nominal, dtype=float)
+    plants, seeds = np.tile(nominal, (settings.runs, 1)), []
+    for i, child in enumerate(np.random.SeedSequence(settings.seed).spawn(settings.runs)):
+        rng = np.random.default_rng(child)
+        u = rng.uniform(-1.0, 1.0, len(UNCERTAIN))
+        plants[i, _UNCERTAIN_INDEX] *= 1 + settings.mismatch * u
+        seeds.append(int(rng.integers(2**63)))
+    return plants, seeds
+
+
+def run_study(
+    settings: RobustnessSettings | None = None, *, threads: int | None = None, directory=None
+) -> StudyResult:
+    """Run the Monte Carlo study in the C loop.
+
+    Parameters
+    ----------
+    settings
+        Default: :class:`RobustnessSettings` ().
+    threads
+        Worker threads of :func:`cloop.run_many` (default: one per core); the result
+        does not depend on it.
+    directory
+        Generated artefacts (default: the installed or checked-out ones).
+
+    Returns
+    -------
+    StudyResult
+        Records ordered by scenario, then sample, then controller.
+    """
+    from . import cloop
+
+    settings = settings or RobustnessSettings()
+    if threads is not None and (not _is_int(threads) or threads < 1):
+        raise ValueError(f"threads must be an integer >= 1, got {threads!r}")
+    nominal = scenarios.design_parameters(directory)  # the model the controllers assume
+    plants, seeds = draw_samples(settings, nominal)
+    given = settings.gains or {}
+    gains = {
+        c: given[c] if c in given else runtime.controller_gains(c, directory)
+        for c in settings.controllers
+    }
+    loops = {
+        (i, c): LoopSettings(plant=settings.plant, controller=c, sensors=settings.sensors(seed))
+        for i, seed in enumerate(seeds)
+        for c in settings.controllers
+    }
+    flat = scenarios.flat_coefficients(directory)  # loaded here, not in the worker threads
+    records = []
+    for scenario in settings.scenarios:
+        psi0 = scenarios.DEFAULT_PSI0 if scenario == "balance" else 0.0
+        h = runtime.DEFAULT_SAMPLE_PERIOD
+        n = round(scenarios.DURATION[scenario] / h)
+        # The references are the design model's: the controllers plan with it.
+        yd, phid = scenarios.references(scenario, np.arange(n) * h, nominal, directory)
+        x0 = np.array([0.0, psi0, 0.0, 0.0, 0.0, 0.0])
+        batch = [(x0, yd, phid, loop, plants[i], gains[c]) for (i, c), loop in loops.items()]
+
+        def reduce(tr: Trajectory, scenario=scenario, psi0=psi0) -> dict:
+            return _measure(tr, scenario, psi0, flat)
+
+        results = cloop.run_many(batch, reduce=reduce, threads=threads, directory=directory)
+        records += [RunRecord(c, scenario, i, **fields) for (i, c), fields in zip(loops, results)]
+    return StudyResult(settings, nominal, plants, tuple(seeds), tuple(records))
+
+
+def _measure(tr: Trajectory, scenario: str, psi0: float, flat: np.ndarray) -> dict:
+    """The record's metrics, as :func:`scenarios.simulate` computes them."""
+    n = len(tr.v)
+    tracked, scale = scenarios.tracked_signal(scenario, tr, psi0, flat)
+    t, upright = tr.t[:n], tr.status == "ok"
+    measured = upright and n > 1
+    settling = metrics.settling_time(t, tracked, scale) if measured else None
+    # Settled: in the band over the whole window the steady-state error is taken on, so
+    # an error that oscillates about the band's edge does not "settle" by chance near the end.
+    window = t[0] + (1 - STEADY_STATE_TAIL) * (t[-1] - t[0]) if measured else None
+    return {
+        "upright": upright,
+        "settled": bool(settling is not None and settling <= window),
+        "fell_at": tr.fell_at,
+        "settling_time": settling,
+        "steady_state_error": (
+            metrics.steady_state_error(t, tracked, STEADY_STATE_TAIL) if measured else None
+        ),
+        "rms_error": metrics.rms(tracked) if measured else None,
+        "peak_voltage": metrics.peak(tr.v),
+    }
+
+
+#: Columns of :func:`summary_table` beyond scenario, controller and runs.
+_STATISTICS = {
+    "settling_time": ("settled", (5, 50, 95)),
+    "steady_state_error": ("upright", (50, 95)),
+    "rms_error": ("upright", (50, 95)),
+    "peak_voltage": ("upright", (50, 95, 100)),
+}
+
+
+def summary_table(result: StudyResult) -> list[dict]:
+    """Per scenario and controller: fractions upright and settled, percentiles.
+
+    Each row has ``scenario``, ``controller``, ``runs``, ``upright`` and ``settled``
+    (fractions of all runs), and ``<metric>_p<q>`` for the percentiles of
+    settling time (5, 50, 95; over the settled runs), steady-state and RMS error
+    (50, 95) and peak voltage (50, 95, 100; over the upright runs). ``None`` where
+    no run qualifies.
+    """
+    rows = []
+    for scenario in result.settings.scenarios:
+        for controller in result.settings.controllers:
+            runs = result.select(controller, scenario)
+            row = {
+                "scenario": scenario,
+                "controller": controller,
+                "runs": len(runs),
+                "upright": sum(r.upright for r in runs) / len(runs),
+                "settled": sum(r.settled for r in runs) / len(runs),
+            }
+            for field, (over, percentiles) in _STATISTICS.items():
+                values = [getattr(r, field) for r in runs if getattr(r, over)]
+                for q in percentiles:
+                    row[f"{field}_p{q}"] = float(np.percentile(values, q)) if values else None
+            rows.append(row)
+    return rows
+
+
+def _cells(row: dict, field: str, percentiles, fmt: str) -> list[str]:
+    values = (row[f"{field}_p{q}"] for q in percentiles)
+    return ["—" if value is None else fmt.format(value) for value in values]
+
+
+def markdown(result: StudyResult) -> str:
+    """The summary as a Markdown table, headed by the study's settings."""
+    lines = [
+        f"# Robustness: {_title(result.settings)}",
+        "",
+        "| scenario | controller | upright | settled | settling [s] median (5–95 %) "
+        "| ss error [rad] median / p95 | RMS error [rad] median / p95 "
+        "| peak [V] median / p95 / max |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for row in summary_table(result):
+        p5, p50, p95 = _cells(row, "settling_time", (5, 50, 95), "{:.3f}")
+        settling = "—" if p50 == "—" else f"{p50} ({p5}–{p95})"
+        lines.append(
+            f"| {row['scenario']} | {row['controller']} | {100 * row['upright']:.1f} % "
+            f"| {100 * row['settled']:.1f} % | {settling} | "
+            + " | ".join(
+                " / ".join(_cells(row, field, qs, fmt))
+                for field, qs, fmt in (
+                    ("steady_state_error", (50, 95), "{:.2e}"),
+                    ("rms_error", (50, 95), "{:.2e}"),
+                    ("peak_voltage", (50, 95, 100), "{:.2f}"),
+                )
+            )
+            + " |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def _title(s: RobustnessSettings) -> str:
+    encoders = "exact encoders" if s.encoder_counts is None else f"{s.encoder_counts} counts/rev"
+    return (
+        f"{s.runs} samples (seed {s.seed}), ±{100 * s.mismatch:g} % plant mismatch, "
+        f"gyro σ = {s.gyro_noise:g} rad/s, {encoders}, delay {s.delay} sample"
+        f"{'' if s.delay == 1 else 's'}, {s.plant} plant"
+    )
+
+
+def figures(result: StudyResult, out_dir: str | Path) -> list[Path]:
+    """Histograms per scenario, controllers overlaid: ``robustness_<scenario>.png``.
+
+    Three panels: settling time (settled runs), steady-state error (upright runs,
+    logarithmic bins) and peak voltage (upright runs); the legend gives each
+    controller's upright and settled fractions.
+    """
+    # A bare Figure renders without pyplot, so no backend is switched under a notebook.
+    from matplotlib.figure import Figure
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    rows = {(r["scenario"], r["controller"]): r for r in summary_table(result)}
+    panels = (
+        ("settling_time", "settled", "settling time [s]", False),
+        ("steady_state_error", "upright", "steady-state error [rad]", True),
+        ("peak_voltage", "upright", "peak voltage [V]", False),
+    )
+    written = []
+    for scenario in result.settings.scenarios:
+        fig = Figure(figsize=(12, 3.6))
+        axes = fig.subplots(1, 3)
+        for ax, (field, over, label, logarithmic) in zip(axes, panels):
+            values = {
+                c: np.array(
+                    [getattr(r, field) for r in result.select(c, scenario) if getattr(r, over)],
+                    dtype=float,
+                )
+                for c in result.settings.controllers
+            }
+            bins = _bins(np.concatenate(list(values.values())), logarithmic)
+            for controller, v in values.items():
+                row = rows[scenario, controller]
+                ax.hist(
+                    v, bins=bins, alpha=0.6,
+                    label=f"{controller}: upright {100 * row['upright']:.0f} %, "
+                    f"settled {100 * row['settled']:.0f} %",
+                )  # fmt: skip
+            ax.set(xlabel=label, ylabel="runs", xscale="log" if logarithmic else "linear")
+        axes[0].legend(loc="upper right", fontsize="small")
+        fig.suptitle(f"{scenario}: {_title(result.settings)}", fontsize="small")
+        fig.tight_layout()
+        path = out_dir / f"robustness_{scenario}.png"
+        fig.savefig(path, dpi=110)
+        written.append(path)
+    return written
+
+
+def _bins(values: np.ndarray, logarithmic: bool) -> np.ndarray | int:
+    """Shared bins for the controllers' histograms (30, log-spaced on request)."""
+    values = values[np.isfinite(values) & (values > 0 if logarithmic else True)]
+    if len(values) == 0 or values.min() == values.max():
+        return 30
+    if logarithmic:
+        return np.geomspace(values.min(), values.max(), 31)
+    return np.linspace(values.min(), values.max(), 31)
+
+
+def _is_int(value) -> bool:
+    return isinstance(value, numbers.Integral) and not isinstance(value, bool)
+
+
+def _check_subset(field: str, chosen, known: tuple[str, ...]) -> None:
+    if isinstance(chosen, str) or not chosen:
+        raise ValueError(f"{field} must be a non-empty tuple of names from {', '.join(known)}")
+    unknown = [name for name in chosen if name not in known]
+    if unknown:
+        raise ValueError(
+            f"unknown {field} {', '.join(map(repr, unknown))} (expected any of {', '.join(known)})"
+        )
+    if len(set(chosen)) != len(chosen):
+        raise ValueError(f"{field} lists a name twice: {', '.join(chosen)}")
