@@ -10,10 +10,11 @@ Each sample k at t_k = k h:
    in ``substeps`` steps, with the planar position ẋ = R θ̇ cos φ, ẏ = R θ̇ sin φ;
 4. a fall, |ψ| > π/2, ends the run (status ``"fell"``, its time in ``fell_at``).
 
-Only generated functions are evaluated (``twr_symbolic.generated``): the controller
-and the RK4 step are CasADi graphs over them, one call each per sample, with either
-backend. :func:`simulate_c` runs the same loop in the plain-C runtime
-(``twr_symbolic/c/twr_loop.c``).
+Only generated functions are evaluated (``twr_symbolic.generated``), with either
+backend: one sample (sensors, controller, RK4 step) is a CasADi graph over them and
+``mapaccum`` chains the samples, so a run is one CasADi call. :func:`cloop.run` runs
+the same loop in the plain-C runtime (``twr_symbolic/c/twr_loop.c``); both use the
+``_lumped`` plants and laws, and give the same trajectories.
 
 Defaults: h = 1 ms (1 kHz, a usual IMU rate; the fastest closed-loop poles are at
 about 20 rad/s, so the hold's h/2 delay is negligible) and 2 RK4 substeps (the
@@ -205,17 +206,43 @@ def _step(plant: str, h: float, substeps: int, backend: str, directory) -> ca.Fu
     return ca.Function("twr_step", [s, v, p], [state])
 
 
-def measure(x: np.ndarray, sensors: Sensors, noise: float, p: np.ndarray) -> np.ndarray:
-    """The measured state: quantized wheel angles, gyro noise on ψ̇ (no delay here)."""
-    y = np.array(x, dtype=float)
-    if sensors.encoder_counts is not None:
-        q = 2 * np.pi / sensors.encoder_counts
+def _measure(x, noise, p, encoder_counts: int | None):
+    """The measured state (CasADi): quantized wheel angles, gyro noise on ψ̇ (no delay)."""
+    y = [x[i] for i in range(6)]
+    if encoder_counts is not None:
+        q = 2 * np.pi / encoder_counts
         half_track = p[_W] / (2 * p[_R])
-        left = np.floor((y[0] - half_track * y[4]) / q + 0.5) * q
-        right = np.floor((y[0] + half_track * y[4]) / q + 0.5) * q
+        left = ca.floor((y[0] - half_track * y[4]) / q + 0.5) * q
+        right = ca.floor((y[0] + half_track * y[4]) / q + 0.5) * q
         y[0], y[4] = (left + right) / 2, (right - left) / (2 * half_track)
-    y[3] += noise
-    return y
+    y[3] = y[3] + noise
+    return ca.vertcat(*y)
+
+
+@functools.cache
+def _loop(settings: LoopSettings, n: int, backend: str, directory) -> tuple[ca.Function, ...]:
+    """(measure, the n-sample loop) of ``settings`` as CasADi functions.
+
+    One sample maps s = [x (6), X, Y, the last ``delay`` measurements (6 each, oldest
+    first)] to the next s and the voltages v; ``mapaccum`` chains n of them, so the
+    whole run is one call (a Python loop over the samples costs ~100 µs each).
+    """
+    sensors, delay = settings.sensors, settings.sensors.delay
+    control = _controller(settings.controller, float(settings.v_max), backend, directory)
+    step = _step(
+        settings.plant, float(settings.sample_period), settings.substeps, backend, directory
+    )
+    s = ca.MX.sym("s", 8 + 6 * delay)
+    yd, phid, noise = ca.MX.sym("yd", 5), ca.MX.sym("phid", 3), ca.MX.sym("noise")
+    p, g_pitch, g_yaw = ca.MX.sym("p", 18), ca.MX.sym("g_pitch", 4), ca.MX.sym("g_yaw", 2)
+    y = _measure(s[:6], noise, p, sensors.encoder_counts)
+    measure = ca.Function("twr_measure", [s, noise, p], [y])
+    history = s[8:]
+    seen = history[:6] if delay else y  # measured[max(k − delay, 0)]
+    v = control(seen, yd, phid, g_pitch, g_yaw)
+    following = ca.vertcat(step(s[:8], v, p), history[6:], y) if delay else step(s[:8], v, p)
+    sample = ca.Function("twr_sample", [s, yd, phid, noise, p, g_pitch, g_yaw], [following, v])
+    return measure, sample.mapaccum(n)
 
 
 def run(
@@ -249,25 +276,18 @@ def run(
     """
     yd, phid = np.atleast_2d(yd), np.atleast_2d(phid)
     n, h = len(yd), settings.sample_period
-    control = _controller(settings.controller, float(settings.v_max), backend, directory)
-    step = _step(settings.plant, float(h), settings.substeps, backend, directory)
     g_pitch, g_yaw = (np.asarray(g, dtype=float) for g in gains)
     p = np.asarray(p, dtype=float)
-    sensors = settings.sensors
-    noise = sensors.noise(n)
-
-    states = np.empty((n + 1, 8))
-    states[0] = [*np.asarray(x0, dtype=float), 0.0, 0.0]
-    voltages = np.empty((n, 2))
-    measured = [measure(states[0, :6], sensors, noise[0], p)]
-    fell, done = False, n
-    for k in range(n):
-        if k > 0:
-            measured.append(measure(states[k, :6], sensors, noise[k], p))
-        seen = measured[max(k - sensors.delay, 0)]
-        voltages[k] = control(seen, yd[k], phid[k], g_pitch, g_yaw).full().ravel()
-        states[k + 1] = step(states[k], voltages[k], p).full().ravel()
-        if not abs(states[k + 1, 1]) <= FALL_ANGLE:  # also catches NaN
-            fell, done = True, k + 1
-            break
-    return Trajectory.from_loop(states, voltages, yd, phid, done, fell, h)
+    noise = settings.sensors.noise(n)
+    measure, loop = _loop(settings, n, backend, directory)
+    s0 = np.concatenate([np.asarray(x0, dtype=float), [0.0, 0.0]])
+    # Before the first `delay` samples the controller sees the first measurement.
+    y0 = measure(np.concatenate([s0, np.zeros(6 * settings.sensors.delay)]), noise[0], p)
+    s0 = np.concatenate([s0, np.tile(np.array(y0).ravel(), settings.sensors.delay)])
+    s, v = loop(s0, yd.T, phid.T, noise[None, :], p, g_pitch, g_yaw)
+    states = np.vstack([s0[:8], np.array(s).T[:, :8]])
+    voltages = np.array(v).T
+    # The loop runs all n samples; the run ends at the first fall (NaN counts as one).
+    falls = np.flatnonzero(~(np.abs(states[1:, 1]) <= FALL_ANGLE))
+    done = int(falls[0]) + 1 if len(falls) else n
+    return Trajectory.from_loop(states, voltages, yd, phid, done, len(falls) > 0, h)
