@@ -15,8 +15,9 @@ One RK4 step per 1 ms sample with the voltages held (zero-order hold), ±8 V, fr
 (e) the floor: ``bench/c/floor.c``, the same plant and laws written by hand in C
     (``bench/handwritten.py``).
 
-Every path's final state is compared with (a). (a) against (e) is timed in paired,
-alternating runs (the machine drifts). The batch: 1000 runs of 10 s with every
+Every path's state after 1 s (while the robot still moves) is compared with (a)'s; at
+10 s everything but the position has decayed to ~1e-44. (a) against (e) is timed in
+paired, alternating runs (the machine drifts). The batch: 1000 runs of 10 s with every
 parameter but g uniform within ±20 % (seeded), through ``cloop.run_batch`` on all
 cores, against the floor on one core and on all cores.
 
@@ -130,12 +131,24 @@ def ours_c(duration: float) -> np.ndarray:
     return np.concatenate([trajectory.x[-1], trajectory.position[-1]])
 
 
+def prepared_state(duration: float, p, gains) -> np.ndarray:
+    """(a)'s raw call for ``duration``: the state after its last sample."""
+    prepared = cloop.PreparedRun(X0, *_zero_references(duration), SETTINGS, p, gains)
+    prepared()
+    return prepared.states[prepared.done]
+
+
 def ours_python(duration: float, backend: str) -> np.ndarray:
     """(b): twr_symbolic.runtime.run."""
     gains = runtime.controller_gains("backstepping")
     p = scenarios.design_parameters()
     trajectory = runtime.run(X0, *_zero_references(duration), SETTINGS, p, gains, backend=backend)
     return np.concatenate([trajectory.x[-1], trajectory.position[-1]])
+
+
+def state_after(path, duration: float = 1.0) -> np.ndarray:
+    """A path's final state [x, X, Y] after ``duration`` (the agreement check)."""
+    return np.asarray(path(duration), dtype=float)
 
 
 def timed(fn, repeats: int):
@@ -182,7 +195,9 @@ def batch_floor(p: np.ndarray, duration: float, threads: int) -> int:
         return sum(not fell for _, _, fell in runs)
 
 
-def _verdict(holds: bool) -> str:
+def _verdict(holds: bool, quick: bool = False) -> str:
+    if quick:
+        return "not judged (--quick: 1 s runs)"
     return "holds" if holds else "MISSED"
 
 
@@ -198,59 +213,73 @@ def section(quick: bool) -> str:
     p = scenarios.design_parameters()
     gains = runtime.controller_gains("backstepping")
     prepared = cloop.PreparedRun(X0, *_zero_references(duration), SETTINGS, p, gains)
-    prepared()
-    reference = prepared.states[prepared.done]
 
     def floor():
         return run_floor(p, kp, ky, X0, n)
 
+    floor()  # compile and load once, outside the timings
     ours_raw, floor_time, ratio = paired(prepared, floor, pairs)
-    rows = {
-        "(a) our C loop, raw call": (*ours_raw, reference),
-        "(a) our C loop, `cloop.run`": timed(lambda: ours_c(duration), repeats),
-        "(b) our Python runtime, CasADi": timed(lambda: ours_python(duration, "casadi"), repeats),
-        "(b) our Python runtime, C backend": timed(lambda: ours_python(duration, "c"), repeats),
-        "(c) SymPy lambdify + Python RK4": timed(lambda: sympy_baseline(functions)(duration), 1),
-        "(d) python-control `input_output_response`": timed(
-            lambda: python_control_baseline(functions)(duration), 1
+    baseline_repeats = 1 if quick else 3
+    sympy_loop, control_loop = sympy_baseline(functions), python_control_baseline(functions)
+    paths = {
+        "(a) our C loop, raw call": (ours_raw, None),
+        "(a) our C loop, `cloop.run`": (None, ours_c),
+        "(b) our Python runtime, CasADi": (None, lambda d: ours_python(d, "casadi")),
+        "(b) our Python runtime, C backend": (None, lambda d: ours_python(d, "c")),
+        "(c) SymPy lambdify + Python RK4": (None, sympy_loop),
+        "(d) python-control `input_output_response`": (None, control_loop),
+        "(e) hand-written C (the floor)": (
+            floor_time,
+            lambda d: run_floor(p, kp, ky, X0, samples(d))[0],
         ),
-        "(e) hand-written C (the floor)": (*floor_time, floor()[0]),
     }
-    base = ours_raw[0]
-    scale = np.maximum(np.abs(reference), 1.0)
+    slow = ("(c)", "(d)")
+    reference = state_after(ours_c)
+    scale = np.maximum(np.abs(reference), 1e-3)
     lines = [
         "## Closed loop (exact plant, backstepping pitch + yaw, RK4, 1 kHz)",
         "",
         f"{duration:g} s simulated from ψ0 = {X0[1]} rad, φ0 = {X0[4]} rad, one RK4 step per",
-        f"sample; medians of {repeats} runs (min-max); (a, raw) and (e) from {pairs} paired,",
-        "alternating runs. Last column: the largest of the 8 final states [x, X, Y] of",
-        "|final − final of (a)| / max(1, |final of (a)|).",
+        f"sample; medians of {repeats} runs ((c), (d): {baseline_repeats}), min-max in brackets;",
+        f"(a, raw) and (e) from {pairs} paired, alternating runs. Last column: the largest over",
+        "the 8 states [x, X, Y] after 1 s of |state − (a)'s| / max(|(a)'s|, 1e-3).",
         "",
-        "| path | wall [s] | × (a, raw) | simulated s per wall s | final state vs (a) |",
+        "| path | wall [s] | × (a, raw) | simulated s per wall s | state at 1 s vs (a) |",
         "|---|---|---|---|---|",
     ]
-    for name, (med, lo, hi, final) in rows.items():
+    walls = {}
+    for name, (measured, path) in paths.items():
+        if measured is None:
+            count = baseline_repeats if name.startswith(slow) else repeats
+            measured = timed(lambda path=path: path(duration), count)[:3]
+        walls[name] = measured[0]
+        check = path or (lambda d: prepared_state(d, p, gains))
+        error = np.max(np.abs(state_after(check) - reference) / scale)
+        med, lo, hi = measured
         lines.append(
-            f"| {name} | {med:.4f} ({lo:.4f}-{hi:.4f}) | {med / base:.1f} | "
-            f"{duration / med:.0f} | {np.max(np.abs(final - reference) / scale):.1e} |"
+            f"| {name} | {med:.4f} ({lo:.4f}-{hi:.4f}) | {med / ours_raw[0]:.1f} | "
+            f"{duration / med:.0f} | {error:.1e} |"
         )
-    speedup = rows["(c) SymPy lambdify + Python RK4"][0] / base
+    sympy_wall = walls["(c) SymPy lambdify + Python RK4"]
+    raw_speedup = sympy_wall / ours_raw[0]
+    run_speedup = sympy_wall / walls["(a) our C loop, `cloop.run`"]
+    speedup_holds = min(raw_speedup, run_speedup) >= 150
     lines += [
         "",
         f"- (a, raw) / (e), paired: median {ratio[0]:.2f} (min-max {ratio[1]:.2f}-{ratio[2]:.2f});"
-        f" target ≤ 1.2: {_verdict(ratio[0] <= 1.2)}.",
-        f"- (c) / (a, raw): {speedup:.0f}×; target ≥ 150×: {_verdict(speedup >= 150)}.",
+        f" target ≤ 1.2: {_verdict(ratio[0] <= 1.2, quick)}.",
+        f"- (c) / (a): {raw_speedup:.0f}× for the raw call, {run_speedup:.0f}× for `cloop.run`"
+        f" (with its Python set-up); target ≥ 150×: {_verdict(speedup_holds, quick)}.",
     ]
     workers = os.cpu_count() or 1
     p_runs = random_parameters(runs)
     batch_repeats = 1 if quick else 3
     ours = timed(lambda: batch_ours(p_runs, duration, workers), batch_repeats)
     upright = int((~ours[3].fell).sum())
+    simulated = ours[3].done.sum() / (runs * samples(duration))
     one = timed(lambda: batch_floor(p_runs, duration, 1), batch_repeats)
     every = timed(lambda: batch_floor(p_runs, duration, workers), batch_repeats)
-    verdict = (
-        f"{_verdict(ours[0] < 0.6)} ({ours[0]:.3f} s)." if not quick else "not judged (--quick)."
-    )
+    verdict = f"{_verdict(ours[0] < 0.6, quick)} ({ours[0]:.3f} s)."
     lines += [
         "",
         f"### Batch: {runs} runs of {duration:g} s, parameters (but g) uniform within ±20 %",
@@ -262,6 +291,9 @@ def section(quick: bool) -> str:
         f"| floor, 1 thread | {one[0]:.3f} ({one[1]:.3f}-{one[2]:.3f}) | {one[3]}/{runs} |",
         f"| floor, {workers} threads | {every[0]:.3f} ({every[1]:.3f}-{every[2]:.3f}) | "
         f"{every[3]}/{runs} |",
+        "",
+        f"The runs that fall stop there: {100 * simulated:.1f} % of the samples are simulated"
+        " (the same runs fall in every path).",
         "",
         f"Target < 0.6 s on both cores (1000 runs of 10 s): {verdict}",
     ]

@@ -16,6 +16,7 @@ from __future__ import annotations
 import ctypes
 import functools
 import hashlib
+import os
 import statistics
 import time
 from pathlib import Path
@@ -141,12 +142,13 @@ def backstepping_coefficients(directory=None) -> tuple[np.ndarray, np.ndarray]:
 def floor_library() -> ctypes.CDLL:
     """``bench/c/floor.c`` compiled with the generated code's flags (cached by content).
 
-    The flags are :data:`twr_symbolic.codegen.STRICT_FLAGS` and ``-O2`` (i.e.
-    ``cc -std=c99 -pedantic -Wall -Wextra -Werror -O2 -shared -fPIC -lm``), so the
+    The flags are :func:`twr_symbolic.codegen.compile_flags` (``-std=c99 -pedantic
+    -Wall -Wextra -Werror -O2 -fPIC -shared -fno-semantic-interposition``), so the
     floor and the generated code meet the same compiler settings.
     """
     source = FLOOR_SOURCE.read_bytes()
-    digest = hashlib.sha256(" ".join(codegen.STRICT_FLAGS).encode() + source).hexdigest()[:20]
+    build = " ".join([os.environ.get("CC", "cc"), *codegen.compile_flags()]).encode()
+    digest = hashlib.sha256(build + source).hexdigest()[:20]
     library = generated.cache_directory() / f"floor-{digest}" / "libfloor.so"
     if not library.is_file():
         codegen.compile_c([FLOOR_SOURCE], library, extra_flags=["-lm"])

@@ -7,6 +7,7 @@ import importlib
 import io
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 BENCH = Path(__file__).resolve().parents[1] / "bench"
@@ -51,15 +52,24 @@ def test_linear_laws_need_no_more_than_their_minimum(quick_run):
 
 
 @pytest.mark.slow
-def test_generated_plant_against_the_hand_written_one(quick_run):
+def test_the_hand_written_plant_is_the_generated_one_and_costs_more_than_2_3(quick_run):
+    """The bar is the same plant; the generated one is within the 1.5× target of it."""
+    from bench_codegen import arithmetic_operations
+    from handwritten import handwritten_plant, plant_differences
+
+    from twr_symbolic import generated, scenarios
+
+    hand, ours = handwritten_plant(), generated.load("twr_plant_exact")
+    normwise, _ = plant_differences(ours, hand, scenarios.design_parameters(), points=200)
+    assert normwise < 1e-12
+    ratio = arithmetic_operations(ours) / arithmetic_operations(hand)
+    assert ratio <= 1.5
     rows = _table(quick_run, 3)
-    hand = int(rows["hand-written CasADi (bench/handwritten.py)"][0])
-    generated = int(rows["twr_plant_exact (generated, k(p) inlined)"][0])
-    per_call = int(rows["twr_plant_exact_lumped (per call, k given)"][0])
     assert float(rows["twr_plant_exact (generated, k(p) inlined)"][1]) == pytest.approx(
-        generated / hand, abs=0.005
+        ratio, abs=0.005
     )
-    assert per_call < generated
+    lumped = arithmetic_operations(generated.load("twr_plant_exact_lumped"))
+    assert lumped < arithmetic_operations(hand)  # per call, once k is known
 
 
 @pytest.mark.slow
@@ -70,7 +80,19 @@ def test_every_closed_loop_path_ends_in_the_same_state(quick_run):
 
 
 @pytest.mark.slow
-def test_batch_paths_agree_on_who_stays_upright(quick_run):
-    rows = _table(quick_run, 3)
-    upright = {rows[name][1] for name in rows if "thread" in name}
-    assert len(upright) == 1  # "k/runs", the same for ours and the floor
+def test_the_batch_and_the_floor_agree_run_by_run(quick_run):
+    """The same runs fall at the same sample, and the others end in the same state."""
+    import bench_closed_loop as bench
+    from handwritten import backstepping_coefficients, run_floor
+
+    p = bench.random_parameters(24, seed=5)
+    ours = bench.batch_ours(p, 1.0, threads=2)
+    kp, ky = backstepping_coefficients()
+    floor = [run_floor(q, kp, ky, bench.X0, bench.samples(1.0)) for q in p]
+    assert [(int(d), bool(f)) for d, f in zip(ours.done, ours.fell)] == [
+        (done, fell) for _, done, fell in floor
+    ]
+    assert 0 < ours.fell.sum() < len(p)
+    for final, (floor_final, _, fell) in zip(ours.final_states, floor):
+        if not fell:
+            np.testing.assert_allclose(final, floor_final, rtol=1e-10, atol=1e-12)

@@ -71,3 +71,28 @@ def test_cse_shares_subexpressions(capfd):
     assert algorithm.count("sin(") == 1 and algorithm.count("cos(") == 1
     assert algorithm.count("*") == 1
     assert float(shared(0.3)[1]) == pytest.approx(0.3 * (np.sin(0.3) ** 2 + np.cos(0.3)), rel=1e-15)
+
+
+def test_definitions_may_use_earlier_ones():
+    a, k1, k2 = sp.symbols("a k1 k2")
+    f = export.to_casadi(
+        "twr_chained",
+        [Argument("a", (a,))],
+        [Argument("y", (k2 * a,))],
+        definitions=[(k1, a + 1), (k2, 2 * k1)],
+    )
+    assert float(f(3.0)) == 2 * (3.0 + 1) * 3.0
+
+
+def test_arguments_named_like_subexpressions_stay_arguments():
+    d0, x0, x1, k = sp.symbols("d0 x0 x1 k")  # d0, x0: the names the CSE picks first
+    heavy = sp.sin(x0 + x1) ** 2
+    f = export.to_casadi(
+        "twr_names",
+        [Argument("a", (d0, x0, x1))],
+        [Argument("y", (k * d0, heavy * x1 + heavy))],
+        definitions=[(k, heavy + heavy * x0)],  # d0 is not in it: the CSE may take the name
+    )
+    s = np.sin(0.5) ** 2
+    got = np.array(f([2.0, 0.2, 0.3])).ravel()
+    np.testing.assert_allclose(got, [(s + 0.2 * s) * 2.0, 0.3 * s + s], rtol=1e-15)

@@ -33,6 +33,16 @@ def test_lumped_linear_plant_is_A_x_plus_B_v():
     assert len(model.symbols) == 10  # 8 entries of A, 2 of B up to sign and scale
 
 
+def test_a_coefficient_and_its_negative_share_one_k():
+    a, b, x, y = sp.symbols("a b x y")
+    rewritten, k, definitions = lumped.lump_expressions([(a - b) * x, (b - a) * y], [x, y])
+    assert len(k) == 1
+    assert [sp.expand(e.xreplace({k[0]: definitions[0]})) for e in rewritten] == [
+        sp.expand((a - b) * x),
+        sp.expand((b - a) * y),
+    ]
+
+
 def test_a_shared_rational_factor_goes_into_k():
     a, b, x, y = sp.symbols("a b x y")
     rewritten, k, definitions = lumped.lump_expressions([2 * a * b * x, -2 * a * b * y], [x, y])

@@ -123,25 +123,27 @@ def to_casadi(
         If an output uses a symbol no input provides (the message names it).
     """
     env: dict = {}
+    in_sx = []
     for slot in inputs:
         sx = ca.SX.sym(slot.name, len(slot.entries))
+        in_sx.append(sx)
         for i, symbol in enumerate(slot.entries):
             env[symbol] = sx[i]
     provided = set(env)
+    earlier: dict = {}  # each definition in the inputs alone, for one CSE over all
     for symbol, value in definitions:
         _check_provided(name, [value], provided)
         provided.add(symbol)
+        earlier[symbol] = sp.sympify(value).xreplace(earlier)
     expressions = [sp.sympify(e) for slot in outputs for e in slot.entries]
     _check_provided(name, expressions, provided)
     if definitions:
-        values = _cse([v for _, v in definitions], env, "d")
-        env.update(zip((s for s, _ in definitions), values))
-    flat = _cse(expressions, env, "x")
+        env.update(zip(earlier, _cse(list(earlier.values()), env, "d", provided)))
+    flat = _cse(expressions, env, "x", provided)
     results, start = [], 0
     for slot in outputs:
         results.append(ca.vertcat(*flat[start : start + len(slot.entries)]))
         start += len(slot.entries)
-    in_sx = [ca.vertcat(*(env[s] for s in slot.entries)) for slot in inputs]
     return ca.Function(
         name,
         in_sx,
@@ -158,12 +160,13 @@ def _check_provided(name: str, expressions, provided: set) -> None:
         raise FreeSymbolError(f"{name}: no argument provides the symbol(s) {names}")
 
 
-def _cse(expressions: list, env: dict, prefix: str) -> list:
+def _cse(expressions: list, env: dict, prefix: str, taken: set) -> list:
     """CasADi nodes of ``expressions``, their shared subexpressions computed once.
 
-    ``prefix`` names the subexpressions apart from those of another call.
+    ``prefix`` names the subexpressions apart from those of another call, and none
+    is named like a symbol in ``taken`` (the arguments).
     """
-    names = sp.numbered_symbols(prefix)
+    names = sp.numbered_symbols(prefix, exclude={sp.Symbol(str(s)) for s in taken})
     replacements, reduced = sp.cse(expressions, symbols=names, order="canonical")
     for symbol, value in replacements:
         env[symbol] = _convert(value, env)

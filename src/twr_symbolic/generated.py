@@ -132,14 +132,16 @@ def shared_library(
     """
     c_dir = artefacts(directory) / "c"
     sources = [c_dir / f"{codegen.C_NAME}.c", *map(Path, extra_sources)]
-    files = sorted({*sources, *c_dir.glob("*.h"), *(s.with_suffix(".h") for s in sources)})
-    files = [path for path in files if path.is_file()]
     build = [os.environ.get("CC", "cc"), *codegen.compile_flags()]
     # Hashing the sources costs more than a short closed-loop run: remember the
-    # answer while no file changes (by path, size and modification time).
-    key = (cache_directory(), *build, *((p, p.stat().st_size, p.stat().st_mtime_ns) for p in files))
-    if key in _LIBRARIES and _LIBRARIES[key].is_file():
+    # answer while the sources are unchanged (size and modification time; the
+    # headers are written with them).
+    stats = [os.stat(path) for path in sources]
+    key = (cache_directory(), *build, *sources, *((st.st_size, st.st_mtime_ns) for st in stats))
+    if key in _LIBRARIES:
         return _LIBRARIES[key]
+    files = sorted({*sources, *c_dir.glob("*.h"), *(s.with_suffix(".h") for s in sources)})
+    files = [path for path in files if path.is_file()]
     digest = hashlib.sha256(" ".join(build).encode())
     for path in files:
         digest.update(path.name.encode() + path.read_bytes())

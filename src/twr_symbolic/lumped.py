@@ -86,6 +86,8 @@ def lump_expressions(
         groups: dict[sp.Expr, list[sp.Expr]] = {}  # k → its monomials
         for powers, coefficient in polynomial.terms():
             rational, rest = sp.factor(coefficient).as_coeff_Mul()
+            if rest.could_extract_minus_sign():  # a − b and b − a: one k
+                rational, rest = -rational, -rest
             if not share_multiples:
                 rational, rest = sp.S.One, rational * rest
             if rest != 1 and rest not in index:

@@ -17,6 +17,11 @@ and the sensors the controllers see:
 * **encoders:** 360 counts per wheel revolution, the NXT motor encoder's 1°.
 * **delay:** one sample (1 ms) between measuring and acting.
 
+The sensor model rebuilds θ and φ from the wheel angles with the simulated plant's own
+W and R (``runtime.Sensors`` has no nominal geometry of its own), so a mismatch in W/R
+does not reach the measured yaw; with φ_d = 0 in both scenarios this changes little,
+but a yaw study would come out optimistic. ψ itself is taken as exact.
+
 Each sample is run for every controller with the same plant and the same noise (a
 paired comparison), on the scenarios ``balance`` (from ψ0 = 0.1 rad, 3 s) and
 ``sine`` (the flat output tracking 0.5 sin(π t), 8 s) of :mod:`scenarios`, through

@@ -187,6 +187,8 @@ def tracked_signal(
     if scenario == "balance":
         return tr.x[:n, 1], psi0 if psi0 else 1.0
     if scenario == "sine":
+        if flat is None:
+            raise ValueError("the sine scenario's tracked signal needs flat (flat_coefficients())")
         return tr.x[:n, :4] @ flat - tr.yd[:, 0], SINE_AMPLITUDE
     final = YAW_RATE * DURATION[scenario] if n == 0 else max(abs(tr.phid[-1, 0]), 1e-12)
     return tr.x[:n, 4] - tr.phid[:, 0], final
