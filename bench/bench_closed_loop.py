@@ -123,10 +123,14 @@ def _zero_references(duration: float):
     return np.zeros((n, 5)), np.zeros((n, 3))
 
 
-def ours_c(duration: float) -> np.ndarray:
-    """(a) with cloop.run: set-up, the C loop, the trajectory."""
-    gains = runtime.controller_gains("backstepping")
-    p = scenarios.design_parameters()
+def _nominal():
+    """The parameters and gains every path uses (read once, as (c) reads them once)."""
+    return scenarios.design_parameters(), runtime.controller_gains("backstepping")
+
+
+def ours_c(duration: float, nominal=None) -> np.ndarray:
+    """(a) with cloop.run: its set-up (buffers), the C loop, the trajectory."""
+    p, gains = nominal or _nominal()
     trajectory = cloop.run(X0, *_zero_references(duration), SETTINGS, p, gains)
     return np.concatenate([trajectory.x[-1], trajectory.position[-1]])
 
@@ -138,10 +142,9 @@ def prepared_state(duration: float, p, gains) -> np.ndarray:
     return prepared.states[prepared.done]
 
 
-def ours_python(duration: float, backend: str) -> np.ndarray:
+def ours_python(duration: float, backend: str, nominal=None) -> np.ndarray:
     """(b): twr_symbolic.runtime.run."""
-    gains = runtime.controller_gains("backstepping")
-    p = scenarios.design_parameters()
+    p, gains = nominal or _nominal()
     trajectory = runtime.run(X0, *_zero_references(duration), SETTINGS, p, gains, backend=backend)
     return np.concatenate([trajectory.x[-1], trajectory.position[-1]])
 
@@ -210,8 +213,7 @@ def section(quick: bool) -> str:
     ours_python(0.01, "casadi")
     ours_python(0.01, "c")
     kp, ky = backstepping_coefficients()
-    p = scenarios.design_parameters()
-    gains = runtime.controller_gains("backstepping")
+    p, gains = _nominal()
     prepared = cloop.PreparedRun(X0, *_zero_references(duration), SETTINGS, p, gains)
 
     def floor():
@@ -223,9 +225,9 @@ def section(quick: bool) -> str:
     sympy_loop, control_loop = sympy_baseline(functions), python_control_baseline(functions)
     paths = {
         "(a) our C loop, raw call": (ours_raw, None),
-        "(a) our C loop, `cloop.run`": (None, ours_c),
-        "(b) our Python runtime, CasADi": (None, lambda d: ours_python(d, "casadi")),
-        "(b) our Python runtime, C backend": (None, lambda d: ours_python(d, "c")),
+        "(a) our C loop, `cloop.run`": (None, lambda d: ours_c(d, (p, gains))),
+        "(b) our Python runtime, CasADi": (None, lambda d: ours_python(d, "casadi", (p, gains))),
+        "(b) our Python runtime, C backend": (None, lambda d: ours_python(d, "c", (p, gains))),
         "(c) SymPy lambdify + Python RK4": (None, sympy_loop),
         "(d) python-control `input_output_response`": (None, control_loop),
         "(e) hand-written C (the floor)": (
