@@ -293,6 +293,11 @@ def section(quick: bool) -> str:
         f"| floor, 1 thread | {one[0]:.3f} ({one[1]:.3f}-{one[2]:.3f}) | {one[3]}/{runs} |",
         f"| floor, {workers} threads | {every[0]:.3f} ({every[1]:.3f}-{every[2]:.3f}) | "
         f"{every[3]}/{runs} |",
+        f"| (c) SymPy lambdify + Python RK4, 1 core, from its run above × {runs} | "
+        f"{runs * sympy_wall:.0f} (not run) | — |",
+        "",
+        f"Batch throughput: {runs * duration / ours[0]:.0f} simulated s per wall s, "
+        f"{runs * sympy_wall / ours[0]:.0f}× the SymPy baseline's.",
         "",
         f"The runs that fall stop there: {100 * simulated:.1f} % of the samples are simulated"
         " (the same runs fall in every path).",

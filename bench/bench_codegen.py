@@ -136,13 +136,10 @@ def _inputs(name: str, rng: np.random.Generator) -> list[np.ndarray]:
         slot, size = f.name_in(i), f.size1_in(i)
         if slot == "p":
             values.append(p)
-        elif slot == "k" and name.startswith("twr_plant_"):
-            form = name.removeprefix("twr_plant_").removesuffix("_lumped")
-            values.append(np.array(generated.load(f"twr_lumped_parameters_{form}")(p)).ravel())
         elif slot == "k":
-            law = name.removeprefix("twr_").removesuffix("_lumped")
-            gains = generated.load(f"twr_lumped_gains_{law}")
-            values.append(np.array(gains(rng.uniform(5, 20, gains.size1_in(0)))).ravel())
+            source = generated.load(generated.lumped_source(name))
+            inputs = p if name.startswith("twr_plant_") else rng.uniform(5, 20, source.size1_in(0))
+            values.append(np.array(source(inputs)).ravel())
         else:
             values.append(rng.uniform(0.5, 1.0, size))
     return values

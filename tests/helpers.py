@@ -8,21 +8,12 @@ import sympy as sp
 from twr_symbolic import parameters
 
 
-def lumped_source(name: str) -> str | None:
-    """The function computing the lumped input k of ``name`` (None if it has none)."""
-    if name.startswith("twr_plant_") and name.endswith("_lumped"):
-        return "twr_lumped_parameters_" + name.removeprefix("twr_plant_").removesuffix("_lumped")
-    if name.endswith("_lumped"):
-        return "twr_lumped_gains_" + name.removeprefix("twr_").removesuffix("_lumped")
-    return None
-
-
 def random_inputs(
     function, rng: np.random.Generator, params: parameters.Parameters, n: int, lumped=None
 ):
     """n seeded random inputs per slot, as (size, n) arrays: states and references in
     ±1.5, gains c in (0.5, 30), state-feedback gains K in ±70, parameters ±50 %; a
-    lumped input k is ``lumped`` (the function of :func:`lumped_source`) of random
+    lumped input k is ``lumped`` (the function of ``generated.lumped_source``) of random
     parameters or gains, so that it is a k the plant or law can meet."""
     values = []
     for i in range(function.n_in()):

@@ -88,9 +88,12 @@ def test_a_batch_is_its_runs_one_by_one(controller):
     p = nominal * rng.uniform(0.8, 1.2, (runs, nominal.size))
     x0 = np.zeros((runs, 6))
     x0[:, 1] = np.linspace(0.05, 1.3, runs)  # the largest tilts fall
-    sensors = runtime.Sensors(encoder_counts=720, gyro_noise=0.02, delay=1)
-    settings = runtime.LoopSettings(controller=controller, sensors=sensors)
-    noise = rng.normal(0, 0.02, (runs, n))
+
+    def sensors(seed):
+        return runtime.Sensors(encoder_counts=720, gyro_noise=0.02, delay=1, seed=seed)
+
+    settings = runtime.LoopSettings(controller=controller, sensors=sensors(0))
+    noise = np.array([sensors(i).noise(n) for i in range(runs)])
     yd, phid = scenarios.references("sine", np.arange(n) * settings.sample_period, nominal)
     gains = runtime.controller_gains(controller)
     batches = [
@@ -99,10 +102,8 @@ def test_a_batch_is_its_runs_one_by_one(controller):
     ]
     np.testing.assert_array_equal(batches[0].final_states, batches[1].final_states)
     for i in range(runs):
-        one = cloop.PreparedRun(x0[i], yd, phid, settings, p[i], gains)
-        one._noise[:] = noise[i]  # the batch's noise, in place of the seeded one
-        one()
-        tr = one.trajectory()
+        alone = runtime.LoopSettings(controller=controller, sensors=sensors(i))
+        tr = cloop.run(x0[i], yd, phid, alone, p[i], gains)
         assert (batches[0].done[i], batches[0].fell[i]) == (len(tr.v), tr.status == "fell")
         np.testing.assert_array_equal(batches[0].final_states[i, :6], tr.x[-1])
         np.testing.assert_array_equal(batches[0].final_states[i, 6:], tr.position[-1])

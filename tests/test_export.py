@@ -8,12 +8,11 @@ import sympy as sp
 from helpers import (
     evaluate_many,
     evaluate_sympy,
-    lumped_source,
     random_inputs,
     worst_relative_error,
 )
 
-from twr_symbolic import export
+from twr_symbolic import export, generated
 from twr_symbolic.export import Argument, FreeSymbolError
 
 N_POINTS = 1000
@@ -46,7 +45,7 @@ def test_every_spec_function_is_exported_with_its_signature(functions, symbolic_
 
 def test_casadi_agrees_with_sympy_lambdify(functions, symbolic_sources, rng, paper_params):
     for name, (function, _) in functions.items():
-        source = functions.get(lumped_source(name), (None,))[0]
+        source = functions.get(generated.lumped_source(name), (None,))[0]
         inputs = random_inputs(function, rng, paper_params, N_POINTS, source)
         reference = evaluate_sympy(*symbolic_sources[name], inputs)
         worst = worst_relative_error(evaluate_many(function, inputs), reference)

@@ -15,7 +15,6 @@ import sympy as sp
 from helpers import (
     evaluate_many,
     evaluate_sympy,
-    lumped_source,
     random_inputs,
     worst_relative_error,
 )
@@ -35,7 +34,7 @@ def manifest():
 
 
 def _lumped(name: str):
-    source = lumped_source(name)
+    source = generated.lumped_source(name)
     return generated.load(source) if source else None
 
 
@@ -51,7 +50,7 @@ def _snapshot(directory: Path) -> dict[str, bytes]:
 def test_artefacts_are_found_and_listed(manifest):
     assert generated.artefacts() == COMMITTED  # the editable install maps the package data here
     assert generated.names() == list(manifest["functions"])
-    assert len(manifest["functions"]) == 26
+    assert len(manifest["functions"]) == 12 + 3 * 2 + 4 * 2  # + lumped pairs: 3 plants, 4 laws
     for name in manifest["functions"]:
         assert (COMMITTED / "casadi" / f"{name}.casadi").is_file()
 

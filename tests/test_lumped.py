@@ -30,7 +30,9 @@ def test_lumped_linear_plant_is_A_x_plus_B_v():
     xdot = linear.A * STATE + linear.B * INPUTS
     model = lumped.lumped_plant("linear")
     assert (model.in_parameters() - xdot).applyfunc(sp.cancel) == sp.zeros(6, 1)
-    assert len(model.symbols) == 10  # 8 entries of A, 2 of B up to sign and scale
+    # One k per distinct symbolic entry of A and B, up to sign (the kinematic 1s need none).
+    entries = {sp.factor(e) for e in [*linear.A, *linear.B] if not e.is_Number}
+    assert len(model.symbols) == len({-e if e.could_extract_minus_sign() else e for e in entries})
 
 
 def test_a_coefficient_and_its_negative_share_one_k():

@@ -156,9 +156,14 @@ def _simulate(args: argparse.Namespace) -> None:
     print("  final state", " ".join(f"{v:.4g}" for v in summary["final_state"]))
 
 
-def _robustness(args: argparse.Namespace) -> None:
-    if args.plot is not None and importlib.util.find_spec("matplotlib") is None:
+def _require_matplotlib() -> None:
+    if importlib.util.find_spec("matplotlib") is None:
         raise DesignError("--plot needs matplotlib: pip install 'twr-symbolic[notebooks]'")
+
+
+def _robustness(args: argparse.Namespace) -> None:
+    if args.plot is not None:
+        _require_matplotlib()
     settings = robustness.RobustnessSettings(
         runs=args.runs, seed=args.seed, mismatch=args.mismatch, gyro_noise=args.gyro_noise,
         encoder_counts=args.encoder_counts or None, delay=args.delay,
@@ -173,17 +178,12 @@ def _robustness(args: argparse.Namespace) -> None:
 
 
 def _plot(result, path: Path) -> None:
-    try:
-        import matplotlib
+    _require_matplotlib()
+    from matplotlib.figure import Figure  # no pyplot: no backend to switch
 
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-    except ImportError:
-        raise DesignError(
-            "--plot needs matplotlib: pip install 'twr-symbolic[notebooks]'"
-        ) from None
     tr = result.trajectory
-    fig, axes = plt.subplots(3, 1, figsize=(7, 7), sharex=True)
+    fig = Figure(figsize=(7, 7))
+    axes = fig.subplots(3, 1, sharex=True)
     for i, label in ((1, "ψ"), (0, "θ"), (4, "φ")):
         axes[0 if i == 1 else 1].plot(tr.t, tr.x[:, i], label=label)
     axes[2].plot(tr.t[:-1], tr.v[:, 0], label="v_l")
@@ -195,7 +195,6 @@ def _plot(result, path: Path) -> None:
     axes[2].set(xlabel="t [s]")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)
 
 
 def _numbers(text: str) -> tuple[float, ...]:

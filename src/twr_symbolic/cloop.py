@@ -81,6 +81,17 @@ def _references(yd, phid) -> tuple[np.ndarray, np.ndarray]:
     return yd, phid
 
 
+def _c_settings(settings: LoopSettings, p, g_pitch, g_yaw) -> _Settings:
+    """The C loop's settings; the arrays must outlive it (only pointers are kept)."""
+    if settings.sensors.delay >= MAX_DELAY:
+        raise ValueError(f"the C loop supports delays below {MAX_DELAY} samples")
+    return _Settings(
+        _PLANT[settings.plant], _CONTROLLER[settings.controller], settings.sample_period,
+        settings.substeps, settings.v_max, _pointer(p), _pointer(g_pitch), _pointer(g_yaw),
+        settings.sensors.encoder_counts or 0, settings.sensors.delay,
+    )  # fmt: skip
+
+
 def _pointer(array: np.ndarray):
     return array.ctypes.data_as(_double_p)
 
@@ -95,26 +106,13 @@ class PreparedRun:
     def __init__(self, x0, yd, phid, settings: LoopSettings, p, gains, *, directory=None):
         self.yd, self.phid = _references(yd, phid)
         n = len(self.yd)
-        if settings.sensors.delay >= MAX_DELAY:
-            raise ValueError(f"the C loop supports delays below {MAX_DELAY} samples")
         self.settings = settings
         self._arrays = [
             np.ascontiguousarray(a, dtype=float) for a in (p, *gains, settings.sensors.noise(n), x0)
         ]
         p, g_pitch, g_yaw, self._noise, self._x0 = self._arrays
         self.states, self.voltages = np.zeros((n + 1, 8)), np.zeros((n, 2))
-        self._settings = _Settings(
-            _PLANT[settings.plant],
-            _CONTROLLER[settings.controller],
-            settings.sample_period,
-            settings.substeps,
-            settings.v_max,
-            _pointer(p),
-            _pointer(g_pitch),
-            _pointer(g_yaw),
-            settings.sensors.encoder_counts or 0,
-            settings.sensors.delay,
-        )
+        self._settings = _c_settings(settings, p, g_pitch, g_yaw)
         self._function = library(directory).twr_loop_run
         self._fell = ctypes.c_int(0)
         self.done = 0
@@ -217,16 +215,10 @@ def run_batch(
         gyro_noise = np.ascontiguousarray(gyro_noise, dtype=float)
         if gyro_noise.shape != (runs, n):
             raise ValueError(f"gyro_noise must be (runs, n) = {(runs, n)}, got {gyro_noise.shape}")
-    if settings.sensors.delay >= MAX_DELAY:
-        raise ValueError(f"the C loop supports delays below {MAX_DELAY} samples")
     g_pitch, g_yaw = (np.ascontiguousarray(g, dtype=float) for g in gains)
     final = np.zeros((runs, 8))
     done, fell = np.zeros(runs, dtype=ctypes.c_long), np.zeros(runs, dtype=ctypes.c_int)
-    c_settings = _Settings(
-        _PLANT[settings.plant], _CONTROLLER[settings.controller], settings.sample_period,
-        settings.substeps, settings.v_max, _pointer(p), _pointer(g_pitch), _pointer(g_yaw),
-        settings.sensors.encoder_counts or 0, settings.sensors.delay,
-    )  # fmt: skip
+    c_settings = _c_settings(settings, p, g_pitch, g_yaw)
     function = library(directory).twr_loop_batch
     threads = max(1, min(threads or os.cpu_count() or 1, runs))
     bounds = np.linspace(0, runs, threads + 1).astype(int)

@@ -106,10 +106,8 @@ def markdown(rows: list[dict], compared: dict) -> str:
 
 def figures(out: Path, engine: str = "c") -> list[Path]:
     """The paper's Figs. 2–5 (and the balance test), both controllers, exact plant."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    # A bare Figure renders without pyplot: no backend is switched under a notebook.
+    from matplotlib.figure import Figure
 
     runs = {
         (s, c): scenarios.simulate(s, c, "exact", engine=engine)
@@ -122,10 +120,10 @@ def figures(out: Path, engine: str = "c") -> list[Path]:
         path = out / name
         fig.tight_layout()
         fig.savefig(path, dpi=110)
-        plt.close(fig)
         written.append(path)
 
-    fig, (ax, av) = plt.subplots(2, 1, figsize=(7, 5), sharex=True)
+    fig = Figure(figsize=(7, 5))
+    ax, av = fig.subplots(2, 1, sharex=True)
     for c in runtime.CONTROLLERS:
         tr = runs["balance", c].trajectory
         ax.plot(tr.t, tr.x[:, 1], label=c)
@@ -135,7 +133,8 @@ def figures(out: Path, engine: str = "c") -> list[Path]:
     ax.legend()
     save(fig, "balance.png")
 
-    fig, axes = plt.subplots(2, 1, figsize=(7, 5), sharex=True)
+    fig = Figure(figsize=(7, 5))
+    axes = fig.subplots(2, 1, sharex=True)
     for ax, c, number in zip(axes, runtime.CONTROLLERS, (2, 3)):
         result = runs["sine", c]
         tr = result.trajectory
@@ -147,7 +146,8 @@ def figures(out: Path, engine: str = "c") -> list[Path]:
     axes[-1].set(xlabel="t [s]")
     save(fig, "sine.png")
 
-    fig, ax = plt.subplots(figsize=(7, 3.5))
+    fig = Figure(figsize=(7, 3.5))
+    ax = fig.subplots()
     for c in runtime.CONTROLLERS:
         tr = runs["yaw-ramp", c].trajectory
         ax.plot(tr.t, tr.x[:, 4], label=f"φ ({c})")
@@ -156,7 +156,8 @@ def figures(out: Path, engine: str = "c") -> list[Path]:
     ax.legend()
     save(fig, "yaw_ramp.png")
 
-    fig, ax = plt.subplots(figsize=(5, 5))
+    fig = Figure(figsize=(5, 5))
+    ax = fig.subplots()
     for c in runtime.CONTROLLERS:
         tr = runs["xy", c].trajectory
         ax.plot(tr.position[:, 0], tr.position[:, 1], label=c)

@@ -19,6 +19,7 @@ import sympy as sp
 from . import flatness
 from .design import FLAT_STATE, PITCH_REFERENCE, YAW_REFERENCE, ControllerDesign
 from .flatness import reference_state
+from .generated import lumped_names
 from .linearization import PITCH_STATE, YAW_STATE
 from .lqr import tracking_law
 from .lumped import lump_expressions, lumped_plant
@@ -214,31 +215,32 @@ def plant_functions() -> dict[str, Exported]:
     functions = {}
     for form, title in what.items():
         model = lumped_plant(form)
-        k = Argument("k", model.symbols, f"lumped parameters, from twr_lumped_parameters_{form}")
+        plant = f"twr_plant_{form}"
+        of_p, of_k = lumped_names(plant)
+        k = Argument("k", model.symbols, f"lumped parameters, from {of_p}")
         xdot = [Argument("xdot", tuple(model.state_derivative))]
         common = f"{_STATE_DOC}; {_INPUT_DOC}"
         rows = [
             (
-                f"twr_plant_{form}",
+                plant,
                 [x, v, _PARAMS],
                 xdot,
                 f"{title}: xdot = F(x, v, p); {common}; {_PARAMS.doc}",
                 tuple(zip(model.symbols, model.definitions)),
             ),
             (
-                f"twr_lumped_parameters_{form}",
+                of_p,
                 [_PARAMS],
                 [Argument("k", model.definitions)],
-                f"The {len(model.symbols)} lumped parameters k(p) of twr_plant_{form}_lumped "
+                f"The {len(model.symbols)} lumped parameters k(p) of {of_k} "
                 f"(twr_symbolic.lumped); {_PARAMS.doc}",
                 (),
             ),
             (
-                f"twr_plant_{form}_lumped",
+                of_k,
                 [x, v, k],
                 xdot,
-                f"{title}, in lumped parameters: xdot = F(x, v, k), "
-                f"k = twr_lumped_parameters_{form}(p); {common}",
+                f"{title}, in lumped parameters: xdot = F(x, v, k), k = {of_p}(p); {common}",
                 (),
             ),
         ]
@@ -350,18 +352,18 @@ def _lumped_law(name: str, state: Argument, reference: Argument, gains: Argument
     if any(sum(powers) != 1 for powers in sp.Poly(sp.expand(law), *variables).monoms()):
         raise AssertionError(f"{name}: expected a law linear in the state and the reference")
     [lumped], symbols, definitions = lump_expressions([law], variables, share_multiples=False)
-    law_name = name.removeprefix("twr_")
-    k = Argument("k", tuple(symbols), f"from twr_lumped_gains_{law_name}")
+    of_gains, of_k = lumped_names(name)
+    k = Argument("k", tuple(symbols), f"from {of_gains}")
     return {
-        f"twr_lumped_gains_{law_name}": Exported(
-            to_casadi(f"twr_lumped_gains_{law_name}", [gains], [Argument("k", tuple(definitions))]),
-            f"The {len(symbols)} coefficients k({gains.name}) of {name}_lumped, "
+        of_gains: Exported(
+            to_casadi(of_gains, [gains], [Argument("k", tuple(definitions))]),
+            f"The {len(symbols)} coefficients k({gains.name}) of {of_k}, "
             f"u = k . [{state.name}, {reference.name}]",
         ),
-        f"{name}_lumped": Exported(
-            to_casadi(f"{name}_lumped", [state, reference, k], [Argument("u", (lumped,))]),
+        of_k: Exported(
+            to_casadi(of_k, [state, reference, k], [Argument("u", (lumped,))]),
             f"{name} with its gains lumped: u = k . [{state.name}, {reference.name}], "
-            f"k = twr_lumped_gains_{law_name}({gains.name})",
+            f"k = {of_gains}({gains.name})",
         ),
     }
 

@@ -32,12 +32,30 @@ __all__ = [
     "artefacts",
     "cache_directory",
     "load",
+    "lumped_names",
+    "lumped_source",
     "manifest",
     "names",
     "shared_library",
 ]
 
 BACKENDS = ("casadi", "c")
+
+
+def lumped_names(name: str) -> tuple[str, str]:
+    """(the function computing k, the function taking k) of a plant or a law.
+
+    ``twr_plant_<form>`` → (``twr_lumped_parameters_<form>``, ``twr_plant_<form>_lumped``);
+    a law ``twr_<law>`` → (``twr_lumped_gains_<law>``, ``twr_<law>_lumped``).
+    """
+    if name.startswith("twr_plant_"):
+        return "twr_lumped_parameters_" + name.removeprefix("twr_plant_"), name + "_lumped"
+    return "twr_lumped_gains_" + name.removeprefix("twr_"), name + "_lumped"
+
+
+def lumped_source(name: str) -> str | None:
+    """The function computing the input k of ``name`` (``None`` unless a ``_lumped`` one)."""
+    return lumped_names(name.removesuffix("_lumped"))[0] if name.endswith("_lumped") else None
 
 
 class GeneratedError(LookupError):

@@ -52,7 +52,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import metrics, runtime, scenarios
+from . import cloop, metrics, runtime, scenarios
 from .parameters import NAMES
 from .runtime import CONTROLLERS, PLANTS, LoopSettings, Sensors, Trajectory
 
@@ -239,8 +239,6 @@ def run_study(
     StudyResult
         Records ordered by scenario, then sample, then controller.
     """
-    from . import cloop
-
     settings = settings or RobustnessSettings()
     if threads is not None and (not _is_int(threads) or threads < 1):
         raise ValueError(f"threads must be an integer >= 1, got {threads!r}")

@@ -167,10 +167,7 @@ def _controller(controller: str, v_max: float, backend: str, directory) -> ca.Fu
     """(x_meas[6], yd[5], phid[3], g_pitch[4], g_yaw[2]) → v[2], mixed and clipped."""
     # As the C loop does: the laws with their gains lumped (twr_symbolic.export).
     pitch, yaw = (
-        (
-            generated.load(f"twr_lumped_gains_{law.removeprefix('twr_')}", backend, directory),
-            generated.load(f"{law}_lumped", backend, directory),
-        )
+        [generated.load(name, backend, directory) for name in generated.lumped_names(law)]
         for law in _CONTROL_FUNCTIONS[controller]
     )
     x, yd, phid = ca.MX.sym("x", 6), ca.MX.sym("yd", 5), ca.MX.sym("phid", 3)
@@ -185,8 +182,10 @@ def _controller(controller: str, v_max: float, backend: str, directory) -> ca.Fu
 @functools.cache
 def _step(plant: str, h: float, substeps: int, backend: str, directory) -> ca.Function:
     """(s[8] = [x, X, Y], v[2], p[18]) → s after one sample period of RK4 substeps."""
-    lumped = generated.load(f"twr_lumped_parameters_{plant}", backend, directory)
-    f = generated.load(f"twr_plant_{plant}_lumped", backend, directory)
+    lumped, f = (
+        generated.load(name, backend, directory)
+        for name in generated.lumped_names(f"twr_plant_{plant}")
+    )
     s, v, p = ca.MX.sym("s", 8), ca.MX.sym("v", 2), ca.MX.sym("p", 18)
     k = lumped(p)  # as the C loop does: the same k at every stage
 
@@ -219,24 +218,33 @@ def _measure(x, noise, p, encoder_counts: int | None):
     return ca.vertcat(*y)
 
 
-@functools.cache
 def _loop(settings: LoopSettings, n: int, backend: str, directory) -> tuple[ca.Function, ...]:
     """(measure, the n-sample loop) of ``settings`` as CasADi functions.
 
     One sample maps s = [x (6), X, Y, the last ``delay`` measurements (6 each, oldest
     first)] to the next s and the voltages v; ``mapaccum`` chains n of them, so the
-    whole run is one call (a Python loop over the samples costs ~100 µs each).
+    whole run is one call (a Python loop over the samples costs ~100 µs each). The
+    graph does not depend on the noise's level or seed (the noise is an input).
     """
-    sensors, delay = settings.sensors, settings.sensors.delay
-    control = _controller(settings.controller, float(settings.v_max), backend, directory)
-    step = _step(
-        settings.plant, float(settings.sample_period), settings.substeps, backend, directory
-    )
+    sensors = settings.sensors
+    return _loop_graph(
+        settings.plant, settings.controller, float(settings.sample_period), settings.substeps,
+        float(settings.v_max), sensors.encoder_counts, sensors.delay, n, backend, directory,
+    )  # fmt: skip
+
+
+@functools.cache
+def _loop_graph(
+    plant, controller, h, substeps, v_max, encoder_counts, delay, n, backend, directory
+) -> tuple[ca.Function, ...]:
+    control = _controller(controller, v_max, backend, directory)
+    step = _step(plant, h, substeps, backend, directory)
     s = ca.MX.sym("s", 8 + 6 * delay)
     yd, phid, noise = ca.MX.sym("yd", 5), ca.MX.sym("phid", 3), ca.MX.sym("noise")
     p, g_pitch, g_yaw = ca.MX.sym("p", 18), ca.MX.sym("g_pitch", 4), ca.MX.sym("g_yaw", 2)
-    y = _measure(s[:6], noise, p, sensors.encoder_counts)
-    measure = ca.Function("twr_measure", [s, noise, p], [y])
+    x = ca.MX.sym("x", 6)
+    measure = ca.Function("twr_measure", [x, noise, p], [_measure(x, noise, p, encoder_counts)])
+    y = measure(s[:6], noise, p)
     history = s[8:]
     seen = history[:6] if delay else y  # measured[max(k − delay, 0)]
     v = control(seen, yd, phid, g_pitch, g_yaw)
@@ -282,8 +290,8 @@ def run(
     measure, loop = _loop(settings, n, backend, directory)
     s0 = np.concatenate([np.asarray(x0, dtype=float), [0.0, 0.0]])
     # Before the first `delay` samples the controller sees the first measurement.
-    y0 = measure(np.concatenate([s0, np.zeros(6 * settings.sensors.delay)]), noise[0], p)
-    s0 = np.concatenate([s0, np.tile(np.array(y0).ravel(), settings.sensors.delay)])
+    y0 = np.array(measure(s0[:6], noise[0], p)).ravel()
+    s0 = np.concatenate([s0, np.tile(y0, settings.sensors.delay)])
     s, v = loop(s0, yd.T, phid.T, noise[None, :], p, g_pitch, g_yaw)
     states = np.vstack([s0[:8], np.array(s).T[:, :8]])
     voltages = np.array(v).T

@@ -29,7 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import generated, metrics, runtime
+from . import cloop, generated, metrics, runtime
 from .runtime import LoopSettings, Trajectory
 
 __all__ = [
@@ -81,10 +81,14 @@ def flat_coefficients(directory=None) -> np.ndarray:
     return np.array([float(flat_map(e)[0]) for e in np.eye(4)])
 
 
-def references(scenario: str, t: np.ndarray, p: np.ndarray, directory=None):
-    """(yd (n, 5), phid (n, 3)) of a scenario at the sample times t (exact derivatives)."""
+def _check_scenario(scenario: str) -> None:
     if scenario not in SCENARIOS:
         raise ValueError(f"unknown scenario {scenario!r} (expected one of {', '.join(SCENARIOS)})")
+
+
+def references(scenario: str, t: np.ndarray, p: np.ndarray, directory=None):
+    """(yd (n, 5), phid (n, 3)) of a scenario at the sample times t (exact derivatives)."""
+    _check_scenario(scenario)
     t = np.asarray(t, dtype=float)
     yd, phid = np.zeros((len(t), 5)), np.zeros((len(t), 3))
     if scenario == "sine":
@@ -143,8 +147,7 @@ def simulate(
         v_max=v_max,
         sensors=sensors or runtime.Sensors(),
     )
-    if scenario not in SCENARIOS:
-        raise ValueError(f"unknown scenario {scenario!r} (expected one of {', '.join(SCENARIOS)})")
+    _check_scenario(scenario)
     duration = DURATION[scenario] if duration is None else float(duration)
     if not (np.isfinite(duration) and duration > 0):
         raise ValueError(f"duration must be > 0 s, got {duration}")
@@ -160,8 +163,6 @@ def simulate(
             x0, yd, phid, settings, p, gains, backend=backend, directory=directory
         )
     elif engine == "c":
-        from . import cloop
-
         trajectory = cloop.run(x0, yd, phid, settings, p, gains, directory=directory)
     else:
         raise ValueError(f"unknown engine {engine!r} (expected python or c)")

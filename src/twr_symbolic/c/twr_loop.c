@@ -12,34 +12,53 @@ enum { R_INDEX = 2, W_INDEX = 5, MAX_LUMPED = 64 };
 
 static const casadi_real FALL_ANGLE = 1.5707963267948966;
 
-/* The plant in lumped parameters: k = lumped(p) once per run, then plant(x, v, k). */
+/* A generated pair: k = of_inputs(p or gains), once per run; then apply(..., k). */
 typedef struct {
-  twr_function lumped, plant;
-  const casadi_int *(*lumped_sparsity)(casadi_int);
-  const casadi_real *k;
+  twr_function of_inputs, apply;
+  const casadi_int *(*k_sparsity)(casadi_int);
+} lumped_pair;
+
+#define PAIR(of_inputs, apply) {of_inputs, apply, of_inputs##_sparsity_out}
+/* Indexed by TWR_PLANT_*. */
+static const lumped_pair PLANTS[] = {
+    PAIR(twr_lumped_parameters_linear, twr_plant_linear_lumped),
+    PAIR(twr_lumped_parameters_paper, twr_plant_paper_lumped),
+    PAIR(twr_lumped_parameters_exact, twr_plant_exact_lumped)};
+/* [TWR_LQR, TWR_BACKSTEPPING][pitch, yaw]. */
+static const lumped_pair LAWS[][2] = {
+    {PAIR(twr_lumped_gains_state_feedback_pitch, twr_state_feedback_pitch_lumped),
+     PAIR(twr_lumped_gains_state_feedback_yaw, twr_state_feedback_yaw_lumped)},
+    {PAIR(twr_lumped_gains_backstepping_pitch, twr_backstepping_pitch_lumped),
+     PAIR(twr_lumped_gains_backstepping_yaw, twr_backstepping_yaw_lumped)}};
+#undef PAIR
+
+/* A pair with the k of this run. */
+typedef struct {
+  const lumped_pair *pair;
+  casadi_real k[MAX_LUMPED];
+} lumped;
+
+/* Evaluates f(in) -> out for a one-input, one-output generated function. */
+static void call1(twr_function f, const casadi_real *in, casadi_real *out) {
+  const casadi_real *arg[1];
+  casadi_real *res[1];
+  arg[0] = in;
+  res[0] = out;
+  f(arg, res, NULL, NULL, 0);
+}
+
+/* k of `pair` from `in`; 0 if k does not fit. */
+static int prepare(const lumped_pair *pair, const casadi_real *in, lumped *out) {
+  if (pair->k_sparsity(0)[0] > MAX_LUMPED) return 0;
+  out->pair = pair;
+  call1(pair->of_inputs, in, out->k);
+  return 1;
+}
+
+typedef struct {
+  lumped plant;
   casadi_real R;
 } plant_model;
-
-static int select_plant(int which, plant_model *model) {
-  switch (which) {
-    case TWR_PLANT_LINEAR:
-      model->lumped = twr_lumped_parameters_linear;
-      model->lumped_sparsity = twr_lumped_parameters_linear_sparsity_out;
-      model->plant = twr_plant_linear_lumped;
-      return 1;
-    case TWR_PLANT_PAPER:
-      model->lumped = twr_lumped_parameters_paper;
-      model->lumped_sparsity = twr_lumped_parameters_paper_sparsity_out;
-      model->plant = twr_plant_paper_lumped;
-      return 1;
-    case TWR_PLANT_EXACT:
-      model->lumped = twr_lumped_parameters_exact;
-      model->lumped_sparsity = twr_lumped_parameters_exact_sparsity_out;
-      model->plant = twr_plant_exact_lumped;
-      return 1;
-    default: return 0;
-  }
-}
 
 /* d/dt [x, X, Y] with v held. */
 static void rate(const plant_model *model, const casadi_real *s, const casadi_real *v,
@@ -51,9 +70,9 @@ static void rate(const plant_model *model, const casadi_real *s, const casadi_re
   casadi_real speed = model->R * s[2], heading = s[4];
   arg[0] = s;
   arg[1] = v;
-  arg[2] = model->k;
+  arg[2] = model->plant.k;
   res[0] = ds;
-  model->plant(arg, res, NULL, NULL, 0);
+  model->plant.pair->apply(arg, res, NULL, NULL, 0);
   ds[6] = speed * cos(heading);
   ds[7] = speed * sin(heading);
 }
@@ -93,46 +112,7 @@ static casadi_real clip(casadi_real v, casadi_real limit) {
   return v > limit ? limit : (v < -limit ? -limit : v);
 }
 
-/* A law with its gains lumped: k = gains(g) once per run, then u = law(x, r, k). */
-typedef struct {
-  twr_function gains, law;
-  const casadi_int *(*gains_sparsity)(casadi_int);
-  casadi_real k[MAX_LUMPED];
-} lumped_law;
-
-static int select_laws(int controller, lumped_law *pitch, lumped_law *yaw) {
-  if (controller == TWR_LQR) {
-    pitch->gains = twr_lumped_gains_state_feedback_pitch;
-    pitch->gains_sparsity = twr_lumped_gains_state_feedback_pitch_sparsity_out;
-    pitch->law = twr_state_feedback_pitch_lumped;
-    yaw->gains = twr_lumped_gains_state_feedback_yaw;
-    yaw->gains_sparsity = twr_lumped_gains_state_feedback_yaw_sparsity_out;
-    yaw->law = twr_state_feedback_yaw_lumped;
-    return 1;
-  }
-  if (controller == TWR_BACKSTEPPING) {
-    pitch->gains = twr_lumped_gains_backstepping_pitch;
-    pitch->gains_sparsity = twr_lumped_gains_backstepping_pitch_sparsity_out;
-    pitch->law = twr_backstepping_pitch_lumped;
-    yaw->gains = twr_lumped_gains_backstepping_yaw;
-    yaw->gains_sparsity = twr_lumped_gains_backstepping_yaw_sparsity_out;
-    yaw->law = twr_backstepping_yaw_lumped;
-    return 1;
-  }
-  return 0;
-}
-
-/* Evaluates f(in) -> out for a one-input, one-output generated function. */
-static void call1(twr_function f, const casadi_real *in, casadi_real *out) {
-  const casadi_real *arg[1];
-  casadi_real *res[1];
-  arg[0] = in;
-  res[0] = out;
-  f(arg, res, NULL, NULL, 0);
-}
-
-static casadi_real evaluate_law(const lumped_law *law, const casadi_real *x,
-                                const casadi_real *r) {
+static casadi_real evaluate_law(const lumped *law, const casadi_real *x, const casadi_real *r) {
   const casadi_real *arg[3];
   casadi_real *res[1];
   casadi_real u;
@@ -140,13 +120,13 @@ static casadi_real evaluate_law(const lumped_law *law, const casadi_real *x,
   arg[1] = r;
   arg[2] = law->k;
   res[0] = &u;
-  law->law(arg, res, NULL, NULL, 0);
+  law->pair->apply(arg, res, NULL, NULL, 0);
   return u;
 }
 
-static void control(const twr_loop_settings *st, const lumped_law *pitch,
-                    const lumped_law *yaw, const casadi_real *y, const casadi_real *yd,
-                    const casadi_real *phid, casadi_real *v) {
+static void control(const twr_loop_settings *st, const lumped *pitch, const lumped *yaw,
+                    const casadi_real *y, const casadi_real *yd, const casadi_real *phid,
+                    casadi_real *v) {
   casadi_real u1 = evaluate_law(pitch, y, yd), u2 = evaluate_law(yaw, y + 4, phid);
   v[0] = clip((u1 - u2) / 2, st->v_max);
   v[1] = clip((u1 + u2) / 2, st->v_max);
@@ -159,22 +139,18 @@ static long loop(const twr_loop_settings *st, long n, const casadi_real *x0,
                  const casadi_real *gyro_noise, casadi_real *states, long state_stride,
                  casadi_real *voltages, long voltage_stride, int *fell) {
   casadi_real measured[TWR_MAX_DELAY][6];
-  casadi_real lumped[MAX_LUMPED];
   plant_model model;
-  lumped_law pitch, yaw;
+  lumped pitch, yaw;
   casadi_real dt;
   long k;
   int i;
   *fell = 0;
-  if (!select_plant(st->plant, &model) || model.lumped_sparsity(0)[0] > MAX_LUMPED ||
-      !select_laws(st->controller, &pitch, &yaw) || pitch.gains_sparsity(0)[0] > MAX_LUMPED ||
-      yaw.gains_sparsity(0)[0] > MAX_LUMPED || st->substeps < 1 || st->delay < 0 ||
-      st->delay >= TWR_MAX_DELAY)
+  if (st->plant < 0 || st->plant > TWR_PLANT_EXACT || st->controller < 0 ||
+      st->controller > TWR_BACKSTEPPING || st->substeps < 1 || st->delay < 0 ||
+      st->delay >= TWR_MAX_DELAY || !prepare(&PLANTS[st->plant], st->p, &model.plant) ||
+      !prepare(&LAWS[st->controller][0], st->pitch_gains, &pitch) ||
+      !prepare(&LAWS[st->controller][1], st->yaw_gains, &yaw))
     return -1;
-  call1(model.lumped, st->p, lumped);
-  call1(pitch.gains, st->pitch_gains, pitch.k);
-  call1(yaw.gains, st->yaw_gains, yaw.k);
-  model.k = lumped;
   model.R = st->p[R_INDEX];
   dt = st->sample_period / st->substeps;
   memcpy(states, x0, 6 * sizeof(casadi_real));
