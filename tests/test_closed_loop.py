@@ -117,7 +117,7 @@ def test_batch_and_many_runs_check_their_arguments():
     with pytest.raises(ValueError, match="x0 \\(runs, 6\\) and p \\(runs, 18\\)"):
         cloop.run_batch(np.zeros((2, 6)), np.tile(p, (3, 1)), np.zeros((5, 5)),
                         np.zeros((5, 3)), settings, gains)  # fmt: skip
-    with pytest.raises(ValueError, match="expected yd \\(n, 5\\) and phid \\(n, 3\\)"):
+    with pytest.raises(ValueError, match="yd must have shape \\(n, 5\\)"):
         cloop.run(np.zeros(6), np.zeros((5, 4)), np.zeros((5, 3)), settings, p, gains)
     with pytest.raises(ValueError, match="gyro noise of each run"):
         noisy = runtime.LoopSettings(sensors=runtime.Sensors(gyro_noise=0.1))

@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -140,3 +142,51 @@ def test_replace_rejects_unknown_and_invalid():
         p.replace(Kb=1.0)
     with pytest.raises(ParameterError, match="'g'"):
         p.replace(g=-math.inf)
+
+
+def test_numbers_of_any_real_type_are_accepted_and_nothing_else():
+    """Python and NumPy reals convert; booleans and strings do not, even where float() would."""
+    for value in (0.7, 1, np.float32(0.5), np.float64(0.7), np.int64(2)):
+        assert parameters.from_mapping({"M": value}).M == float(value)
+    for value in (True, np.bool_(True), "0.7", None, [0.7], 1 + 0j):
+        with pytest.raises(ParameterError, match="'M' must be a number"):
+            parameters.from_mapping({"M": value})
+        with pytest.raises(ParameterError, match="'M' must be a number"):
+            parameters.load().replace(M=value)
+
+
+@pytest.mark.parametrize(
+    "name, value", [("H", 1e-6), ("H", 1e308), ("M", 1e-300), ("J_m", 1e-300), ("g", 1e12)]
+)
+def test_implausible_magnitudes_are_refused_with_the_range(name, value):
+    low, high = parameters.PLAUSIBLE[name]
+    with pytest.raises(ParameterError, match=f"'{name}'.*outside the plausible range") as info:
+        parameters.from_mapping({name: value})
+    assert f"[{low:g}, {high:g}] {parameters.UNITS[name]}" in str(info.value)
+
+
+def test_a_huge_toml_integer_is_a_clean_error(tmp_path):
+    path = tmp_path / "robot.toml"
+    path.write_text(f"[parameters]\nM = {10**400}\n")
+    with pytest.raises(ParameterError, match=r"'M'.*must be finite"):
+        parameters.load(path)
+
+
+@pytest.mark.parametrize("preset", sorted(parameters.PRESETS))
+@pytest.mark.parametrize("height", ["H", "L"])
+def test_plausible_inputs_give_plausible_derived_values(preset, height):
+    """The derivation rules cannot leave the plausible ranges from inside them (corners)."""
+    inputs = ("m", "R", "M", "W", "D", height)
+    for corner in itertools.product((0, 1), repeat=len(inputs)):
+        values = {k: parameters.PLAUSIBLE[k][side] for k, side in zip(inputs, corner)}
+        derived = parameters.from_mapping(values, preset=preset)  # validates every value
+        assert derived.J_psi == pytest.approx(values["M"] * derived.L**2 / 3, rel=1e-15)
+
+
+def test_a_path_is_a_file_and_the_message_says_so(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(ParameterError, match="a Path is read as a file; the preset is the string"):
+        parameters.load(Path("paper"))
+    assert parameters.load("paper").source == "preset 'paper'"
+    with pytest.raises(ParameterError, match="expected a preset name or a TOML file path"):
+        parameters.load(3)

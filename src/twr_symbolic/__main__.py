@@ -1,5 +1,17 @@
-"""``python -m twr_symbolic`` is the ``twr-symbolic`` command."""
+"""``python -m twr_symbolic`` and the ``twr-symbolic`` script: the command line."""
 
-from .cli import main
+import sys
 
-raise SystemExit(main())
+
+def run() -> int:
+    """Load the command line and run it; Ctrl-C while the modules load is status 130."""
+    try:
+        from .cli import main
+    except KeyboardInterrupt:
+        print("twr-symbolic: interrupted", file=sys.stderr)
+        return 130
+    return main()
+
+
+if __name__ == "__main__":
+    sys.exit(run())

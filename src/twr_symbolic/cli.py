@@ -4,16 +4,26 @@ from __future__ import annotations
 
 import argparse
 import importlib.util
-import json
+import os
 import sys
 from pathlib import Path
 
-from . import __version__, demo, parameters, report, robustness, runtime, scenarios
+from . import (
+    __version__,
+    demo,
+    generated,
+    outputs,
+    parameters,
+    report,
+    robustness,
+    runtime,
+    scenarios,
+)
 from .codegen import CompileError
 from .design import DEFAULT_PITCH_GAINS, DEFAULT_YAW_GAINS
-from .errors import DesignError
+from .errors import InputError, Interrupted, terminate_raises
 from .flatness import NORMALIZATIONS
-from .generated import BACKENDS, GeneratedError
+from .generated import BACKENDS
 from .regenerate import DesignOptions, regenerate
 from .runtime import CONTROLLERS, PLANTS
 from .scenarios import SCENARIOS
@@ -95,10 +105,19 @@ def _parser() -> argparse.ArgumentParser:
         help="parameters of the simulated plant (default: those of generated/)",
     )  # fmt: skip
     sim.add_argument("--v-max", type=float, default=runtime.DEFAULT_V_MAX, metavar="V")
-    sim.add_argument("--encoder-counts", type=int, default=None, metavar="N")
-    sim.add_argument("--gyro-noise", type=float, default=0.0, metavar="RAD_PER_S")
-    sim.add_argument("--delay", type=int, default=0, metavar="SAMPLES")
-    sim.add_argument("--seed", type=int, default=0)
+    sim.add_argument(
+        "--encoder-counts", type=int, default=None, metavar="N",
+        help="counts per wheel revolution, 0 for exact encoders (default: exact)",
+    )  # fmt: skip
+    sim.add_argument(
+        "--gyro-noise", type=float, default=0.0, metavar="RAD_PER_S",
+        help="std of the white noise on the pitch rate [rad/s] (default: 0)",
+    )  # fmt: skip
+    sim.add_argument(
+        "--delay", type=int, default=0, metavar="SAMPLES",
+        help=f"samples between measuring and acting, below {runtime.MAX_DELAY} (default: 0)",
+    )  # fmt: skip
+    sim.add_argument("--seed", type=int, default=0, help="seed of the noise (default: 0)")
     sim.add_argument("--plot", type=Path, default=None, metavar="FILE.png")
     sim.add_argument("--json", action="store_true", help="print one JSON object")
 
@@ -136,20 +155,25 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _simulate(args: argparse.Namespace) -> None:
+    if args.plot is not None:
+        _require_matplotlib()
+        outputs.check_file(args.plot)
     params = None if args.params is None else parameters.load(args.params).as_vector()
-    sensors = runtime.Sensors(args.encoder_counts, args.gyro_noise, args.delay, args.seed)
+    counts = args.encoder_counts or None  # 0: exact wheel angles, as in robustness
+    sensors = runtime.Sensors(counts, args.gyro_noise, args.delay, args.seed)
     result = scenarios.simulate(
         args.scenario, args.controller, args.plant, psi0=args.psi0, duration=args.duration,
         backend=args.backend, engine=args.engine, params=params, v_max=args.v_max,
         sensors=sensors,
     )  # fmt: skip
-    summary = result.summary()
+    summary = {**result.summary(), "artefacts": generated.provenance()}
     if args.plot is not None:
         _plot(result, args.plot)
     if args.json:
-        print(json.dumps(summary, indent=2))
+        print(outputs.to_json(summary, indent=2))
         return
-    status = "ok" if summary["fell_at"] is None else f"fell at {summary['fell_at']:.3f} s"
+    ended = {"ok": "ok", "fell": "fell at {:.3f} s", "diverged": "diverged at {:.3f} s"}
+    status = ended[summary["status"]].format(summary["fell_at"])
     print(f"{args.scenario}, {args.controller}, {args.plant} plant: {status}")
     for key, value in summary["metrics"].items():
         print(f"  {key:<28} {'—' if value is None else f'{value:.6g}'}")
@@ -158,21 +182,22 @@ def _simulate(args: argparse.Namespace) -> None:
 
 def _require_matplotlib() -> None:
     if importlib.util.find_spec("matplotlib") is None:
-        raise DesignError("--plot needs matplotlib: pip install 'twr-symbolic[notebooks]'")
+        raise InputError("--plot needs matplotlib: pip install 'twr-symbolic[notebooks]'")
 
 
 def _robustness(args: argparse.Namespace) -> None:
-    if args.plot is not None:
-        _require_matplotlib()
     settings = robustness.RobustnessSettings(
         runs=args.runs, seed=args.seed, mismatch=args.mismatch, gyro_noise=args.gyro_noise,
         encoder_counts=args.encoder_counts or None, delay=args.delay,
     )  # fmt: skip
+    if args.plot is not None:
+        _require_matplotlib()
+        outputs.check_folder(args.plot)
     result = robustness.run_study(settings, threads=args.threads)
     if args.plot is not None:
         robustness.figures(result, args.plot)
     if args.json:
-        print(json.dumps(result.to_json(), indent=2))
+        print(outputs.to_json({**result.to_json(), "artefacts": generated.provenance()}, indent=2))
     else:
         print(robustness.markdown(result), end="")
 
@@ -194,7 +219,7 @@ def _plot(result, path: Path) -> None:
     axes[0].set(title=f"{result.scenario}, {result.settings.controller}, {result.settings.plant}")
     axes[2].set(xlabel="t [s]")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    outputs.write_figure(fig, path)
 
 
 def _numbers(text: str) -> tuple[float, ...]:
@@ -217,28 +242,56 @@ def _options(args: argparse.Namespace) -> DesignOptions:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Run the command line; returns the exit status (2 for bad input, 1 for a build failure)."""
+    """Run the command line; returns the exit status.
+
+    0 on success; 2 for input the user can fix (one line on standard error naming
+    the culprit); 1 when the generated C fails to build; 130 on Ctrl-C and 128 + n
+    on another terminating signal n, with one line; a closed output pipe ends the
+    command quietly. Any other exception is a bug and keeps its traceback.
+    """
     parser = _parser()
     args = parser.parse_args(argv)
     try:
-        if args.command == "report":
-            params = parameters.load(args.params)
-            result = report.build(params, _options(args).design(params))
-            print(report.to_json(result) if args.json else report.to_text(result))
-        elif args.command == "simulate":
-            _simulate(args)
-        elif args.command == "demo":
-            print(demo.run_demo(args.out, args.engine), end="")
-        elif args.command == "robustness":
-            _robustness(args)
-        elif args.command == "regenerate":
-            regenerate(
-                args.params, args.out, _options(args), compile_check=not args.no_compile_check
-            )
-    except (parameters.ParameterError, DesignError, GeneratedError, ValueError) as exc:
-        print(f"twr-symbolic: error: {exc}", file=sys.stderr)
+        with terminate_raises():
+            _run(args)
+    except InputError as exc:
+        _error(str(exc))
         return 2
     except CompileError as exc:
-        print(f"twr-symbolic: error: {exc}", file=sys.stderr)
+        _error(str(exc))
         return 1
+    except KeyboardInterrupt:
+        _error("interrupted", prefix="")
+        return 130
+    except Interrupted as exc:
+        _error(f"terminated (signal {exc.signal})", prefix="")
+        return 128 + exc.signal
+    except BrokenPipeError:
+        # The reader went away (`report | head`): say nothing more, on stdout or at exit.
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 141
     return 0
+
+
+def _run(args: argparse.Namespace) -> None:
+    if args.command == "report":
+        params = parameters.load(args.params)
+        result = report.build(params, _options(args).design(params))
+        print(
+            outputs.to_json(result, indent=2, sort_keys=True)
+            if args.json
+            else report.to_text(result)
+        )
+    elif args.command == "simulate":
+        _simulate(args)
+    elif args.command == "demo":
+        outputs.check_folder(args.out)
+        print(demo.run_demo(args.out, args.engine), end="")
+    elif args.command == "robustness":
+        _robustness(args)
+    elif args.command == "regenerate":
+        regenerate(args.params, args.out, _options(args), compile_check=not args.no_compile_check)
+
+
+def _error(message: str, prefix: str = "error: ") -> None:
+    print(f"twr-symbolic: {prefix}{message}", file=sys.stderr)

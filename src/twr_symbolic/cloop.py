@@ -19,13 +19,13 @@ from typing import NamedTuple
 import numpy as np
 
 from . import generated
-from .runtime import LoopSettings, Trajectory
+from .errors import SettingsError
+from .runtime import LoopSettings, Trajectory, run_inputs
 
 __all__ = ["Batch", "PreparedRun", "library", "run", "run_batch", "run_many", "runtime_sources"]
 
 _PLANT = {"linear": 0, "paper": 1, "exact": 2}
 _CONTROLLER = {"lqr": 0, "backstepping": 1}
-MAX_DELAY = 64
 _double_p = ctypes.POINTER(ctypes.c_double)
 
 
@@ -72,19 +72,8 @@ def library(directory=None) -> ctypes.CDLL:
     return _load(str(path))
 
 
-def _references(yd, phid) -> tuple[np.ndarray, np.ndarray]:
-    """(n, 5) and (n, 3) contiguous arrays, or a ValueError (the C reads whole rows)."""
-    yd = np.ascontiguousarray(np.atleast_2d(yd), dtype=float)
-    phid = np.ascontiguousarray(np.atleast_2d(phid), dtype=float)
-    if yd.shape[1:] != (5,) or phid.shape != (len(yd), 3):
-        raise ValueError(f"expected yd (n, 5) and phid (n, 3), got {yd.shape} and {phid.shape}")
-    return yd, phid
-
-
 def _c_settings(settings: LoopSettings, p, g_pitch, g_yaw) -> _Settings:
     """The C loop's settings; the arrays must outlive it (only pointers are kept)."""
-    if settings.sensors.delay >= MAX_DELAY:
-        raise ValueError(f"the C loop supports delays below {MAX_DELAY} samples")
     return _Settings(
         _PLANT[settings.plant], _CONTROLLER[settings.controller], settings.sample_period,
         settings.substeps, settings.v_max, _pointer(p), _pointer(g_pitch), _pointer(g_yaw),
@@ -104,13 +93,11 @@ class PreparedRun:
     """
 
     def __init__(self, x0, yd, phid, settings: LoopSettings, p, gains, *, directory=None):
-        self.yd, self.phid = _references(yd, phid)
+        self._x0, self.yd, self.phid, p, (g_pitch, g_yaw) = run_inputs(x0, yd, phid, p, gains)
         n = len(self.yd)
         self.settings = settings
-        self._arrays = [
-            np.ascontiguousarray(a, dtype=float) for a in (p, *gains, settings.sensors.noise(n), x0)
-        ]
-        p, g_pitch, g_yaw, self._noise, self._x0 = self._arrays
+        self._noise = settings.sensors.noise(n)
+        self._arrays = [p, g_pitch, g_yaw]  # the C settings point into these
         self.states, self.voltages = np.zeros((n + 1, 8)), np.zeros((n, 2))
         self._settings = _c_settings(settings, p, g_pitch, g_yaw)
         self._function = library(directory).twr_loop_run
@@ -125,7 +112,7 @@ class PreparedRun:
             _pointer(self.states), _pointer(self.voltages), ctypes.byref(self._fell),
         )  # fmt: skip
         if self.done < 0:
-            raise ValueError("the C loop rejected its settings")
+            raise RuntimeError("the C loop rejected settings that Python accepted (a bug)")
         return self.done
 
     def trajectory(self) -> Trajectory:
@@ -205,17 +192,21 @@ def run_batch(
     """
     x0 = np.ascontiguousarray(np.atleast_2d(x0), dtype=float)
     p = np.ascontiguousarray(np.atleast_2d(p), dtype=float)
-    yd, phid = _references(yd, phid)
-    runs, n = len(p), len(yd)
-    if x0.shape != (runs, 6) or p.shape[1] != 18:
-        raise ValueError(f"expected x0 (runs, 6) and p (runs, 18), got {x0.shape} and {p.shape}")
+    runs = len(p)
+    if x0.shape != (runs, 6) or p.shape[1:] != (18,):
+        raise SettingsError(f"expected x0 (runs, 6) and p (runs, 18), got {x0.shape} and {p.shape}")
+    if not (np.all(np.isfinite(x0)) and np.all(np.isfinite(p))):
+        raise SettingsError("x0 and p must be finite")
+    _, yd, phid, _, (g_pitch, g_yaw) = run_inputs(x0[0], yd, phid, p[0], gains)
+    n = len(yd)
     if gyro_noise is None and settings.sensors.gyro_noise > 0:
-        raise ValueError("run_batch takes the gyro noise of each run as gyro_noise (runs, n)")
+        raise SettingsError("run_batch takes the gyro noise of each run as gyro_noise (runs, n)")
     if gyro_noise is not None:
         gyro_noise = np.ascontiguousarray(gyro_noise, dtype=float)
         if gyro_noise.shape != (runs, n):
-            raise ValueError(f"gyro_noise must be (runs, n) = {(runs, n)}, got {gyro_noise.shape}")
-    g_pitch, g_yaw = (np.ascontiguousarray(g, dtype=float) for g in gains)
+            raise SettingsError(
+                f"gyro_noise must be (runs, n) = {(runs, n)}, got {gyro_noise.shape}"
+            )
     final = np.zeros((runs, 8))
     done, fell = np.zeros(runs, dtype=ctypes.c_long), np.zeros(runs, dtype=ctypes.c_int)
     c_settings = _c_settings(settings, p, g_pitch, g_yaw)
@@ -235,5 +226,5 @@ def run_batch(
     with ThreadPoolExecutor(threads) as pool:
         codes = list(pool.map(chunk, bounds[:-1], bounds[1:]))
     if any(code < 0 for code in codes):
-        raise ValueError("the C loop rejected its settings")
+        raise RuntimeError("the C loop rejected settings that Python accepted (a bug)")
     return Batch(final, done.astype(int), fell.astype(bool))

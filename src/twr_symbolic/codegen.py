@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import os
 import re
+import shlex
 import shutil
 import subprocess
 import tempfile
@@ -117,12 +118,22 @@ def _comment(text: str, width: int = 88) -> str:
     return "/* " + "\n * ".join(lines) + " */\n"
 
 
-def compiler() -> str:
-    """The C compiler: ``$CC``, else ``cc``; raises :class:`CompileError` if missing."""
-    cc = os.environ.get("CC", "cc")
-    if shutil.which(cc) is None:
-        raise CompileError(f"no C compiler found (tried {cc!r}; set CC)")
-    return cc
+def compiler() -> list[str]:
+    """The C compiler command: ``$CC`` split as a shell would (``ccache gcc``), else ``cc``.
+
+    Raises
+    ------
+    CompileError
+        If ``$CC`` cannot be parsed or its program is not found.
+    """
+    text = os.environ.get("CC", "").strip() or "cc"
+    try:
+        command = shlex.split(text)
+    except ValueError as exc:
+        raise CompileError(f"cannot parse CC={text!r}: {exc}") from None
+    if shutil.which(command[0]) is None:
+        raise CompileError(f"no C compiler found (tried {command[0]!r}; set CC)")
+    return command
 
 
 def compile_flags(shared: bool = True, single_precision: bool = False) -> list[str]:
@@ -165,7 +176,7 @@ def compile_c(
     """
     output = Path(output)
     output.parent.mkdir(parents=True, exist_ok=True)
-    command = [compiler(), *compile_flags(shared, single_precision)]
+    command = [*compiler(), *compile_flags(shared, single_precision)]
     partial = output.with_name(f".{output.name}.{os.getpid()}.tmp")
     command += [*map(str, sources), "-o", str(partial), *extra_flags]
     result = subprocess.run(command, capture_output=True, text=True, check=False)

@@ -12,12 +12,11 @@ compared on settling time, error and region of attraction.
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
 
-from . import runtime, scenarios
+from . import generated, outputs, runtime, scenarios
 
 __all__ = ["EQUAL_PEAK_VOLTAGE", "comparison", "figures", "main_table", "run_demo"]
 
@@ -117,10 +116,8 @@ def figures(out: Path, engine: str = "c") -> list[Path]:
     written = []
 
     def save(fig, name):
-        path = out / name
         fig.tight_layout()
-        fig.savefig(path, dpi=110)
-        written.append(path)
+        written.append(outputs.write_figure(fig, out / name))
 
     fig = Figure(figsize=(7, 5))
     ax, av = fig.subplots(2, 1, sharex=True)
@@ -169,23 +166,13 @@ def figures(out: Path, engine: str = "c") -> list[Path]:
 
 def run_demo(out: str | Path = "build/demo", engine: str = "c", plots: bool = True) -> str:
     """Run everything, write the results under ``out`` and return the Markdown table."""
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = outputs.check_folder(out)
     rows = main_table(engine)
     compared = comparison(engine)
     text = markdown(rows, compared)
-    (out / "metrics.md").write_text(text)
-    (out / "metrics.json").write_text(
-        json.dumps({"runs": rows, "equal_peak": compared}, indent=2, default=_jsonable) + "\n"
-    )
+    outputs.write_text(out / "metrics.md", text)
+    results = {"runs": rows, "equal_peak": compared, "artefacts": generated.provenance()}
+    outputs.write_text(out / "metrics.json", outputs.to_json(results, indent=2) + "\n")
     if plots:
         figures(out, engine)
     return text
-
-
-def _jsonable(value):
-    if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    raise TypeError(f"not JSON serializable: {type(value).__name__}")

@@ -14,14 +14,15 @@ Default backstepping gains, and how they were chosen (``derivation/05_backsteppi
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
 import sympy as sp
 
 from . import backstepping, flatness, lqr
-from .errors import DesignError
+from .errors import DesignError, InputError
 from .linearization import (
     PITCH_STATE,
     YAW_STATE,
@@ -138,27 +139,34 @@ def design_controllers(
     pitch_gains = backstepping.check_gains(pitch_gains, 4, "pitch backstepping")
     yaw_gains = backstepping.check_gains(yaw_gains, 2, "yaw backstepping")
     symbolic = linearize(derive("exact"))
-    numeric = evaluate(symbolic, params)
+    where = params.source
+    with _numerical(where, "the linear model at upright"), np.errstate(all="raise", under="ignore"):
+        numeric = evaluate(symbolic, params)
+    for name in ("pitch_A", "pitch_B", "yaw_A", "yaw_B"):
+        if not np.all(np.isfinite(getattr(numeric, name))):
+            raise DesignError(
+                f"{where}: the linear model at upright is not finite ({name}); "
+                "the parameters' magnitudes are too far apart"
+            )
     rational = exact(symbolic, params)
-    flat = flatness.flat_transform(rational.pitch_A, rational.pitch_B, normalization)
-    lqr_designs = {
-        "lqr_pitch": lqr.lqr(numeric.pitch_A, numeric.pitch_B, Q, R, name="pitch subsystem"),
-        "lqr_yaw": lqr.lqr(numeric.yaw_A, numeric.yaw_B, Q_yaw, R_yaw, name="yaw subsystem"),
-        "dlqr_pitch": lqr.dlqr(
-            numeric.pitch_A, numeric.pitch_B, Q, R, sample_period, name="pitch subsystem"
-        ),
-        "dlqr_yaw": lqr.dlqr(
-            numeric.yaw_A, numeric.yaw_B, Q_yaw, R_yaw, sample_period, name="yaw subsystem"
-        ),
-    }
+    with _numerical(where, "the flat output"):
+        flat = flatness.flat_transform(
+            rational.pitch_A, rational.pitch_B, normalization, name=f"{where}, pitch subsystem"
+        )
+    pitch, yaw = f"{where}, pitch subsystem", f"{where}, yaw subsystem"
+    with _numerical(where, "the LQR design"):
+        lqr_designs = {
+            "lqr_pitch": lqr.lqr(numeric.pitch_A, numeric.pitch_B, Q, R, name=pitch),
+            "lqr_yaw": lqr.lqr(numeric.yaw_A, numeric.yaw_B, Q_yaw, R_yaw, name=yaw),
+            "dlqr_pitch": lqr.dlqr(numeric.pitch_A, numeric.pitch_B, Q, R, sample_period, pitch),
+            "dlqr_yaw": lqr.dlqr(numeric.yaw_A, numeric.yaw_B, Q_yaw, R_yaw, sample_period, yaw),
+        }
     pitch_chain = backstepping.chain_with_drift(
         FLAT_STATE, (flat.a * sp.Matrix(FLAT_STATE))[0, 0], flat.b, u1
     )
     yaw_b = rational.yaw_B[1, 0]
     if yaw_b == 0:
-        raise DesignError(
-            "yaw subsystem is not controllable (u2 has no effect); check K_t, R_m and n"
-        )
+        raise DesignError(f"{yaw} is not controllable (u2 has no effect); check K_t, R_m and n")
     yaw_chain = backstepping.chain_with_drift(
         tuple(YAW_STATE), rational.yaw_A[1, 1] * YAW_STATE[1], yaw_b, u2
     )
@@ -173,3 +181,18 @@ def design_controllers(
         pitch_gains=pitch_gains,
         yaw_gains=yaw_gains,
     )
+
+
+@contextmanager
+def _numerical(where: str, stage: str) -> Iterator[None]:
+    """A numerical failure inside ``stage`` (SciPy, NumPy) as a :class:`DesignError`."""
+    try:
+        yield
+    except InputError:
+        raise
+    except (np.linalg.LinAlgError, ValueError, ArithmeticError) as exc:
+        raise DesignError(
+            f"{where}: {stage} failed numerically ({exc}); the parameter set is too "
+            "ill-conditioned for it (magnitudes far apart, or a robot that is nearly "
+            "uncontrollable: check the motor constants K_t, K_b, R_m, n and the inertias)"
+        ) from None

@@ -146,8 +146,8 @@ def require_controllable(ctrb: np.ndarray, name: str) -> None:
     n = ctrb.shape[0]
     if rank < n:
         raise DesignError(
-            f"{name} is not controllable (controllability rank {rank} < {n}); "
-            "check the motor constants (K_t, R_m, n) and the masses"
+            f"{name} is not controllable to working precision (controllability rank "
+            f"{rank} < {n}); check the motor constants (K_t, K_b, R_m, n) and the masses"
         )
 
 

@@ -27,6 +27,7 @@ primary values unless the file gives them.
 from __future__ import annotations
 
 import math
+import numbers
 import tomllib
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
@@ -35,11 +36,14 @@ from pathlib import Path
 import numpy as np
 import sympy as sp
 
+from .errors import InputError
+
 __all__ = [
     "DEFAULT_PRESET",
     "DERIVED",
     "DESCRIPTIONS",
     "NAMES",
+    "PLAUSIBLE",
     "PRESETS",
     "SYMBOLS",
     "UNITS",
@@ -86,6 +90,19 @@ UNITS: dict[str, str] = {
 # Parameters that may be zero: the motor constants (K_t = 0 is a legal file but an
 # uncontrollable robot, which the design stage reports), frictions and rotor inertia.
 _NONNEGATIVE = frozenset({"J_m", "K_b", "K_t", "f_m", "f_w"})
+
+#: The magnitudes a balancing robot can have, (low, high) in SI units: from a robot
+#: the size of a matchbox to one that carries a person, and beyond by a margin.
+#: A value outside is refused (a zero is allowed where ``_NONNEGATIVE`` allows it):
+#: such numbers are typing or unit errors, and magnitudes like 1e-300 make the exact
+#: rational arithmetic of the design take minutes.
+PLAUSIBLE: dict[str, tuple[float, float]] = {
+    "g": (0.1, 100.0), "m": (1e-4, 1e3), "R": (1e-3, 10.0), "J_w": (1e-12, 1e5),
+    "M": (1e-3, 1e4), "W": (1e-3, 10.0), "D": (1e-4, 10.0), "H": (1e-3, 10.0),
+    "L": (1e-4, 10.0), "J_psi": (1e-12, 1e6), "J_phi": (1e-12, 1e6), "J_m": (1e-15, 1.0),
+    "R_m": (1e-4, 1e4), "K_b": (1e-6, 1e2), "K_t": (1e-6, 1e2), "n": (1e-2, 1e4),
+    "f_m": (1e-12, 1e3), "f_w": (1e-12, 1e3),
+}  # fmt: skip
 
 #: One SymPy symbol per parameter, with its sign as an assumption.
 SYMBOLS: dict[str, sp.Symbol] = {
@@ -142,7 +159,7 @@ PRESETS: dict[str, _Preset] = {
 DEFAULT_PRESET = "paper"
 
 
-class ParameterError(ValueError):
+class ParameterError(InputError):
     """A parameter set, file or preset name that cannot be used; the message names it."""
 
 
@@ -191,27 +208,44 @@ class Parameters:
 
     def replace(self, **changes: float) -> Parameters:
         """A copy with some values changed (derived ones are *not* recomputed)."""
-        values = self.as_dict() | {k: float(v) for k, v in changes.items()}
         for name in changes:
             if name not in NAMES:
                 raise ParameterError(f"unknown parameter {name!r}")
-        return Parameters(**values, source=self.source)
+        checked = {k: _check_value(k, v, self.source) for k, v in changes.items()}
+        return Parameters(**(self.as_dict() | checked), source=self.source)
 
 
 def _check_value(name: str, value: object, where: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ParameterError(f"{where}: parameter {name!r} must be a number, got {value!r}")
-    value = float(value)
+    """``value`` as a float, or a :class:`ParameterError` naming ``name`` and the rule.
+
+    A number is a Python or NumPy real (``int``, ``float``, ``numpy.float32``, …);
+    booleans and strings are refused, also when they would convert.
+    """
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
+        raise ParameterError(
+            f"{where}: parameter {name!r} must be a number, got {value!r} ({type(value).__name__})"
+        )
+    what = f"{where}: parameter {name!r} ({DESCRIPTIONS[name]})"
+    try:
+        value = float(value)
+    except OverflowError:  # an integer beyond the float range
+        digits = int(value.bit_length() * math.log10(2)) + 1
+        raise ParameterError(f"{what} must be finite, got an integer of ~{digits} digits") from None
     if not math.isfinite(value):
-        raise ParameterError(f"{where}: parameter {name!r} must be finite, got {value!r}")
+        raise ParameterError(f"{what} must be finite, got {value!r}")
     if name in _NONNEGATIVE:
         if value < 0:
-            raise ParameterError(
-                f"{where}: parameter {name!r} ({DESCRIPTIONS[name]}) must be >= 0, got {value!r}"
-            )
+            raise ParameterError(f"{what} must be >= 0, got {value!r}")
+        if value == 0:
+            return 0.0
     elif value <= 0:
+        raise ParameterError(f"{what} must be > 0, got {value!r}")
+    low, high = PLAUSIBLE[name]
+    if not low <= value <= high:
+        zero = "0 or " if name in _NONNEGATIVE else ""
         raise ParameterError(
-            f"{where}: parameter {name!r} ({DESCRIPTIONS[name]}) must be > 0, got {value!r}"
+            f"{what} = {value!r} {UNITS[name]} is outside the plausible range "
+            f"{zero}[{low:g}, {high:g}] {UNITS[name]} (a unit or typing error?)"
         )
     return value
 
@@ -241,7 +275,7 @@ def from_mapping(
     base = PRESETS[preset]
     resolved: dict[str, float] = {**base.primary, **given}
     for name, rule in base.rules.items():
-        if name not in given:
+        if name not in given:  # plausible inputs give plausible values (and no overflow)
             resolved[name] = rule(resolved)
     return Parameters(**{name: resolved[name] for name in NAMES}, source=where)
 
@@ -260,10 +294,17 @@ def load(spec: str | Path = DEFAULT_PRESET) -> Parameters:
     ParameterError
         With one message naming the file, the field and the rule broken.
     """
+    if not isinstance(spec, (str, Path)):
+        raise ParameterError(
+            f"parameters: expected a preset name or a TOML file path, got {spec!r}"
+        )
     text = str(spec)
     if isinstance(spec, str) and text in PRESETS:
         return from_mapping({}, preset=text)
     path = Path(spec)
+    if isinstance(spec, Path) and not path.exists():
+        hint = f"; the preset is the string {text!r}" if text in PRESETS else ""
+        raise ParameterError(f"{text}: no such parameter file (a Path is read as a file{hint})")
     if path.suffix != ".toml" and not path.exists():
         raise ParameterError(
             f"unknown preset {text!r} and no such file "

@@ -45,14 +45,14 @@ the settled ones).
 from __future__ import annotations
 
 import dataclasses
-import numbers
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from . import cloop, metrics, runtime, scenarios
+from . import cloop, metrics, outputs, runtime, scenarios
+from .errors import SettingsError, integer_setting, number_setting
 from .parameters import NAMES
 from .runtime import CONTROLLERS, PLANTS, LoopSettings, Sensors, Trajectory
 
@@ -76,6 +76,8 @@ STUDY_SCENARIOS = ("balance", "sine")
 DEFAULT_GYRO_NOISE = 0.02  # rad/s
 DEFAULT_ENCODER_COUNTS = 360  # per wheel revolution
 STEADY_STATE_TAIL = 0.1  # the last 10 % of a run, as metrics.steady_state_error
+#: The most samples in one study (about 30 min on two cores; a record takes ~1 kB).
+MAX_RUNS = 100_000
 _UNCERTAIN_INDEX = np.array([NAMES.index(name) for name in UNCERTAIN])
 
 
@@ -118,29 +120,21 @@ class RobustnessSettings:
     gains: Mapping[str, tuple] | None = None
 
     def __post_init__(self):
-        if not _is_int(self.runs) or self.runs < 1:
-            raise ValueError(f"runs must be an integer >= 1, got {self.runs!r}")
-        if not _is_int(self.seed) or self.seed < 0:
-            raise ValueError(f"seed must be an integer >= 0, got {self.seed!r}")
-        if not 0 <= self.mismatch < 1:  # also rejects NaN; δ ≥ 1 could zero a mass
-            raise ValueError(f"mismatch must be in [0, 1), got {self.mismatch!r}")
-        if not (np.isfinite(self.gyro_noise) and self.gyro_noise >= 0):
-            raise ValueError(f"gyro_noise must be >= 0 rad/s, got {self.gyro_noise!r}")
-        if self.encoder_counts is not None and (
-            not _is_int(self.encoder_counts) or self.encoder_counts < 1
-        ):
-            raise ValueError(
-                f"encoder_counts must be an integer >= 1 (or None), got {self.encoder_counts!r}"
-            )
-        if not _is_int(self.delay) or self.delay < 0:
-            raise ValueError(f"delay must be an integer >= 0 samples, got {self.delay!r}")
+        integer_setting("runs", self.runs, 1, MAX_RUNS)
+        integer_setting("seed", self.seed, 0, 2**64 - 1)
+        number_setting("mismatch", self.mismatch, 0.0, 0.99)  # δ ≥ 1 could zero a mass
+        self.sensors(0)  # gyro_noise, encoder_counts and delay, checked as every loop does
         _check_subset("controllers", self.controllers, CONTROLLERS)
         _check_subset("scenarios", self.scenarios, STUDY_SCENARIOS)
         if self.plant not in PLANTS:
-            raise ValueError(f"unknown plant {self.plant!r} (expected one of {', '.join(PLANTS)})")
+            raise SettingsError(
+                f"unknown plant {self.plant!r} (expected one of {', '.join(PLANTS)})"
+            )
         unknown = sorted(set(self.gains or {}) - set(self.controllers))
         if unknown:
-            raise ValueError(f"gains given for controllers not in the study: {', '.join(unknown)}")
+            raise SettingsError(
+                f"gains given for controllers not in the study: {', '.join(unknown)}"
+            )
 
     def sensors(self, seed: int) -> Sensors:
         """The sensor model of one sample (its noise drawn from ``seed``)."""
@@ -240,8 +234,8 @@ def run_study(
         Records ordered by scenario, then sample, then controller.
     """
     settings = settings or RobustnessSettings()
-    if threads is not None and (not _is_int(threads) or threads < 1):
-        raise ValueError(f"threads must be an integer >= 1, got {threads!r}")
+    if threads is not None:
+        integer_setting("threads", threads, 1, 1024)
     nominal = scenarios.design_parameters(directory)  # the model the controllers assume
     plants, seeds = draw_samples(settings, nominal)
     given = settings.gains or {}
@@ -386,8 +380,7 @@ def figures(result: StudyResult, out_dir: str | Path) -> list[Path]:
     # A bare Figure renders without pyplot, so no backend is switched under a notebook.
     from matplotlib.figure import Figure
 
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
+    out_dir = outputs.check_folder(out_dir)
     rows = {(r["scenario"], r["controller"]): r for r in summary_table(result)}
     panels = (
         ("settling_time", "settled", "settling time [s]", False),
@@ -418,9 +411,7 @@ def figures(result: StudyResult, out_dir: str | Path) -> list[Path]:
         axes[0].legend(loc="upper right", fontsize="small")
         fig.suptitle(f"{scenario}: {_title(result.settings)}", fontsize="small")
         fig.tight_layout()
-        path = out_dir / f"robustness_{scenario}.png"
-        fig.savefig(path, dpi=110)
-        written.append(path)
+        written.append(outputs.write_figure(fig, out_dir / f"robustness_{scenario}.png"))
     return written
 
 
@@ -434,17 +425,13 @@ def _bins(values: np.ndarray, logarithmic: bool) -> np.ndarray | int:
     return np.linspace(values.min(), values.max(), 31)
 
 
-def _is_int(value) -> bool:
-    return isinstance(value, numbers.Integral) and not isinstance(value, bool)
-
-
 def _check_subset(field: str, chosen, known: tuple[str, ...]) -> None:
     if isinstance(chosen, str) or not chosen:
-        raise ValueError(f"{field} must be a non-empty tuple of names from {', '.join(known)}")
+        raise SettingsError(f"{field} must be a non-empty tuple of names from {', '.join(known)}")
     unknown = [name for name in chosen if name not in known]
     if unknown:
-        raise ValueError(
+        raise SettingsError(
             f"unknown {field} {', '.join(map(repr, unknown))} (expected any of {', '.join(known)})"
         )
     if len(set(chosen)) != len(chosen):
-        raise ValueError(f"{field} lists a name twice: {', '.join(chosen)}")
+        raise SettingsError(f"{field} lists a name twice: {', '.join(chosen)}")

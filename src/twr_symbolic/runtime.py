@@ -31,12 +31,15 @@ import casadi as ca
 import numpy as np
 
 from . import generated
+from .errors import SettingsError, integer_setting, number_setting
 
 __all__ = [
     "CONTROLLERS",
     "DEFAULT_SAMPLE_PERIOD",
     "DEFAULT_SUBSTEPS",
     "DEFAULT_V_MAX",
+    "MAX_DELAY",
+    "MAX_SAMPLES",
     "PLANTS",
     "LoopSettings",
     "Sensors",
@@ -51,7 +54,14 @@ DEFAULT_SAMPLE_PERIOD = 1e-3
 DEFAULT_SUBSTEPS = 2
 DEFAULT_V_MAX = 8.0
 FALL_ANGLE = np.pi / 2
+#: The longest sensor delay [samples] both loops hold (the C loop's ring buffer).
+MAX_DELAY = 64
+#: The most samples in one run (10 min at 1 kHz): memory stays below ~100 MB.
+MAX_SAMPLES = 600_000
+#: The largest encoder resolution [counts per revolution] (a C ``long`` on every target).
+MAX_ENCODER_COUNTS = 2**31 - 1
 _R, _W = 2, 5  # indices of the wheel radius and the track width in the parameter vector
+_N_PARAMETERS = 18
 
 
 @dataclass(frozen=True)
@@ -59,12 +69,12 @@ class Sensors:
     """What the controller sees instead of the true state.
 
     encoder_counts
-        Counts per wheel revolution; θ and φ are rebuilt from the quantized wheel
-        angles θ ∓ (W / 2R) φ. ``None``: exact.
+        Counts per wheel revolution (1 … ``MAX_ENCODER_COUNTS``); θ and φ are rebuilt
+        from the quantized wheel angles θ ∓ (W / 2R) φ. ``None``: exact.
     gyro_noise
         Standard deviation of white noise on ψ̇ [rad/s], drawn from ``seed``.
     delay
-        Samples between measuring and acting.
+        Samples between measuring and acting, 0 … ``MAX_DELAY`` − 1.
     """
 
     encoder_counts: int | None = None
@@ -73,12 +83,11 @@ class Sensors:
     seed: int = 0
 
     def __post_init__(self):
-        if self.encoder_counts is not None and self.encoder_counts <= 0:
-            raise ValueError(f"encoder_counts must be > 0, got {self.encoder_counts}")
-        if not self.gyro_noise >= 0:
-            raise ValueError(f"gyro_noise must be >= 0, got {self.gyro_noise}")
-        if self.delay < 0:
-            raise ValueError(f"delay must be >= 0 samples, got {self.delay}")
+        if self.encoder_counts is not None:
+            integer_setting("encoder_counts", self.encoder_counts, 1, MAX_ENCODER_COUNTS)
+        number_setting("gyro_noise", self.gyro_noise, 0.0, 1e3, unit="rad/s")
+        integer_setting("delay", self.delay, 0, MAX_DELAY - 1)
+        integer_setting("seed", self.seed, 0, 2**64 - 1)
 
     def noise(self, n: int) -> np.ndarray:
         """The gyro noise of each sample (seeded; zeros without noise)."""
@@ -100,17 +109,34 @@ class LoopSettings:
 
     def __post_init__(self):
         if self.plant not in PLANTS:
-            raise ValueError(f"unknown plant {self.plant!r} (expected one of {', '.join(PLANTS)})")
+            raise SettingsError(
+                f"unknown plant {self.plant!r} (expected one of {', '.join(PLANTS)})"
+            )
         if self.controller not in CONTROLLERS:
-            raise ValueError(
+            raise SettingsError(
                 f"unknown controller {self.controller!r} (expected one of {', '.join(CONTROLLERS)})"
             )
-        if not (np.isfinite(self.sample_period) and self.sample_period > 0):
-            raise ValueError(f"sample_period must be > 0, got {self.sample_period}")
-        if self.substeps < 1:
-            raise ValueError(f"substeps must be >= 1, got {self.substeps}")
-        if not self.v_max > 0:
-            raise ValueError(f"v_max must be > 0 V, got {self.v_max}")
+        number_setting("sample_period", self.sample_period, 0.0, 1.0, unit="s", low_open=True)
+        integer_setting("substeps", self.substeps, 1, 1000)
+        number_setting("v_max", self.v_max, 0.0, unit="V", low_open=True)
+        if not isinstance(self.sensors, Sensors):
+            raise SettingsError(f"sensors must be a Sensors, got {self.sensors!r}")
+
+    def samples(self, duration: float) -> int:
+        """The number of samples of a run of ``duration`` seconds, checked."""
+        duration = number_setting("duration", duration, 0.0, unit="s", low_open=True)
+        n = round(duration / self.sample_period)
+        if n < 1:
+            raise SettingsError(
+                f"duration must be at least one sample period ({self.sample_period:g} s), "
+                f"got {duration!r} s"
+            )
+        if n > MAX_SAMPLES:
+            raise SettingsError(
+                f"duration must be at most {MAX_SAMPLES * self.sample_period:g} s "
+                f"({MAX_SAMPLES} samples of {self.sample_period:g} s), got {duration!r} s"
+            )
+        return n
 
 
 @dataclass
@@ -119,7 +145,8 @@ class Trajectory:
 
     t (n+1,), x (n+1, 6) true state, position (n+1, 2) planar [x, y] [m],
     v (n, 2) applied voltages [v_l, v_r], yd (n, 5) and phid (n, 3) the references
-    at the samples; status ``"ok"`` or ``"fell"``; fell_at the time of the fall.
+    at the samples; status ``"ok"``, ``"fell"`` (|ψ| > π/2, also from the start) or
+    ``"diverged"`` (the state stopped being finite); fell_at the time it ended.
     """
 
     t: np.ndarray
@@ -134,14 +161,16 @@ class Trajectory:
     @classmethod
     def from_loop(cls, states, voltages, yd, phid, done: int, fell: bool, h: float):
         """Cut the loop's buffers ((n+1, 8) states [x, X, Y], (n, 2) v) at ``done`` samples."""
+        x = states[: done + 1, :6]
+        status = "ok" if not fell else "fell" if np.all(np.isfinite(x[-1])) else "diverged"
         return cls(
             t=np.arange(done + 1) * h,
-            x=states[: done + 1, :6],
+            x=x,
             position=states[: done + 1, 6:],
             v=voltages[:done],
             yd=yd[:done],
             phid=phid[:done],
-            status="fell" if fell else "ok",
+            status=status,
             fell_at=done * h if fell else None,
         )
 
@@ -253,6 +282,39 @@ def _loop_graph(
     return measure, sample.mapaccum(n)
 
 
+def _array(name: str, value, shape: tuple, shown: str | None = None) -> np.ndarray:
+    try:
+        array = np.ascontiguousarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise SettingsError(f"{name} must be an array of numbers, got {value!r}") from None
+    if array.shape != shape:
+        raise SettingsError(f"{name} must have shape {shown or shape}, got {array.shape}")
+    if not np.all(np.isfinite(array)):
+        raise SettingsError(f"{name} must be finite, got {array.tolist()!r}"[:200])
+    return array
+
+
+def run_inputs(x0, yd, phid, p, gains):
+    """The arrays of one run, checked as both loops read them (C reads whole rows).
+
+    Returns (x0 (6,), yd (n, 5), phid (n, 3), p (18,), (pitch gains (4,), yaw (2,))),
+    contiguous floats; a :class:`SettingsError` names an array that is not finite or
+    not of its shape, or a run longer than ``MAX_SAMPLES``.
+    """
+    yd = np.atleast_2d(np.asarray(yd, dtype=float))
+    n = len(yd)
+    if not 1 <= n <= MAX_SAMPLES:
+        raise SettingsError(f"a run has 1 to {MAX_SAMPLES} samples, got {n}")
+    pitch, yaw = gains
+    return (
+        _array("x0", x0, (6,)),
+        _array("yd", yd, (n, 5), "(n, 5)"),
+        _array("phid", np.atleast_2d(phid), (n, 3), f"(n, 3) with n = {n} as yd"),
+        _array("p", p, (_N_PARAMETERS,)),
+        (_array("pitch gains", pitch, (4,)), _array("yaw gains", yaw, (2,))),
+    )
+
+
 def run(
     x0,
     yd: np.ndarray,
@@ -282,10 +344,8 @@ def run(
     backend
         ``"casadi"`` or ``"c"`` for the generated functions.
     """
-    yd, phid = np.atleast_2d(yd), np.atleast_2d(phid)
+    x0, yd, phid, p, (g_pitch, g_yaw) = run_inputs(x0, yd, phid, p, gains)
     n, h = len(yd), settings.sample_period
-    g_pitch, g_yaw = (np.asarray(g, dtype=float) for g in gains)
-    p = np.asarray(p, dtype=float)
     noise = settings.sensors.noise(n)
     measure, loop = _loop(settings, n, backend, directory)
     s0 = np.concatenate([np.asarray(x0, dtype=float), [0.0, 0.0]])
@@ -295,7 +355,8 @@ def run(
     s, v = loop(s0, yd.T, phid.T, noise[None, :], p, g_pitch, g_yaw)
     states = np.vstack([s0[:8], np.array(s).T[:, :8]])
     voltages = np.array(v).T
-    # The loop runs all n samples; the run ends at the first fall (NaN counts as one).
-    falls = np.flatnonzero(~(np.abs(states[1:, 1]) <= FALL_ANGLE))
-    done = int(falls[0]) + 1 if len(falls) else n
+    # The loop runs all n samples; the run ends at the first fall (NaN counts as one),
+    # which may be the initial state itself.
+    falls = np.flatnonzero(~(np.abs(states[:, 1]) <= FALL_ANGLE))
+    done = int(falls[0]) if len(falls) else n
     return Trajectory.from_loop(states, voltages, yd, phid, done, len(falls) > 0, h)

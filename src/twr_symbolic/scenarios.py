@@ -30,6 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import cloop, generated, metrics, runtime
+from .errors import SettingsError, number_setting
 from .runtime import LoopSettings, Trajectory
 
 __all__ = [
@@ -43,6 +44,8 @@ __all__ = [
 ]
 
 SCENARIOS = ("balance", "sine", "yaw-ramp", "xy")
+#: The closed loops: the Python runtime over CasADi functions, or the plain-C loop.
+ENGINES = ("python", "c")
 DURATION = {"balance": 3.0, "sine": 8.0, "yaw-ramp": 5.0, "xy": 4 * np.pi}
 DEFAULT_PSI0 = 0.1
 SINE_AMPLITUDE, SINE_FREQUENCY = 0.5, 0.5  # flat output [rad], [Hz]
@@ -83,7 +86,9 @@ def flat_coefficients(directory=None) -> np.ndarray:
 
 def _check_scenario(scenario: str) -> None:
     if scenario not in SCENARIOS:
-        raise ValueError(f"unknown scenario {scenario!r} (expected one of {', '.join(SCENARIOS)})")
+        raise SettingsError(
+            f"unknown scenario {scenario!r} (expected one of {', '.join(SCENARIOS)})"
+        )
 
 
 def references(scenario: str, t: np.ndarray, p: np.ndarray, directory=None):
@@ -148,24 +153,22 @@ def simulate(
         sensors=sensors or runtime.Sensors(),
     )
     _check_scenario(scenario)
-    duration = DURATION[scenario] if duration is None else float(duration)
-    if not (np.isfinite(duration) and duration > 0):
-        raise ValueError(f"duration must be > 0 s, got {duration}")
+    if engine not in ENGINES:
+        raise SettingsError(f"unknown engine {engine!r} (expected one of {', '.join(ENGINES)})")
+    n = settings.samples(DURATION[scenario] if duration is None else duration)
     if psi0 is None:
         psi0 = DEFAULT_PSI0 if scenario == "balance" else 0.0
+    psi0 = number_setting("psi0", psi0, unit="rad")  # past ±π/2 it is a fall at t = 0
     p = design_parameters(directory) if params is None else np.asarray(params, dtype=float)
     gains = runtime.controller_gains(controller, directory) if gains is None else gains
-    n = round(duration / sample_period)
     yd, phid = references(scenario, np.arange(n) * sample_period, p, directory)
     x0 = np.array([0.0, psi0, 0.0, 0.0, 0.0, 0.0])
     if engine == "python":
         trajectory = runtime.run(
             x0, yd, phid, settings, p, gains, backend=backend, directory=directory
         )
-    elif engine == "c":
-        trajectory = cloop.run(x0, yd, phid, settings, p, gains, directory=directory)
     else:
-        raise ValueError(f"unknown engine {engine!r} (expected python or c)")
+        trajectory = cloop.run(x0, yd, phid, settings, p, gains, directory=directory)
     tracked, scale = _tracked(scenario, trajectory, psi0, directory)
     return Result(scenario, settings, trajectory, _metrics(trajectory, tracked, scale), tracked)
 
@@ -189,7 +192,9 @@ def tracked_signal(
         return tr.x[:n, 1], psi0 if psi0 else 1.0
     if scenario == "sine":
         if flat is None:
-            raise ValueError("the sine scenario's tracked signal needs flat (flat_coefficients())")
+            raise SettingsError(
+                "the sine scenario's tracked signal needs flat (flat_coefficients())"
+            )
         return tr.x[:n, :4] @ flat - tr.yd[:, 0], SINE_AMPLITUDE
     final = YAW_RATE * DURATION[scenario] if n == 0 else max(abs(tr.phid[-1, 0]), 1e-12)
     return tr.x[:n, 4] - tr.phid[:, 0], final
@@ -207,11 +212,11 @@ def _metrics(tr: Trajectory, tracked: np.ndarray, scale: float) -> dict:
         settling = None
     else:
         settling = metrics.settling_time(t, tracked, scale)
-    sse = metrics.steady_state_error(t, tracked) if len(t) > 1 else float("nan")
+    sse = metrics.steady_state_error(t, tracked) if len(t) > 1 else None
     return {
         "settling_time": settling,
         "steady_state_error": sse,
-        "steady_state_error_percent": float(100 * sse / abs(scale)),
+        "steady_state_error_percent": None if sse is None else float(100 * sse / abs(scale)),
         "overshoot_percent": metrics.overshoot(tracked, scale),
         "peak_voltage": metrics.peak(tr.v),
         "rms_voltage": metrics.rms(tr.v),

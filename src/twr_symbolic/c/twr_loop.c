@@ -156,6 +156,10 @@ static long loop(const twr_loop_settings *st, long n, const casadi_real *x0,
   memcpy(states, x0, 6 * sizeof(casadi_real));
   states[6] = 0;
   states[7] = 0;
+  if (!(fabs(states[1]) <= FALL_ANGLE)) { /* already past the fall angle: a fall at t = 0 */
+    *fell = 1;
+    return 0;
+  }
   for (k = 0; k < n; ++k) {
     casadi_real *now = states + k * state_stride, *s = now + state_stride;
     casadi_real *v = voltages + k * voltage_stride;

@@ -38,8 +38,8 @@ typedef struct {
  * yd: n x 5 flat-output references, phid: n x 3 yaw references (row-major, one row
  * per sample); gyro_noise: n values added to psi_dot, or NULL.
  * states: (n + 1) x 8 output rows [x (6), X, Y]; voltages: n x 2 rows [v_l, v_r].
- * Returns the number of samples done (n unless the robot fell; then *fell = 1),
- * or -1 for invalid settings. */
+ * Returns the number of samples done (n unless the robot fell; then *fell = 1; 0 when
+ * x0 is already past the fall angle), or -1 for invalid settings. */
 long twr_loop_run(const twr_loop_settings *settings, long n, const casadi_real *x0,
                   const casadi_real *yd, const casadi_real *phid,
                   const casadi_real *gyro_noise, casadi_real *states,
