@@ -18,7 +18,7 @@ $(STAMP): pyproject.toml
 
 CC ?= cc
 CFLAGS_STRICT := -std=c99 -pedantic -Wall -Wextra -Werror -O2
-RUNTIME_C := src/twr_symbolic/c
+RUNTIME_C := src/twr_symbolic/runtime/c
 
 # The main job: regenerate the model if it is stale, then every scenario for both
 # controllers on the three plants; figures and metrics under build/demo.
@@ -36,7 +36,7 @@ docs-figures: demo
 regenerate-model: $(STAMP)
 	$(VENV)/bin/twr-symbolic regenerate --params $(PARAMS) --out generated
 
-generated/manifest.json: $(STAMP) pyproject.toml $(wildcard src/twr_symbolic/*.py) $(wildcard $(PARAMS))
+generated/manifest.json: $(STAMP) pyproject.toml $(wildcard src/twr_symbolic/*.py src/twr_symbolic/*/*.py) $(wildcard $(PARAMS))
 	$(VENV)/bin/twr-symbolic regenerate --params $(PARAMS) --out generated
 
 # The plain-C closed loop (no Python needed): build, run, write a CSV trajectory.

@@ -3,7 +3,7 @@
 One RK4 step per 1 ms sample with the voltages held (zero-order hold), ±8 V, from
 ψ0 = 0.1 rad and φ0 = 0.3 rad (so that both laws act), through
 
-(a) our plain-C loop (``twr_symbolic.cloop``): the raw call, and ``cloop.run`` with
+(a) our plain-C loop (``twr_symbolic.runtime.cloop``): the raw call, and ``cloop.run`` with
     its Python set-up and the returned trajectory;
 (b) our Python runtime over the generated functions (CasADi and C backends);
 (c) the plain SymPy way: ``lambdify`` (with CSE) of the same symbolic plant and laws
@@ -38,8 +38,12 @@ import sympy as sp
 from bench_codegen import section_main, spread
 from handwritten import backstepping_coefficients, run_floor
 
-from twr_symbolic import cloop, design, mechanics, parameters, runtime, scenarios
-from twr_symbolic.linearization import PITCH_STATE, YAW_STATE
+from twr_symbolic import generated, parameters, runtime
+from twr_symbolic.design import controllers as design
+from twr_symbolic.model import mechanics, symbols
+from twr_symbolic.model.symbols import PITCH_STATE, YAW_STATE
+from twr_symbolic.runtime import cloop
+from twr_symbolic.studies import scenarios
 
 X0 = np.array([0.0, 0.1, 0.0, 0.0, 0.3, 0.0])
 SETTINGS = runtime.LoopSettings(plant="exact", controller="backstepping", substeps=1)
@@ -54,7 +58,7 @@ def lambdified():
     """(plant, pitch law, yaw law, p) by SymPy's lambdify, what a user would write."""
     params = parameters.load("paper")
     d = design.design_controllers(params)
-    p_symbols = [parameters.SYMBOLS[k] for k in parameters.NAMES]
+    p_symbols = [symbols.SYMBOLS[k] for k in parameters.NAMES]
     plant = sp.lambdify(
         [list(mechanics.STATE), list(mechanics.INPUTS), p_symbols],
         list(mechanics.derive("exact").state_derivative),
@@ -125,7 +129,9 @@ def _zero_references(duration: float):
 
 def _nominal():
     """The parameters and gains every path uses (read once, as (c) reads them once)."""
-    return scenarios.design_parameters(), runtime.controller_gains("backstepping")
+    return generated.parameter_vector(scenarios.design_parameters()), runtime.controller_gains(
+        "backstepping"
+    )
 
 
 def ours_c(duration: float, nominal=None) -> np.ndarray:
@@ -177,7 +183,7 @@ def paired(first, second, repeats: int):
 
 def random_parameters(runs: int, seed: int = 0) -> np.ndarray:
     """(runs, 18) parameter vectors, each but g uniform within ±20 % of nominal."""
-    nominal = scenarios.design_parameters()
+    nominal = generated.parameter_vector(scenarios.design_parameters())
     scale = np.random.default_rng(seed).uniform(0.8, 1.2, (runs, nominal.size))
     scale[:, parameters.NAMES.index("g")] = 1.0
     return nominal * scale
@@ -204,8 +210,8 @@ def _verdict(holds: bool, quick: bool = False) -> str:
     return "holds" if holds else "MISSED"
 
 
-def section(quick: bool) -> str:
-    """This benchmark's part of docs/benchmarks.md."""
+def measure(quick: bool) -> dict:
+    """This benchmark's figures (``quick``: 1 s runs, few repetitions)."""
     duration, repeats, pairs, runs = (1.0, 1, 3, 40) if quick else (10.0, 5, 21, 1000)
     n = samples(duration)
     functions = lambdified()
@@ -238,34 +244,66 @@ def section(quick: bool) -> str:
     slow = ("(c)", "(d)")
     reference = state_after(ours_c)
     scale = np.maximum(np.abs(reference), 1e-3)
+    measured_paths = {}
+    for name, (measured, path) in paths.items():
+        if measured is None:
+            count = baseline_repeats if name.startswith(slow) else repeats
+            measured = timed(lambda path=path: path(duration), count)[:3]
+        check = path or (lambda d: prepared_state(d, p, gains))
+        error = float(np.max(np.abs(state_after(check) - reference) / scale))
+        measured_paths[name] = {"wall": measured, "state_error": error}
+    workers = os.cpu_count() or 1
+    p_runs = random_parameters(runs)
+    batch_repeats = 1 if quick else 3
+    ours = timed(lambda: batch_ours(p_runs, duration, workers), batch_repeats)
+    return {
+        "quick": quick,
+        "duration": duration,
+        "repeats": repeats,
+        "baseline_repeats": baseline_repeats,
+        "pairs": pairs,
+        "paired_ratio": ratio,
+        "paths": measured_paths,
+        "batch": {
+            "runs": runs,
+            "workers": workers,
+            "ours": ours[:3],
+            "upright": int((~ours[3].fell).sum()),
+            "simulated": float(ours[3].done.sum() / (runs * samples(duration))),
+            "floor_one": timed(lambda: batch_floor(p_runs, duration, 1), batch_repeats),
+            "floor_all": timed(lambda: batch_floor(p_runs, duration, workers), batch_repeats),
+        },
+    }
+
+
+def section(data: dict) -> str:
+    """This benchmark's part of docs/benchmarks.md."""
+    quick, duration, paths = data["quick"], data["duration"], data["paths"]
+    ours_raw = paths["(a) our C loop, raw call"]["wall"]
     lines = [
         "## Closed loop (exact plant, backstepping pitch + yaw, RK4, 1 kHz)",
         "",
         f"{duration:g} s simulated from ψ0 = {X0[1]} rad, φ0 = {X0[4]} rad, one RK4 step per",
-        f"sample; medians of {repeats} runs ((c), (d): {baseline_repeats}), min-max in brackets;",
-        f"(a, raw) and (e) from {pairs} paired, alternating runs. Last column: the largest over",
+        f"sample; medians of {data['repeats']} runs ((c), (d): {data['baseline_repeats']}), "
+        "min-max in brackets;",
+        f"(a, raw) and (e) from {data['pairs']} paired, alternating runs. Last column: the "
+        "largest over",
         "the 8 states [x, X, Y] after 1 s of |state − (a)'s| / max(|(a)'s|, 1e-3).",
         "",
         "| path | wall [s] | × (a, raw) | simulated s per wall s | state at 1 s vs (a) |",
         "|---|---|---|---|---|",
     ]
-    walls = {}
-    for name, (measured, path) in paths.items():
-        if measured is None:
-            count = baseline_repeats if name.startswith(slow) else repeats
-            measured = timed(lambda path=path: path(duration), count)[:3]
-        walls[name] = measured[0]
-        check = path or (lambda d: prepared_state(d, p, gains))
-        error = np.max(np.abs(state_after(check) - reference) / scale)
-        med, lo, hi = measured
+    for name, entry in paths.items():
+        med, lo, hi = entry["wall"]
         lines.append(
             f"| {name} | {med:.4f} ({lo:.4f}-{hi:.4f}) | {med / ours_raw[0]:.1f} | "
-            f"{duration / med:.0f} | {error:.1e} |"
+            f"{duration / med:.0f} | {entry['state_error']:.1e} |"
         )
-    sympy_wall = walls["(c) SymPy lambdify + Python RK4"]
+    sympy_wall = paths["(c) SymPy lambdify + Python RK4"]["wall"][0]
     raw_speedup = sympy_wall / ours_raw[0]
-    run_speedup = sympy_wall / walls["(a) our C loop, `cloop.run`"]
+    run_speedup = sympy_wall / paths["(a) our C loop, `cloop.run`"]["wall"][0]
     speedup_holds = min(raw_speedup, run_speedup) >= 150
+    ratio = data["paired_ratio"]
     lines += [
         "",
         f"- (a, raw) / (e), paired: median {ratio[0]:.2f} (min-max {ratio[1]:.2f}-{ratio[2]:.2f});"
@@ -273,14 +311,9 @@ def section(quick: bool) -> str:
         f"- (c) / (a): {raw_speedup:.0f}× for the raw call, {run_speedup:.0f}× for `cloop.run`"
         f" (with its Python set-up); target ≥ 150×: {_verdict(speedup_holds, quick)}.",
     ]
-    workers = os.cpu_count() or 1
-    p_runs = random_parameters(runs)
-    batch_repeats = 1 if quick else 3
-    ours = timed(lambda: batch_ours(p_runs, duration, workers), batch_repeats)
-    upright = int((~ours[3].fell).sum())
-    simulated = ours[3].done.sum() / (runs * samples(duration))
-    one = timed(lambda: batch_floor(p_runs, duration, 1), batch_repeats)
-    every = timed(lambda: batch_floor(p_runs, duration, workers), batch_repeats)
+    batch = data["batch"]
+    runs, workers, ours = batch["runs"], batch["workers"], batch["ours"]
+    one, every = batch["floor_one"], batch["floor_all"]
     verdict = f"{_verdict(ours[0] < 0.6, quick)} ({ours[0]:.3f} s)."
     lines += [
         "",
@@ -289,7 +322,7 @@ def section(quick: bool) -> str:
         "| path | wall [s] | upright |",
         "|---|---|---|",
         f"| `cloop.run_batch`, {workers} threads | {ours[0]:.3f} ({ours[1]:.3f}-{ours[2]:.3f}) "
-        f"| {upright}/{runs} |",
+        f"| {batch['upright']}/{runs} |",
         f"| floor, 1 thread | {one[0]:.3f} ({one[1]:.3f}-{one[2]:.3f}) | {one[3]}/{runs} |",
         f"| floor, {workers} threads | {every[0]:.3f} ({every[1]:.3f}-{every[2]:.3f}) | "
         f"{every[3]}/{runs} |",
@@ -299,8 +332,8 @@ def section(quick: bool) -> str:
         f"Batch throughput: {runs * duration / ours[0]:.0f} simulated s per wall s, "
         f"{runs * sympy_wall / ours[0]:.0f}× the SymPy baseline's.",
         "",
-        f"The runs that fall stop there: {100 * simulated:.1f} % of the samples are simulated"
-        " (the same runs fall in every path).",
+        f"The runs that fall stop there: {100 * batch['simulated']:.1f} % of the samples are"
+        " simulated (the same runs fall in every path).",
         "",
         f"Target < 0.6 s on both cores (1000 runs of 10 s): {verdict}",
     ]
@@ -308,7 +341,7 @@ def section(quick: bool) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    return section_main(section, __doc__.splitlines()[0], argv)
+    return section_main(measure, section, __doc__.splitlines()[0], argv)
 
 
 if __name__ == "__main__":

@@ -24,8 +24,11 @@ import casadi as ca
 import numpy as np
 import sympy as sp
 
-from twr_symbolic import codegen, design, export, generated, mechanics, parameters
-from twr_symbolic.linearization import PITCH_STATE, YAW_STATE
+from twr_symbolic import compiler, generated, parameters
+from twr_symbolic.codegen import export
+from twr_symbolic.design import controllers as design
+from twr_symbolic.model import mechanics, symbols
+from twr_symbolic.model.symbols import PITCH_STATE, YAW_STATE
 
 ROOT = Path(__file__).resolve().parents[1]
 _ARITHMETIC_EXCLUDED = {ca.OP_INPUT, ca.OP_OUTPUT, ca.OP_CONST}
@@ -154,7 +157,7 @@ def inside_c(calls: int, repeats: int) -> dict[str, tuple[float, float, float]]:
             shutil.copy(generated.artefacts() / "c" / source, build / source)
         shutil.copy(ROOT / "tests" / "c" / "evaluate.c", build / "evaluate.c")
         (build / "functions.inc").write_text("".join(f"F({n})\n" for n in names))
-        driver = codegen.compile_c(
+        driver = compiler.compile_c(
             [build / "evaluate.c", build / "twr_generated.c"], build / "evaluate",
             shared=False, extra_flags=[f"-I{build}", "-lm"],
         )  # fmt: skip
@@ -181,12 +184,12 @@ def straight_from_sympy(form: str) -> ca.Function:
     """
     env: dict = {}
     x, v, p = ca.SX.sym("x", 6), ca.SX.sym("v", 2), ca.SX.sym("p", 18)
-    symbols = [
+    arguments = [
         *mechanics.STATE,
         *mechanics.INPUTS,
-        *(parameters.SYMBOLS[k] for k in parameters.NAMES),
+        *(symbols.SYMBOLS[k] for k in parameters.NAMES),
     ]
-    env.update(zip(symbols, ca.vertsplit(ca.vertcat(x, v, p))))
+    env.update(zip(arguments, ca.vertsplit(ca.vertcat(x, v, p))))
     xdot = [export._convert(e, env) for e in mechanics.derive(form).state_derivative]
     return ca.Function("straight", [x, v, p], [ca.vertcat(*xdot)])
 
@@ -211,10 +214,24 @@ def plant_operations() -> list[tuple[str, int, float]]:
     ]
 
 
-def section(quick: bool) -> str:
-    """This benchmark's part of docs/benchmarks.md."""
+def measure(quick: bool) -> dict:
+    """This benchmark's figures (``quick``: few repetitions)."""
     repeats, calls, c_calls = (1, 200, 20000) if quick else (5, 20000, 2000000)
     walls, stages = cold_regeneration(1 if quick else 5)
+    native = inside_c(c_calls, repeats)
+    return {
+        "regeneration": {**stages, "total wall time": walls},
+        "per_call": {
+            name: {**per_call(name, calls, repeats), "inside C": native[name]}
+            for name in generated.names()
+        },
+        "plant": plant_operations(),
+        "operations": operation_counts(),
+    }
+
+
+def section(data: dict) -> str:
+    """This benchmark's part of docs/benchmarks.md."""
     lines = [
         "## Code generation",
         "",
@@ -223,10 +240,10 @@ def section(quick: bool) -> str:
         "| stage | median [s] | min-max [s] |",
         "|---|---|---|",
     ]
-    for name, samples in [*stages.items(), ("total wall time", walls)]:
+    for name, samples in data["regeneration"].items():
         med, lo, hi = spread(samples)
         lines.append(f"| {name} | {med:.2f} | {lo:.2f}-{hi:.2f} |")
-    total = spread(walls)[0]
+    total = spread(data["regeneration"]["total wall time"])[0]
     lines += ["", f"Target < 10 s: {'holds' if total < 10 else 'MISSED'} ({total:.2f} s).", ""]
     lines += [
         "### Per-call cost",
@@ -238,17 +255,15 @@ def section(quick: bool) -> str:
         "| function | CasADi serialized [µs] | C via casadi.external [µs] | inside C [ns] |",
         "|---|---|---|---|",
     ]
-    native = inside_c(c_calls, repeats)
-    for name in generated.names():
-        cost = per_call(name, calls, repeats)
+    for name, cost in data["per_call"].items():
         cells = [
             f"{1e6 * cost[b][0]:.2f} ({1e6 * cost[b][1]:.2f}-{1e6 * cost[b][2]:.2f})"
             for b in generated.BACKENDS
         ]
-        med, lo, hi = native[name]
+        med, lo, hi = cost["inside C"]
         cells.append(f"{med:.1f} ({lo:.1f}-{hi:.1f})")
         lines.append(f"| `{name}` | " + " | ".join(cells) + " |")
-    plant = plant_operations()
+    plant = data["plant"]
     generated_ratio = plant[1][2]
     lines += [
         "",
@@ -272,20 +287,20 @@ def section(quick: bool) -> str:
         "| function | operations | minimum of its law |",
         "|---|---|---|",
     ]
-    lines += [f"| `{name}` | {ops} | {minimum} |" for name, ops, minimum in operation_counts()]
+    lines += [f"| `{name}` | {ops} | {minimum} |" for name, ops, minimum in data["operations"]]
     return "\n".join(lines) + "\n"
 
 
-def section_main(section, description: str, argv: list[str] | None) -> int:
+def section_main(measure, section, description: str, argv: list[str] | None) -> int:
     """A benchmark module's command line: print its section (``--quick``: reduced)."""
     parser = argparse.ArgumentParser(description=description)
     parser.add_argument("--quick", action="store_true", help="few repetitions")
-    print(section(parser.parse_args(argv).quick))
+    print(section(measure(parser.parse_args(argv).quick)))
     return 0
 
 
 def main(argv: list[str] | None = None) -> int:
-    return section_main(section, __doc__.splitlines()[0], argv)
+    return section_main(measure, section, __doc__.splitlines()[0], argv)
 
 
 if __name__ == "__main__":

@@ -25,7 +25,9 @@ import casadi as ca
 import numpy as np
 from bench_codegen import arithmetic_operations
 
-from twr_symbolic import cloop, codegen, generated, runtime, scenarios
+from twr_symbolic import compiler, generated, runtime
+from twr_symbolic.runtime import cloop
+from twr_symbolic.studies import scenarios
 
 __all__ = [
     "arithmetic_operations",
@@ -142,16 +144,16 @@ def backstepping_coefficients(directory=None) -> tuple[np.ndarray, np.ndarray]:
 def floor_library() -> ctypes.CDLL:
     """``bench/c/floor.c`` compiled with the generated code's flags (cached by content).
 
-    The flags are :func:`twr_symbolic.codegen.compile_flags` (``-std=c99 -pedantic
+    The flags are :func:`twr_symbolic.compiler.compile_flags` (``-std=c99 -pedantic
     -Wall -Wextra -Werror -O2 -fPIC -shared -fno-semantic-interposition``), so the
     floor and the generated code meet the same compiler settings.
     """
     source = FLOOR_SOURCE.read_bytes()
-    build = " ".join([os.environ.get("CC", "cc"), *codegen.compile_flags()]).encode()
+    build = " ".join([os.environ.get("CC", "cc"), *compiler.compile_flags()]).encode()
     digest = hashlib.sha256(build + source).hexdigest()[:20]
     library = generated.cache_directory() / f"floor-{digest}" / "libfloor.so"
     if not library.is_file():
-        codegen.compile_c([FLOOR_SOURCE], library, extra_flags=["-lm"])
+        compiler.compile_c([FLOOR_SOURCE], library, extra_flags=["-lm"])
     lib = ctypes.CDLL(str(library))
     lib.floor_run.restype = ctypes.c_long
     lib.floor_run.argtypes = [
@@ -232,7 +234,7 @@ def main() -> None:
     ours, mine = generated.load("twr_plant_exact"), handwritten_plant()
     print(f"operations: handwritten_plant_exact {arithmetic_operations(mine)}, "
           f"generated twr_plant_exact {arithmetic_operations(ours)}")  # fmt: skip
-    p = scenarios.design_parameters()
+    p = generated.parameter_vector(scenarios.design_parameters())
     normwise, elementwise = plant_differences(mine, ours, p)
     print(f"plant difference on 1000 points: {normwise:.1e} of the largest acceleration, "
           f"{elementwise:.1e} elementwise")  # fmt: skip

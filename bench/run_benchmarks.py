@@ -10,10 +10,19 @@ import argparse
 import time
 from pathlib import Path
 
+import bench_backstepping
 import bench_closed_loop
 import bench_codegen
 
 ROOT = Path(__file__).resolve().parents[1]
+
+
+BENCHMARKS = (bench_codegen, bench_closed_loop, bench_backstepping)
+
+
+def measure(quick: bool) -> dict:
+    """Every benchmark's figures, by module name (what the tests assert on)."""
+    return {module.__name__: module.measure(quick) for module in BENCHMARKS}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -21,17 +30,18 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--quick", action="store_true", help="few repetitions, print only")
     parser.add_argument("--output", type=Path, default=ROOT / "docs" / "benchmarks.md")
     args = parser.parse_args(argv)
+    data = measure(args.quick)
     header = [
         "# Benchmarks",
         "",
         f"Machine: {bench_codegen.machine()}.",
         f"Command: `make bench` (bench/run_benchmarks.py), {time.strftime('%Y-%m-%d')}.",
         "The machine is shared and drifts: times are medians over repeated runs, min-max in",
-        "brackets, ratios from runs of the alternatives in the same process. Each target of",
-        "issue 6 is stated with whether it holds on this run.",
+        "brackets, ratios from runs of the alternatives in the same process. Each target",
+        "is stated with whether it holds on this run.",
         "",
     ]
-    sections = [bench_codegen.section(args.quick), bench_closed_loop.section(args.quick)]
+    sections = [module.section(data[module.__name__]) for module in BENCHMARKS]
     text = "\n".join(header) + "\n" + "\n".join(sections)
     print(text)
     if not args.quick:

@@ -22,7 +22,8 @@ import sympy as sp
 from IPython.display import Math, display
 from scipy.integrate import solve_ivp
 
-from twr_symbolic import mechanics, parameters
+from twr_symbolic import parameters
+from twr_symbolic.model import mechanics, symbols
 
 sp.init_printing()
 
@@ -92,7 +93,7 @@ show(
 # %%
 p = parameters.load("paper")
 point = {mechanics.psi: 0.3, mechanics.phi_dot: 3.0, mechanics.theta_dot: 10.0}
-print("exact − paper:", [float(e.subs(p.substitutions()).subs(point)) for e in difference])
+print("exact − paper:", [float(e.subs(symbols.substitutions(p)).subs(point)) for e in difference])
 
 # %% [markdown]
 # ## A physics check: energy conservation
@@ -100,11 +101,13 @@ print("exact − paper:", [float(e.subs(p.substitutions()).subs(point)) for e in
 # T + U must stay constant along any motion of either form.
 
 # %%
-symbols = list(parameters.SYMBOLS.values())
+parameter_symbols = list(symbols.SYMBOLS.values())
 values = p.replace(f_m=0.0, f_w=0.0, K_b=0.0).as_vector()
 for eom in (exact, paper):
-    rhs = sp.lambdify([mechanics.STATE, mechanics.INPUTS, symbols], eom.state_derivative)
-    energy = sp.lambdify([mechanics.STATE, symbols], eom.kinetic_energy + eom.potential_energy)
+    rhs = sp.lambdify([mechanics.STATE, mechanics.INPUTS, parameter_symbols], eom.state_derivative)
+    energy = sp.lambdify(
+        [mechanics.STATE, parameter_symbols], eom.kinetic_energy + eom.potential_energy
+    )
     sol = solve_ivp(
         lambda t, x, rhs=rhs: np.ravel(rhs(x, [0, 0], values)),
         (0, 2),

@@ -20,7 +20,8 @@ import numpy as np
 import sympy as sp
 from IPython.display import Math, display
 
-from twr_symbolic import linearization, mechanics, parameters
+from twr_symbolic import parameters
+from twr_symbolic.model import linearization, mechanics, symbols
 
 
 def show(label, expr):
@@ -77,7 +78,7 @@ print("yaw   B =", numeric.yaw_B.ravel())
 
 # %%
 p = parameters.load("paper")
-alpha, beta = (float(e.subs(p.substitutions())) for e in mechanics.motor_constants())
+alpha, beta = (float(e.subs(symbols.substitutions(p))) for e in mechanics.motor_constants())
 print("−α/(2β) · A[:, θ̇] =", -alpha / (2 * beta) * numeric.pitch_A[2:, 2])
 print(
     "printed ratio B3/B4:",

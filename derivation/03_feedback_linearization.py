@@ -20,7 +20,10 @@
 import sympy as sp
 from IPython.display import Math, display
 
-from twr_symbolic import design, flatness, lie, mechanics, parameters
+from twr_symbolic import parameters
+from twr_symbolic.design import controllers as design
+from twr_symbolic.design import flatness, lie
+from twr_symbolic.model import mechanics, symbols
 
 
 def show(label, expr):
@@ -37,7 +40,7 @@ show("g(x)", g)
 # v_1 = ad_f g, v_2 = ad_f² g) that leave D.
 
 # %%
-f_num, g_num = f.xreplace(params.substitutions()), g.xreplace(params.substitutions())
+f_num, g_num = f.xreplace(symbols.substitutions(params)), g.xreplace(symbols.substitutions(params))
 x = mechanics.STATE[:4, :]
 for point in [(0, 0, 0, 0), (0, 0.05, 0, 0), (0, 0, 0, 0.5), (0, 0.3, 1.0, -0.5)]:
     result = lie.input_state_linearizability(f_num, g_num, x, dict(zip(x, point)))
@@ -90,14 +93,14 @@ for normalization in flatness.NORMALIZATIONS:
 # internal to the robot, cannot change directly:
 
 # %%
-from twr_symbolic import linearization
+from twr_symbolic.model import linearization
 
 M0 = linearization.linearize(mechanics.derive("exact")).mass[:2, :2]
 momentum = sp.Matrix([[1, 1]]) * M0
 show("[1, 1] M_0", momentum)
 print(
     "normalized:",
-    [float(v) for v in (momentum / momentum[1]).xreplace(params.substitutions())],
+    [float(v) for v in (momentum / momentum[1]).xreplace(symbols.substitutions(params))],
 )
 
 # %% [markdown]

@@ -17,7 +17,8 @@
 # %%
 import numpy as np
 
-from twr_symbolic import design, parameters
+from twr_symbolic import parameters
+from twr_symbolic.design import controllers as design
 
 np.set_printoptions(precision=4, suppress=True, linewidth=120)
 d = design.design_controllers(parameters.load("paper"))
@@ -55,9 +56,9 @@ print("yaw K =", d.lqr_yaw.K, " sampled:", d.dlqr_yaw.K)
 # %%
 import sympy as sp
 
-from twr_symbolic import lqr
-from twr_symbolic.linearization import PITCH_STATE
+from twr_symbolic.design import flatness
+from twr_symbolic.model.symbols import PITCH_REFERENCE, PITCH_STATE
 
-y_ref = sp.Matrix(design.PITCH_REFERENCE)
-law = lqr.tracking_law(pitch, d.flat, PITCH_STATE, y_ref)
+y_ref = sp.Matrix(PITCH_REFERENCE)
+law = flatness.tracking_law(pitch.K, d.flat, PITCH_STATE, y_ref)
 print("u1 =", law.evalf(5))

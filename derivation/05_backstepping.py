@@ -21,7 +21,9 @@ import numpy as np
 import sympy as sp
 from IPython.display import Math, display
 
-from twr_symbolic import backstepping, design, parameters
+from twr_symbolic import parameters
+from twr_symbolic.design import backstepping
+from twr_symbolic.design import controllers as design
 
 
 def show(label, expr):
@@ -35,12 +37,18 @@ for i, (e, alpha) in enumerate(zip(pitch.errors, pitch.virtual_controls), start=
     show(rf"\alpha_{i}", sp.collect(sp.expand(alpha), pitch.gains[:i]))
 
 # %% [markdown]
-# The certificate is checked, not assumed: V̇ + Σ c_i e_i², expanded with symbolic
-# gains, is exactly zero.
+# The certificate is checked, not assumed, two ways. In the error coordinates: each
+# error obeys ė_i = −c_i e_i − g_{i−1} e_{i−1} + g_i e_{i+1} along the closed loop
+# (differentiated afresh, then cancelled term by term against the virtual controls'
+# definitions), and with that V̇ + Σ c_i e_i² = eᵀ(A_e + diag c)e is a polynomial
+# identity (A_e + diag c is skew). And in the original coordinates: V̇ + Σ c_i e_i²,
+# expanded with symbolic gains, is exactly zero.
 
 # %%
-print("pitch (n = 4):", pitch.certificate_residual(sp.expand))
-print("yaw   (n = 2):", d.yaw.certificate_residual(sp.expand))
+print("pitch (n = 4):", pitch.error_rates(), pitch.certificate_residual())
+print("  expanded:", pitch.certificate_residual("expanded", sp.expand))
+print("yaw   (n = 2):", d.yaw.error_rates(), d.yaw.certificate_residual())
+print("  expanded:", d.yaw.certificate_residual("expanded", sp.expand))
 
 # %% [markdown]
 # The designer takes any strict-feedback system, e.g. ẋ₁ = x₁² + x₂, ẋ₂ = u:

@@ -32,7 +32,8 @@
 # %%
 import matplotlib.pyplot as plt
 
-from twr_symbolic import demo, runtime, scenarios
+from twr_symbolic import runtime
+from twr_symbolic.studies import demo, scenarios
 
 runs = {
     (s, c): scenarios.simulate(s, c, "exact", engine="c")

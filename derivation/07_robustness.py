@@ -50,11 +50,12 @@ import matplotlib.pyplot as plt
 import numpy as np
 from IPython.display import Image, Markdown, display
 
-from twr_symbolic import demo, generated, parameters, robustness, runtime, scenarios
-from twr_symbolic.robustness import RobustnessSettings
+from twr_symbolic import generated, parameters, runtime
+from twr_symbolic.studies import demo, robustness, scenarios
+from twr_symbolic.studies.robustness import RobustnessSettings
 
 settings = RobustnessSettings()  # 200 samples, seed 0: the command's defaults
-nominal = scenarios.design_parameters()
+nominal = generated.parameter_vector(scenarios.design_parameters())
 print(f"{'parameter':<8} {'nominal':>10}  range (±{100 * settings.mismatch:g} %)")
 for name in robustness.UNCERTAIN:
     value = nominal[parameters.NAMES.index(name)]

@@ -29,6 +29,7 @@ from __future__ import annotations
 import argparse
 import collections
 import contextlib
+import functools
 import io
 import json
 import math
@@ -47,6 +48,7 @@ from pathlib import Path
 import numpy as np
 
 from twr_symbolic import cli, generated, parameters
+from twr_symbolic.runtime import artefacts
 
 ROOT = Path(__file__).resolve().parents[1]
 COMMITTED = ROOT / "generated"
@@ -584,13 +586,32 @@ def check_cache(rng: random.Random, tally: Tally, tmp: Path) -> str:
                 os.environ[key] = value
 
 
+@functools.cache
+def _built_cache() -> Path:
+    """A compile cache with the committed artefacts' library, built once per process."""
+    folder = Path(tempfile.mkdtemp(prefix="twr-battery-built-")) / "cache"
+    saved = os.environ.get("TWR_SYMBOLIC_CACHE")
+    os.environ["TWR_SYMBOLIC_CACHE"] = str(folder)
+    try:
+        artefacts._LIBRARIES.clear()
+        generated.shared_library(COMMITTED)
+    finally:
+        artefacts._LIBRARIES.clear()
+        if saved is None:
+            os.environ.pop("TWR_SYMBOLIC_CACHE")
+        else:
+            os.environ["TWR_SYMBOLIC_CACHE"] = saved
+    return folder
+
+
 def _check_cache(rng: random.Random, tally: Tally, tmp: Path) -> str:
     cache, mark = tmp / f"cache{rng.randrange(10**9)}", tmp / "planted-ran"
     mark.unlink(missing_ok=True)
     os.environ["TWR_SYMBOLIC_CACHE"], os.environ["TWR_PLANTED_MARK"] = str(cache), str(mark)
-    generated._LIBRARIES.clear()
+    shutil.copytree(_built_cache(), cache)  # the library as a first run built it
+    artefacts._LIBRARIES.clear()
     library = generated.shared_library(COMMITTED)
-    generated._LIBRARIES.clear()
+    artefacts._LIBRARIES.clear()
     record = library.with_name(library.name + ".sha256")
     planted = tmp / "libplanted.so"
     if not planted.exists():
@@ -637,8 +658,8 @@ def _check_cache(rng: random.Random, tally: Tally, tmp: Path) -> str:
     except Exception as exc:
         return tally.add("cache", "traceback", f"{how}: {type(exc).__name__}: {exc}")
     finally:
-        generated._LIBRARIES.clear()
-        generated._external.cache_clear()
+        artefacts._LIBRARIES.clear()
+        artefacts._external.cache_clear()
     if mark.exists() or expect_refusal or not np.array_equal(value, expected):
         return tally.add("cache", "silently wrong", f"{how}: planted ran or wrong value")
     return tally.add("cache", "accepted")
@@ -649,7 +670,7 @@ def _check_cache(rng: random.Random, tally: Tally, tmp: Path) -> str:
 CRASH = textwrap.dedent(
     """
     import os, sys
-    from twr_symbolic import regenerate
+    from twr_symbolic.codegen import regenerate
     real, point = os.replace, sys.argv[2]
     def replace(src, dst):
         if point == "mid-swap" and ".staging-" in str(src):

@@ -6,9 +6,12 @@ import numpy as np
 import pytest
 import sympy as sp
 
-from twr_symbolic import design, flatness, linearization, lqr, lumped, mechanics, parameters
-from twr_symbolic.export import yaw_flat_transform
-from twr_symbolic.linearization import PITCH_STATE, YAW_STATE
+from twr_symbolic import parameters
+from twr_symbolic.codegen.export import yaw_flat_transform
+from twr_symbolic.design import controllers as design
+from twr_symbolic.design import flatness
+from twr_symbolic.model import linearization, mechanics, symbols
+from twr_symbolic.model.symbols import PITCH_STATE, YAW_STATE
 
 
 @pytest.fixture(scope="session", autouse=True)
@@ -51,52 +54,34 @@ def paper_design(paper_params) -> design.ControllerDesign:
 
 @pytest.fixture(scope="session")
 def symbolic_sources(paper_design, linear):
-    """name → (argument symbols, expressions) of every generated function, built from
-    the symbolic results of the design stages directly (not through the export)."""
+    """name → (argument symbols, expressions) of every generated plant, transform and
+    law, built from the symbolic results of the design stages directly (not through
+    the export). The lumped pairs are checked against these as a whole."""
     d = paper_design
-    p = [parameters.SYMBOLS[k] for k in parameters.NAMES]
+    p = [symbols.SYMBOLS[k] for k in parameters.NAMES]
     x, v = list(mechanics.STATE), list(mechanics.INPUTS)
-    yd, phid = sp.Matrix(design.PITCH_REFERENCE), sp.Matrix(design.YAW_REFERENCE)
+    yd, phid = sp.Matrix(symbols.PITCH_REFERENCE), sp.Matrix(symbols.YAW_REFERENCE)
     z = sp.Matrix(design.FLAT_STATE)
     yaw_flat = yaw_flat_transform(d)
     x_ref, u_ff = flatness.reference_state(d.flat, yd)
     K4, K2 = sp.symbols("k1:5"), sp.symbols("k1:3")
 
     def feedback(K, flat, state, ref):
-        gain = lqr.LQRDesign(K=sp.Matrix([K]), P=None, Q=None, R=None, closed_loop_poles=None)
-        return [lqr.tracking_law(gain, flat, state, ref)]
+        """u = u_ff − K (x − x_ref), written out here."""
+        reference, feedforward = flatness.reference_state(flat, ref)
+        return [feedforward - (sp.Matrix([list(K)]) * (sp.Matrix(state) - reference))[0, 0]]
 
-    sources = {
+    return {
         "twr_plant_exact": ([x, v, p], mechanics.derive("exact").state_derivative),
         "twr_plant_paper": ([x, v, p], mechanics.derive("paper").state_derivative),
         "twr_plant_linear": ([x, v, p], linear.A * sp.Matrix(x) + linear.B * sp.Matrix(v)),
         "twr_flat_map": ([PITCH_STATE], d.flat.T * PITCH_STATE),
         "twr_flat_inverse": ([z], d.flat.T_inv * z),
         "twr_flat_reference": ([yd], [*x_ref, u_ff]),
-        "twr_lqr_pitch": (
-            [PITCH_STATE, yd],
-            [lqr.tracking_law(d.lqr_pitch, d.flat, PITCH_STATE, yd)],
-        ),
-        "twr_lqr_yaw": (
-            [YAW_STATE, phid],
-            [lqr.tracking_law(d.lqr_yaw, yaw_flat, YAW_STATE, phid)],
-        ),
+        "twr_lqr_pitch": ([PITCH_STATE, yd], feedback(d.lqr_pitch.K[0], d.flat, PITCH_STATE, yd)),
+        "twr_lqr_yaw": ([YAW_STATE, phid], feedback(d.lqr_yaw.K[0], yaw_flat, YAW_STATE, phid)),
         "twr_state_feedback_pitch": ([PITCH_STATE, yd, K4], feedback(K4, d.flat, PITCH_STATE, yd)),
         "twr_state_feedback_yaw": ([YAW_STATE, phid, K2], feedback(K2, yaw_flat, YAW_STATE, phid)),
         "twr_backstepping_pitch": ([PITCH_STATE, yd, list(d.pitch.gains)], [d.pitch_law()]),
         "twr_backstepping_yaw": ([YAW_STATE, phid, list(d.yaw.gains)], [d.yaw.law]),
     }
-    # The lumped forms (twr_symbolic.lumped), from the symbolic plants and laws above.
-    for form in ("exact", "paper", "linear"):
-        model = lumped.lumped_plant(form)
-        sources[f"twr_lumped_parameters_{form}"] = ([p], model.definitions)
-        sources[f"twr_plant_{form}_lumped"] = ([x, v, model.symbols], model.state_derivative)
-    for law in ("state_feedback_pitch", "state_feedback_yaw", "backstepping_pitch",
-                "backstepping_yaw"):  # fmt: skip
-        (state, reference, gains), [expr] = sources[f"twr_{law}"]
-        [lumped_law], k, definitions = lumped.lump_expressions(
-            [expr], [*state, *reference], share_multiples=False
-        )
-        sources[f"twr_lumped_gains_{law}"] = ([gains], definitions)
-        sources[f"twr_{law}_lumped"] = ([state, reference, k], [lumped_law])
-    return sources

@@ -5,22 +5,16 @@ from __future__ import annotations
 import numpy as np
 import sympy as sp
 
-from twr_symbolic import parameters
+from twr_symbolic import layout, parameters
 
 
-def random_inputs(
-    function, rng: np.random.Generator, params: parameters.Parameters, n: int, lumped=None
-):
+def random_inputs(function, rng: np.random.Generator, params: parameters.Parameters, n: int):
     """n seeded random inputs per slot, as (size, n) arrays: states and references in
-    ±1.5, gains c in (0.5, 30), state-feedback gains K in ±70, parameters ±50 %; a
-    lumped input k is ``lumped`` (the function of ``generated.lumped_source``) of random
-    parameters or gains, so that it is a k the plant or law can meet."""
+    ±1.5, gains c in (0.5, 30), state-feedback gains K in ±70, parameters ±50 %."""
     values = []
     for i in range(function.n_in()):
         name, size = function.name_in(i), function.size1_in(i)
-        if name == "k":
-            values.append(evaluate_many(lumped, random_inputs(lumped, rng, params, n)))
-        elif name == "p":
+        if name == "p":
             values.append(params.as_vector()[:, None] * rng.uniform(0.5, 1.5, (size, n)))
         elif name == "c":
             values.append(rng.uniform(0.5, 30.0, (size, n)))
@@ -29,6 +23,25 @@ def random_inputs(
         else:
             values.append(rng.uniform(-1.5, 1.5, (size, n)))
     return values
+
+
+def composite_inputs(name: str, load, rng, params, n):
+    """Inputs of ``name`` and what its value must equal: (inputs, reference, its inputs).
+
+    A ``_lumped`` plant or law takes k; k is computed by its generated source from
+    random parameters or gains, and the reference is the full plant or law
+    (``twr_<what>`` without the suffix) at those parameters or gains, so that the
+    pair is checked against the symbolic full function, not against the lumping.
+    """
+    function = load(name)
+    source = layout.lumped_source(name)
+    if source is None:
+        inputs = random_inputs(function, rng, params, n)
+        return inputs, name, inputs
+    full = name.removesuffix("_lumped")
+    full_inputs = random_inputs(load(full), rng, params, n)
+    k = evaluate_many(load(source), full_inputs[-1:])
+    return [*full_inputs[:-1], k], full, full_inputs
 
 
 def evaluate_many(function, inputs) -> np.ndarray:

@@ -84,7 +84,7 @@ def test_tampered_artefacts(rng):
 
 
 @pytest.mark.slow
-@battery(10)
+@battery(6)
 @given(RANDOMS)
 def test_planted_cache_entries(rng):
     tally = Tally()

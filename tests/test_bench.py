@@ -1,10 +1,12 @@
-"""The benchmarks run, in a reduced form, so they cannot rot (timings are not asserted)."""
+"""The benchmarks run, in a reduced form, so they cannot rot (timings are not asserted).
+
+The assertions are on the benchmarks' own figures (``run_benchmarks.measure``), and
+each section renders from them.
+"""
 
 from __future__ import annotations
 
-import contextlib
 import importlib
-import io
 from pathlib import Path
 
 import numpy as np
@@ -14,32 +16,22 @@ BENCH = Path(__file__).resolve().parents[1] / "bench"
 
 
 @pytest.fixture(scope="module")
-def quick_run(tmp_path_factory):
-    """``bench/run_benchmarks.py --quick``: its printed report."""
+def quick(tmp_path_factory):
+    """``run_benchmarks.measure(quick=True)``: the figures of every benchmark, by module."""
     with pytest.MonkeyPatch.context() as mp:
         mp.setenv("TWR_SYMBOLIC_CACHE", str(tmp_path_factory.mktemp("cache")))
         mp.syspath_prepend(str(BENCH))
-        module = importlib.import_module("run_benchmarks")
-        out = io.StringIO()
-        with contextlib.redirect_stdout(out):
-            assert module.main(["--quick"]) == 0
-    return out.getvalue()
-
-
-def _table(text: str, columns: int) -> dict[str, list[str]]:
-    """Rows of the markdown tables with ``columns`` cells, by their first cell."""
-    rows = {}
-    for line in text.splitlines():
-        cells = [c.strip() for c in line.strip().strip("|").split("|")]
-        if line.startswith("|") and len(cells) == columns:
-            rows[cells[0].replace("`", "")] = cells[1:]
-    return rows
+        run_benchmarks = importlib.import_module("run_benchmarks")
+        data = run_benchmarks.measure(quick=True)
+        for module in run_benchmarks.BENCHMARKS:  # every section renders from its figures
+            assert module.section(data[module.__name__]).startswith("## ")
+        yield data
 
 
 @pytest.mark.slow
-def test_linear_laws_need_no_more_than_their_minimum(quick_run):
+def test_linear_laws_need_no_more_than_their_minimum(quick):
     """2n − 1 for n inputs: 4 states + 5 reference terms for pitch, 2 + 3 for yaw."""
-    rows = _table(quick_run, 3)
+    rows = {name: (ops, minimum) for name, ops, minimum in quick["bench_codegen"]["operations"]}
     for name, minimum in (
         ("twr_lqr_pitch", 17), ("twr_lqr_yaw", 9),
         ("twr_backstepping_pitch_lumped", 17), ("twr_backstepping_yaw_lumped", 9),
@@ -47,40 +39,40 @@ def test_linear_laws_need_no_more_than_their_minimum(quick_run):
         ("twr_backstepping_pitch at the default gains", 17),
         ("twr_backstepping_yaw at the default gains", 9),
     ):  # fmt: skip
-        operations, stated = (int(c) for c in rows[name])
-        assert stated == minimum and operations <= minimum, name
+        operations, stated = rows[name]
+        assert int(stated) == minimum and operations <= minimum, name
 
 
 @pytest.mark.slow
-def test_the_hand_written_plant_is_the_generated_one_and_costs_more_than_2_3(quick_run):
+def test_the_hand_written_plant_is_the_generated_one_and_costs_more_than_2_3(quick):
     """The bar is the same plant; the generated one is within the 1.5× target of it."""
     from bench_codegen import arithmetic_operations
     from handwritten import handwritten_plant, plant_differences
 
-    from twr_symbolic import generated, scenarios
+    from twr_symbolic import generated
+    from twr_symbolic.studies import scenarios
 
     hand, ours = handwritten_plant(), generated.load("twr_plant_exact")
-    normwise, _ = plant_differences(ours, hand, scenarios.design_parameters(), points=200)
+    nominal = generated.parameter_vector(scenarios.design_parameters())
+    normwise, _ = plant_differences(ours, hand, nominal, points=200)
     assert normwise < 1e-12
     ratio = arithmetic_operations(ours) / arithmetic_operations(hand)
     assert ratio <= 1.5
-    rows = _table(quick_run, 3)
-    assert float(rows["twr_plant_exact (generated, k(p) inlined)"][1]) == pytest.approx(
-        ratio, abs=0.005
-    )
+    plant = {label: ratio for label, _, ratio in quick["bench_codegen"]["plant"]}
+    assert plant["`twr_plant_exact` (generated, k(p) inlined)"] == pytest.approx(ratio)
     lumped = arithmetic_operations(generated.load("twr_plant_exact_lumped"))
     assert lumped < arithmetic_operations(hand)  # per call, once k is known
 
 
 @pytest.mark.slow
-def test_every_closed_loop_path_ends_in_the_same_state(quick_run):
-    rows = {name: cells for name, cells in _table(quick_run, 5).items() if name.startswith("(")}
-    assert {name[:3] for name in rows} == {"(a)", "(b)", "(c)", "(d)", "(e)"}
-    assert all(float(cells[-1]) < 1e-9 for cells in rows.values())
+def test_every_closed_loop_path_ends_in_the_same_state(quick):
+    paths = quick["bench_closed_loop"]["paths"]
+    assert {name[:3] for name in paths} == {"(a)", "(b)", "(c)", "(d)", "(e)"}
+    assert all(entry["state_error"] < 1e-9 for entry in paths.values())
 
 
 @pytest.mark.slow
-def test_the_batch_and_the_floor_agree_run_by_run(quick_run):
+def test_the_batch_and_the_floor_agree_run_by_run(quick):
     """The same runs fall at the same sample, and the others end in the same state."""
     import bench_closed_loop as bench
     from handwritten import backstepping_coefficients, run_floor
@@ -96,3 +88,13 @@ def test_the_batch_and_the_floor_agree_run_by_run(quick_run):
     for final, (floor_final, _, fell) in zip(ours.final_states, floor):
         if not fell:
             np.testing.assert_allclose(final, floor_final, rtol=1e-10, atol=1e-12)
+
+
+@pytest.mark.slow
+def test_the_designer_scales_and_every_certificate_holds(quick):
+    rows = quick["bench_backstepping"]["rows"]
+    assert [row["n"] for row in rows] == [2, 3, 4, 5]
+    assert all(row["residual"] == "0" for row in rows)
+    # The CSE'd law grows with the order, but stays far below its expanded tree.
+    operations = [row["operations"] for row in rows]
+    assert operations == sorted(operations) and operations[0] > 0

@@ -1,4 +1,4 @@
-"""The closed loop: analytic error dynamics, balance and falls, backends, metrics (SPEC §7)."""
+"""The closed loop: analytic error dynamics, balance and falls, backends, metrics."""
 
 from __future__ import annotations
 
@@ -11,7 +11,10 @@ import pytest
 import sympy as sp
 from scipy.linalg import expm
 
-from twr_symbolic import cli, cloop, demo, design, metrics, runtime, scenarios
+from twr_symbolic import cli, generated, runtime
+from twr_symbolic.design import controllers as design
+from twr_symbolic.runtime import cloop
+from twr_symbolic.studies import demo, metrics, scenarios
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -84,7 +87,7 @@ def test_a_batch_is_its_runs_one_by_one(controller):
     """cloop.run_batch: each run's final state, samples done and fall as cloop.run's."""
     rng = np.random.default_rng(3)
     runs, n = 7, 1500
-    nominal = scenarios.design_parameters()
+    nominal = generated.parameter_vector(scenarios.design_parameters())
     p = nominal * rng.uniform(0.8, 1.2, (runs, nominal.size))
     x0 = np.zeros((runs, 6))
     x0[:, 1] = np.linspace(0.05, 1.3, runs)  # the largest tilts fall
@@ -112,7 +115,7 @@ def test_a_batch_is_its_runs_one_by_one(controller):
 
 def test_batch_and_many_runs_check_their_arguments():
     settings = runtime.LoopSettings()
-    p = scenarios.design_parameters()
+    p = generated.parameter_vector(scenarios.design_parameters())
     gains = runtime.controller_gains("backstepping")
     with pytest.raises(ValueError, match="x0 \\(runs, 6\\) and p \\(runs, 18\\)"):
         cloop.run_batch(np.zeros((2, 6)), np.tile(p, (3, 1)), np.zeros((5, 5)),

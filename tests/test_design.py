@@ -1,6 +1,8 @@
-"""Lie tools, flat output (eq. 23), LQR and backstepping (SPEC §4-§5, issue 3)."""
+"""Lie tools, flat output (eq. 23), LQR and backstepping."""
 
 from __future__ import annotations
+
+import dataclasses
 
 import numpy as np
 import pytest
@@ -9,18 +11,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.linalg import expm, solve_continuous_are
 
-from twr_symbolic import (
-    backstepping,
-    cli,
-    design,
-    flatness,
-    lie,
-    linearization,
-    lqr,
-    mechanics,
-    parameters,
-)
+from twr_symbolic import cli, parameters
+from twr_symbolic.design import backstepping, flatness, lie, lqr
+from twr_symbolic.design import controllers as design
 from twr_symbolic.errors import DesignError
+from twr_symbolic.model import linearization, mechanics, symbols
 
 SIG4 = 5e-4
 
@@ -59,7 +54,7 @@ def test_involutivity_of_a_classic_non_involutive_pair():
 @pytest.fixture(scope="module")
 def pitch_fields(paper_params_module):
     f, g = mechanics.pitch_input_affine(mechanics.derive("exact"))
-    values = paper_params_module.substitutions()
+    values = symbols.substitutions(paper_params_module)
     return f.xreplace(values), g.xreplace(values), mechanics.STATE[:4, :]
 
 
@@ -124,7 +119,7 @@ def test_flat_output_relative_degree_and_exact_chain(designed):
 def test_flat_output_is_the_axle_angular_momentum(designed, linear):
     # y ∝ [1, 1] M0 q over (θ, ψ): an internal motor torque cannot change it directly.
     M0 = linear.mass[:2, :2].xreplace(
-        {k: sp.Rational(repr(v)) for k, v in designed.params.substitutions().items()}
+        {k: sp.Rational(repr(v)) for k, v in symbols.substitutions(designed.params).items()}
     )
     momentum = sp.Matrix([[1, 1]]) * M0
     assert designed.flat.c[:2] == list(momentum / momentum[1])
@@ -204,12 +199,42 @@ def test_lqr_matches_an_independent_riccati_solution(designed):
 
 
 def test_certificate_pitch_chain_with_symbolic_gains(designed):
-    assert designed.pitch.certificate_residual(sp.expand) == 0
+    """Both checks: in the error coordinates, and V̇ expanded in the original ones."""
+    assert designed.pitch.certificate_residual() == 0
+    assert designed.pitch.certificate_residual("expanded", sp.expand) == 0
     assert designed.pitch.gains == backstepping.gain_symbols(4)
 
 
 def test_certificate_yaw(designed):
-    assert designed.yaw.certificate_residual(sp.expand) == 0
+    assert designed.yaw.certificate_residual() == 0
+    assert designed.yaw.certificate_residual("expanded", sp.expand) == 0
+
+
+def _long_chain(n: int) -> backstepping.StrictFeedbackSystem:
+    """ẋ_i = x_i² sin x_1 + (1 + x_1²) x_{i+1}, ẋ_n = x_1 sin x_n + (1 + x_1²) u."""
+    x, u = sp.symbols(f"x1:{n + 1}", real=True), sp.Symbol("u", real=True)
+    drift = [x[i] ** 2 * sp.sin(x[0]) for i in range(n - 1)] + [x[0] * sp.sin(x[n - 1])]
+    return backstepping.StrictFeedbackSystem(x, tuple(drift), (1 + x[0] ** 2,) * n, u)
+
+
+@pytest.mark.parametrize("n", [2, 3, 5])
+def test_certificate_of_a_long_nonlinear_chain(n):
+    """The error-coordinate check is exact on a nonlinear chain (n = 3: also expanded)."""
+    result = backstepping.design(_long_chain(n))
+    assert result.certificate_residual() == 0
+    assert result.error_rates() == (0,) * n
+    if n <= 2:
+        assert result.certificate_residual("expanded") == 0
+
+
+def test_a_wrong_law_fails_the_certificate():
+    """The check can fail: a law with an extra term leaves it in ė_n."""
+    result = backstepping.design(_long_chain(3))
+    x1 = result.system.states[0]
+    broken = dataclasses.replace(result, law=result.law + x1)
+    rates = broken.error_rates()  # a nonzero entry is one shown nonzero at a point
+    assert rates[:2] == (0, 0) and rates[2] != 0
+    assert broken.certificate_residual() != 0
 
 
 def test_certificate_on_a_symbolic_chain_with_drift():
@@ -297,7 +322,11 @@ def test_yaw_default_gains_settle_in_about_0_3_s(designed):
     K = designed.yaw_equivalent_gain()
     closed = designed.linear.yaw_A - designed.linear.yaw_B @ K
     times = np.linspace(0, 1, 10001)
-    phi = np.array([(expm(closed * t) @ [1.0, 0.0])[0] for t in times])
+    step, x, phi = expm(closed * (times[1] - times[0])), np.array([1.0, 0.0]), []
+    for _ in times:
+        phi.append(x[0])
+        x = step @ x
+    phi = np.array(phi)
     settling = times[np.nonzero(np.abs(phi) > 0.02)[0][-1]]
     assert 0.27 < settling < 0.31  # the design docstring: 0.29 s
     assert abs(K[0, 0]) / 2 < 3.8  # |v_l,r| at the step

@@ -1,4 +1,4 @@
-"""SymPy → CasADi translation agrees with SymPy's own evaluation (SPEC §6, §9)."""
+"""SymPy → CasADi translation agrees with SymPy's own evaluation."""
 
 from __future__ import annotations
 
@@ -6,18 +6,19 @@ import numpy as np
 import pytest
 import sympy as sp
 from helpers import (
+    composite_inputs,
     evaluate_many,
     evaluate_sympy,
-    random_inputs,
     worst_relative_error,
 )
 
-from twr_symbolic import export, generated
-from twr_symbolic.export import Argument, FreeSymbolError
+from twr_symbolic import layout
+from twr_symbolic.codegen import export
+from twr_symbolic.codegen.export import Argument, FreeSymbolError
 
 N_POINTS = 1000
 
-SPEC_FUNCTIONS = {
+CONTRACT_FUNCTIONS = {
     "twr_plant_exact", "twr_plant_paper", "twr_flat_map", "twr_lqr_pitch",
     "twr_backstepping_pitch", "twr_backstepping_yaw",
 }  # fmt: skip
@@ -29,8 +30,10 @@ def functions(paper_design):
 
 
 def test_every_spec_function_is_exported_with_its_signature(functions, symbolic_sources):
-    assert SPEC_FUNCTIONS <= set(functions)
-    assert set(functions) == set(symbolic_sources)
+    assert CONTRACT_FUNCTIONS <= set(functions)
+    pairs = {n for full in symbolic_sources for n in layout.lumped_names(full)}
+    assert set(functions) == set(symbolic_sources) | (pairs & set(functions))
+    assert len(pairs & set(functions)) == 2 * (3 + 4)  # the plants and the laws with gains
     shapes = {
         name: [(f.name_in(i), f.size1_in(i)) for i in range(f.n_in())]
         for name, (f, _) in functions.items()
@@ -44,10 +47,15 @@ def test_every_spec_function_is_exported_with_its_signature(functions, symbolic_
 
 
 def test_casadi_agrees_with_sympy_lambdify(functions, symbolic_sources, rng, paper_params):
+    """Each function (a lumped pair as a whole) against the independent symbolic one."""
+    sources = {layout.lumped_source(name) for name in functions}
     for name, (function, _) in functions.items():
-        source = functions.get(generated.lumped_source(name), (None,))[0]
-        inputs = random_inputs(function, rng, paper_params, N_POINTS, source)
-        reference = evaluate_sympy(*symbolic_sources[name], inputs)
+        if name in sources:
+            continue  # computes k: checked through its pair
+        inputs, full, full_inputs = composite_inputs(
+            name, lambda n: functions[n].function, rng, paper_params, N_POINTS
+        )
+        reference = evaluate_sympy(*symbolic_sources[full], full_inputs)
         worst = worst_relative_error(evaluate_many(function, inputs), reference)
         assert worst < 1e-12, f"{name}: worst relative error {worst:.2e}"
 

@@ -1,4 +1,4 @@
-"""The committed ``generated/``: cross-backend agreement, C quality, drift, atomicity (SPEC §6)."""
+"""The committed ``generated/``: cross-backend agreement, C quality, drift, atomicity."""
 
 from __future__ import annotations
 
@@ -13,14 +13,16 @@ import numpy as np
 import pytest
 import sympy as sp
 from helpers import (
+    composite_inputs,
     evaluate_many,
     evaluate_sympy,
-    random_inputs,
     worst_relative_error,
 )
 
-from twr_symbolic import __version__, cli, codegen, design, generated, parameters, regenerate
-from twr_symbolic.codegen import CompileError
+from twr_symbolic import __version__, cli, compiler, generated, layout, parameters
+from twr_symbolic.codegen import c, regenerate
+from twr_symbolic.compiler import CompileError
+from twr_symbolic.design import controllers as design
 from twr_symbolic.parameters import ParameterError
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -31,11 +33,6 @@ N_POINTS = 1000
 @pytest.fixture(scope="module")
 def manifest():
     return generated.manifest(COMMITTED)
-
-
-def _lumped(name: str):
-    source = generated.lumped_source(name)
-    return generated.load(source) if source else None
 
 
 def _snapshot(directory: Path) -> dict[str, bytes]:
@@ -56,14 +53,28 @@ def test_artefacts_are_found_and_listed(manifest):
 
 
 def test_every_backend_agrees_with_sympy(symbolic_sources, manifest, paper_params, rng):
-    """SymPy (lambdify), serialized CasADi and compiled C: 1e-12 on 1000 points each."""
+    """SymPy (lambdify), serialized CasADi and compiled C: 1e-12 on 1000 points each.
+
+    A lumped pair is checked as a whole against the full symbolic plant or law; every
+    function computing k is the source of such a pair.
+    """
+    sources = set()
     for name in manifest["functions"]:
-        casadi_f, c_f = generated.load(name), generated.load(name, backend="c")
-        inputs = random_inputs(casadi_f, rng, paper_params, N_POINTS, _lumped(name))
-        reference = evaluate_sympy(*symbolic_sources[name], inputs)
-        for backend, function in (("casadi", casadi_f), ("c", c_f)):
+        if name in {layout.lumped_source(n) for n in manifest["functions"]}:
+            sources.add(name)
+            continue
+        inputs, full, full_inputs = composite_inputs(
+            name, generated.load, rng, paper_params, N_POINTS
+        )
+        reference = evaluate_sympy(*symbolic_sources[full], full_inputs)
+        for backend in generated.BACKENDS:
+            function = generated.load(name, backend=backend)
+            if backend == "c" and full != name:  # k from the compiled source as well
+                k = evaluate_many(generated.load(layout.lumped_source(name), "c"), full_inputs[-1:])
+                inputs = [*inputs[:-1], k]
             worst = worst_relative_error(evaluate_many(function, inputs), reference)
             assert worst < 1e-12, f"{name} [{backend}]: worst relative error {worst:.2e}"
+    assert len(sources) == 3 + 4  # k of the three plants and of the four laws with gains
 
 
 def test_generated_backstepping_is_the_symbolic_law(paper_design, rng):
@@ -102,7 +113,9 @@ def test_manifest_records_the_inputs(manifest, paper_params, paper_design):
     defaults = manifest["default_inputs"]
     assert defaults["twr_backstepping_pitch"]["c"] == list(design.DEFAULT_PITCH_GAINS)
     assert defaults["twr_backstepping_yaw"]["c"] == list(design.DEFAULT_YAW_GAINS)
-    np.testing.assert_array_equal(manifest["gains"]["lqr_pitch_K"], paper_design.lqr_pitch.K[0])
+    lqr_pitch = defaults["twr_state_feedback_pitch"]["K"]
+    np.testing.assert_array_equal(lqr_pitch, paper_design.lqr_pitch.K[0])
+    np.testing.assert_array_equal(manifest["linear_model"]["pitch_A"], paper_design.linear.pitch_A)
     for relative, digest in manifest["files"].items():
         assert hashlib.sha256((COMMITTED / relative).read_bytes()).hexdigest() == digest
     assert set(manifest["files"]) | {"manifest.json"} == set(_snapshot(COMMITTED))
@@ -129,7 +142,7 @@ def test_headers_say_do_not_edit_and_document_each_function(manifest):
     header = (COMMITTED / "c" / "twr_generated.h").read_text()
     source = (COMMITTED / "c" / "twr_generated.c").read_text()
     for text in (header, source):
-        assert text.startswith(codegen.BANNER)
+        assert text.startswith(c.BANNER)
     for name, entry in manifest["functions"].items():
         comment = header.index(f"/* {name}:(")
         declaration = header.index(f"int {name}(const casadi_real** arg")
@@ -162,7 +175,7 @@ def evaluators(tmp_path_factory, manifest):
     (build / "functions.inc").write_text("".join(f"F({n})\n" for n in manifest["functions"]))
     sources = [build / "evaluate.c", build / "twr_generated.c"]
     return {
-        precision: codegen.compile_c(
+        precision: compiler.compile_c(
             sources,
             build / f"evaluate_{precision}",
             shared=False,
@@ -187,7 +200,7 @@ def test_c_in_double_and_single_precision(evaluators, manifest, paper_params, rn
     """
     for index, name in enumerate(manifest["functions"]):
         function = generated.load(name)
-        inputs = random_inputs(function, rng, paper_params, 200, _lumped(name))
+        inputs = composite_inputs(name, generated.load, rng, paper_params, 200)[0]
         expected = evaluate_many(function, inputs).T
         calls = [(index, np.concatenate([slot[:, k] for slot in inputs])) for k in range(200)]
         double = _run_driver(evaluators["double"], calls)
@@ -201,7 +214,7 @@ def test_strict_flags_reject_a_warning(tmp_path):
     bad = tmp_path / "bad.c"
     bad.write_text("int f(int unused);\nint f(int unused) { return 0; }\n")
     with pytest.raises(CompileError, match="unused"):
-        codegen.compile_c([bad], tmp_path / "libbad.so")
+        compiler.compile_c([bad], tmp_path / "libbad.so")
     assert not (tmp_path / "libbad.so").exists()
 
 
@@ -262,14 +275,14 @@ def test_failure_in_a_late_stage_leaves_the_target_untouched(target, monkeypatch
 
 
 def test_c_that_does_not_compile_is_not_swapped_in(target, monkeypatch, capsys):
-    real = codegen.c_sources
+    real = c.c_sources
 
     def with_a_warning(functions):
         sources = real(functions)
         sources["twr_generated.c"] += "\nstatic int twr_unused_helper(int x) { return 0; }\n"
         return sources
 
-    monkeypatch.setattr(codegen, "c_sources", with_a_warning)
+    monkeypatch.setattr(c, "c_sources", with_a_warning)
     assert cli.main(["regenerate", "--out", str(target)]) == 1
     assert "twr_unused_helper" in capsys.readouterr().err
     _assert_untouched(target)
@@ -289,6 +302,5 @@ def test_a_users_parameter_file_gives_its_own_model(tmp_path):
     x = np.array([0.1, -0.05, 0.2, 0.3])
     u = generated.load("twr_lqr_pitch", "c", directory=out)(x, np.zeros(5))
     assert float(u) == pytest.approx(float((-d.lqr_pitch.K @ x)[0]), rel=1e-12)
-    assert json.loads((out / "manifest.json").read_text())["gains"]["lqr_pitch_K"] == (
-        d.lqr_pitch.K[0].tolist()
-    )
+    recorded = json.loads((out / "manifest.json").read_text())["default_inputs"]
+    assert recorded["twr_state_feedback_pitch"]["K"] == d.lqr_pitch.K[0].tolist()

@@ -1,4 +1,4 @@
-"""Lumped parameters (``twr_symbolic.lumped``): exact identities and the generated pairs."""
+"""Lumped parameters (``twr_symbolic.model.lumped``): exact identities and the generated pairs."""
 
 from __future__ import annotations
 
@@ -6,8 +6,9 @@ import numpy as np
 import pytest
 import sympy as sp
 
-from twr_symbolic import generated, linearization, lumped, mechanics, parameters
-from twr_symbolic.mechanics import INPUTS, STATE
+from twr_symbolic import generated
+from twr_symbolic.model import linearization, lumped, mechanics, symbols
+from twr_symbolic.model.mechanics import INPUTS, STATE
 
 VARIABLES = [*STATE, *INPUTS]
 
@@ -22,7 +23,7 @@ def test_lumping_the_equations_of_motion_is_exact(form):
         assert sp.expand(new.xreplace(back) - original) == 0
     # Parameters only in k, and each k a function of the parameters alone.
     assert all(not (e.free_symbols & set(VARIABLES)) for e in definitions)
-    assert all(not (e.free_symbols & set(parameters.SYMBOLS.values())) for e in rewritten)
+    assert all(not (e.free_symbols & set(symbols.SYMBOLS.values())) for e in rewritten)
 
 
 def test_lumped_linear_plant_is_A_x_plus_B_v():

@@ -7,8 +7,8 @@ import pytest
 import sympy as sp
 from scipy.integrate import solve_ivp
 
-from twr_symbolic import linearization, mechanics
-from twr_symbolic.mechanics import (
+from twr_symbolic.model import linearization, mechanics, symbols
+from twr_symbolic.model.mechanics import (
     STATE,
     phi_dot,
     psi,
@@ -17,7 +17,8 @@ from twr_symbolic.mechanics import (
     v_l,
     v_r,
 )
-from twr_symbolic.parameters import NAMES, SYMBOLS
+from twr_symbolic.model.symbols import SYMBOLS
+from twr_symbolic.parameters import NAMES
 
 S = SYMBOLS
 g, m, R, J_w, M, W = (S[k] for k in ("g", "m", "R", "J_w", "M", "W"))
@@ -165,7 +166,7 @@ def test_exact_form_matches_sympy_lagranges_method_with_multipliers(
     method = LagrangesMethod(lagrangian, [X, Y, TH, PS, PH], nonhol_coneqs=rolling)
     method.form_lagranges_equations()
     params = paper_params.replace(f_m=0.0, f_w=0.0, K_b=0.0)
-    values = params.substitutions()
+    values = symbols.substitutions(params)
     mass_full = method.mass_matrix_full.xreplace(values)
     forcing_full = method.forcing_full.xreplace(values)
     ours = _numeric(exact.state_derivative, params)

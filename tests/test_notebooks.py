@@ -1,4 +1,4 @@
-"""The derivation notebooks execute (SPEC §9)."""
+"""The derivation notebooks execute."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The paper's printed numbers, eqs. (21)-(22), for the preset ``paper`` (SPEC §4).
+"""The paper's printed numbers, eqs. (21)-(22), for the preset ``paper`` .
 
 The paper truncates (−409.718 is printed −409.71), so "4 significant digits" is
 checked as a relative error below 5e-4 against the printed value.
@@ -11,7 +11,8 @@ import json
 import numpy as np
 import pytest
 
-from twr_symbolic import cli, linearization, mechanics, parameters
+from twr_symbolic import cli, parameters
+from twr_symbolic.model import linearization, mechanics, symbols
 
 SIG4 = 5e-4
 
@@ -47,7 +48,8 @@ def test_eq21_B_is_printed_with_transposed_digits(numeric):
     # B (175.57, −57.95) does not. Ours, truncated like the paper's other numbers,
     # is (157.57, −75.95): the printed values with two digits swapped.
     alpha, beta = (
-        float(e.subs(parameters.load("paper").substitutions())) for e in mechanics.motor_constants()
+        float(e.subs(symbols.substitutions(parameters.load("paper"))))
+        for e in mechanics.motor_constants()
     )
     B = numeric.pitch_B[:, 0]
     np.testing.assert_allclose(B[2:], -alpha / (2 * beta) * numeric.pitch_A[2:, 2], rtol=1e-12)

@@ -1,4 +1,4 @@
-"""Presets, TOML files and validation (SPEC §3)."""
+"""Presets, TOML files and validation."""
 
 from __future__ import annotations
 
@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from twr_symbolic import cli, parameters
+from twr_symbolic.model import symbols
 from twr_symbolic.parameters import NAMES, ParameterError
 
 
@@ -45,9 +46,9 @@ def test_as_vector_follows_names():
 
 
 def test_every_parameter_has_a_symbol_with_its_sign():
-    assert list(parameters.SYMBOLS) == list(NAMES)
-    assert parameters.SYMBOLS["M"].is_positive
-    assert parameters.SYMBOLS["f_w"].is_nonnegative and not parameters.SYMBOLS["f_w"].is_positive
+    assert list(symbols.SYMBOLS) == list(NAMES)
+    assert symbols.SYMBOLS["M"].is_positive
+    assert symbols.SYMBOLS["f_w"].is_nonnegative and not symbols.SYMBOLS["f_w"].is_positive
 
 
 def test_sparse_file_recomputes_derived_parameters(tmp_path):

@@ -8,8 +8,9 @@ import json
 import numpy as np
 import pytest
 
-from twr_symbolic import cli, metrics, parameters, robustness, runtime, scenarios
-from twr_symbolic.robustness import RobustnessSettings
+from twr_symbolic import cli, parameters, runtime
+from twr_symbolic.studies import metrics, robustness, scenarios
+from twr_symbolic.studies.robustness import RobustnessSettings
 
 SMALL = RobustnessSettings(runs=8)
 CLEAN = dict(mismatch=0.0, gyro_noise=0.0, encoder_counts=None, delay=0)
@@ -55,7 +56,7 @@ def test_a_sample_does_not_depend_on_the_study_around_it(small):
 
 def test_the_mismatch_perturbs_all_but_g_and_n_within_its_bounds(small):
     nominal, delta = small.nominal, SMALL.mismatch
-    assert nominal.tolist() == scenarios.design_parameters().tolist()
+    assert nominal.tolist() == list(scenarios.design_parameters().values())
     for j, name in enumerate(parameters.NAMES):
         column = small.plants[:, j]
         if name in robustness.UNCERTAIN and nominal[j] != 0:

@@ -23,7 +23,10 @@ import pytest
 from battery import PLANTED
 from battery import tree as _tree
 
-from twr_symbolic import cli, codegen, generated, regenerate, scenarios
+from twr_symbolic import cli, compiler, generated
+from twr_symbolic.codegen import regenerate
+from twr_symbolic.runtime import artefacts
+from twr_symbolic.studies import scenarios
 
 ROOT = Path(__file__).resolve().parents[1]
 COMMITTED = ROOT / "generated"
@@ -129,7 +132,7 @@ def test_an_empty_folder_is_filled(tmp_path):
 CRASH_MID_SWAP = textwrap.dedent(
     """
     import os, sys
-    from twr_symbolic import regenerate
+    from twr_symbolic.codegen import regenerate
     real = os.replace
     def replace(src, dst):
         if ".staging-" in str(src):
@@ -270,14 +273,29 @@ def cache(tmp_path, monkeypatch) -> Path:
     folder = tmp_path / "cache"
     monkeypatch.setenv("TWR_SYMBOLIC_CACHE", str(folder))
     monkeypatch.setenv("TWR_PLANTED_MARK", str(tmp_path / "planted-ran"))
-    generated._LIBRARIES.clear()
+    artefacts._LIBRARIES.clear()
     yield folder
-    generated._LIBRARIES.clear()
+    artefacts._LIBRARIES.clear()
 
 
-def _library(copy: Path) -> Path:
+@pytest.fixture(scope="module")
+def built(tmp_path_factory) -> Path:
+    """A compile cache holding the committed artefacts' library (built once)."""
+    folder = tmp_path_factory.mktemp("built") / "cache"
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("TWR_SYMBOLIC_CACHE", str(folder))
+        artefacts._LIBRARIES.clear()
+        generated.shared_library(COMMITTED)
+        artefacts._LIBRARIES.clear()
+    return folder
+
+
+def _library(copy: Path, built: Path | None = None) -> Path:
+    """The library of ``copy`` in the current cache (copied from ``built`` if given)."""
+    if built is not None:
+        shutil.copytree(built, generated.cache_directory())
     library = generated.shared_library(copy)
-    generated._LIBRARIES.clear()  # as a new process would start
+    artefacts._LIBRARIES.clear()  # as a new process would start
     return library
 
 
@@ -312,8 +330,8 @@ PLANTS = {
 
 
 @pytest.mark.parametrize("case", sorted(PLANTS))
-def test_a_planted_or_damaged_library_is_never_loaded(case, cache, copy, tmp_path):
-    library = _library(copy)
+def test_a_planted_or_damaged_library_is_never_loaded(case, cache, copy, tmp_path, built):
+    library = _library(copy, built)
     PLANTS[case](library, _planted_library(tmp_path))
     function = generated.load("twr_flat_map", backend="c", directory=copy)
     assert not (tmp_path / "planted-ran").exists(), "planted code ran"
@@ -357,12 +375,12 @@ def test_an_existing_readable_cache_is_made_private(cache, copy):
 def test_cc_may_carry_arguments(cache, copy, monkeypatch):
     cc = shutil.which("cc")
     monkeypatch.setenv("CC", f"{cc} -pipe")
-    assert codegen.compiler() == [cc, "-pipe"]
+    assert compiler.compiler() == [cc, "-pipe"]
     function = generated.load("twr_flat_inverse", backend="c", directory=copy)
     assert np.array(function([1.0, 0, 0, 0])).shape == (4, 1)
     monkeypatch.setenv("CC", "no-such-compiler-xyz --flag")
-    with pytest.raises(codegen.CompileError, match="no-such-compiler-xyz"):
-        codegen.compiler()
+    with pytest.raises(compiler.CompileError, match="no-such-compiler-xyz"):
+        compiler.compiler()
 
 
 # --- every failure is a message, every output valid --------------------------------------------
@@ -392,7 +410,7 @@ def test_ctrl_c_is_one_line_and_status_130(tmp_path):
         stderr=subprocess.PIPE,
         text=True,
     ) as process:
-        time.sleep(4.0)
+        time.sleep(2.0)
         process.send_signal(signal.SIGINT)
         _, err = process.communicate(timeout=60)
     assert process.returncode == 130

@@ -1,4 +1,4 @@
-"""An installed wheel carries the generated artefacts; both backends work from it (SPEC §8)."""
+"""An installed wheel carries the generated artefacts; both backends work from it."""
 
 from __future__ import annotations
 
@@ -26,7 +26,7 @@ USE_THE_WHEEL = textwrap.dedent(
     x, yd, c = np.array([0.02, 0.1, -0.3, 0.4]), np.zeros(5), np.full(4, 15.0)
     a = float(load("twr_backstepping_pitch")(x, yd, c))
     b = float(load("twr_backstepping_pitch", backend="c")(x, yd, c))
-    from twr_symbolic import scenarios
+    from twr_symbolic.studies import scenarios
     run = scenarios.simulate("balance", engine="c", duration=0.5)  # the C loop, from the wheel
     assert run.trajectory.status == "ok", run.trajectory.status
     print(repr(a), repr(b))

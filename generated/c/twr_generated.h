@@ -52,8 +52,8 @@ int twr_plant_exact_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_in
 #define twr_plant_exact_SZ_W 0
 
 /* twr_lumped_parameters_exact:(p[18])->(k[12]): The 12 lumped parameters k(p) of
- * twr_plant_exact_lumped (twr_symbolic.lumped); parameters in the order g m R J_w M W D H
- * L J_psi J_phi J_m R_m K_b K_t n f_m f_w */
+ * twr_plant_exact_lumped (twr_symbolic.model.lumped); parameters in the order g m R J_w M
+ * W D H L J_psi J_phi J_m R_m K_b K_t n f_m f_w */
 int twr_lumped_parameters_exact(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int twr_lumped_parameters_exact_checkout(void);
 void twr_lumped_parameters_exact_release(int mem);
@@ -118,8 +118,8 @@ int twr_plant_paper_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_in
 #define twr_plant_paper_SZ_W 0
 
 /* twr_lumped_parameters_paper:(p[18])->(k[12]): The 12 lumped parameters k(p) of
- * twr_plant_paper_lumped (twr_symbolic.lumped); parameters in the order g m R J_w M W D H
- * L J_psi J_phi J_m R_m K_b K_t n f_m f_w */
+ * twr_plant_paper_lumped (twr_symbolic.model.lumped); parameters in the order g m R J_w M
+ * W D H L J_psi J_phi J_m R_m K_b K_t n f_m f_w */
 int twr_lumped_parameters_paper(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int twr_lumped_parameters_paper_checkout(void);
 void twr_lumped_parameters_paper_release(int mem);
@@ -185,8 +185,8 @@ int twr_plant_linear_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_i
 #define twr_plant_linear_SZ_W 0
 
 /* twr_lumped_parameters_linear:(p[18])->(k[10]): The 10 lumped parameters k(p) of
- * twr_plant_linear_lumped (twr_symbolic.lumped); parameters in the order g m R J_w M W D H
- * L J_psi J_phi J_m R_m K_b K_t n f_m f_w */
+ * twr_plant_linear_lumped (twr_symbolic.model.lumped); parameters in the order g m R J_w M
+ * W D H L J_psi J_phi J_m R_m K_b K_t n f_m f_w */
 int twr_lumped_parameters_linear(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int twr_lumped_parameters_linear_checkout(void);
 void twr_lumped_parameters_linear_release(int mem);

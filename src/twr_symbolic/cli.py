@@ -1,4 +1,8 @@
-"""The ``twr-symbolic`` command line (SPEC §8)."""
+"""The ``twr-symbolic`` command line.
+
+The symbolic side (``report``, ``regenerate``) is imported when a command needs it,
+so that ``simulate``, ``demo`` and ``robustness`` start without SymPy.
+"""
 
 from __future__ import annotations
 
@@ -8,25 +12,16 @@ import os
 import sys
 from pathlib import Path
 
-from . import (
-    __version__,
-    demo,
-    generated,
-    outputs,
-    parameters,
-    report,
-    robustness,
-    runtime,
-    scenarios,
-)
-from .codegen import CompileError
-from .design import DEFAULT_PITCH_GAINS, DEFAULT_YAW_GAINS
+from . import __version__, outputs, parameters
+from .compiler import CompileError
+from .design.options import DEFAULT_PITCH_GAINS, DEFAULT_YAW_GAINS, NORMALIZATIONS
 from .errors import InputError, Interrupted, terminate_raises
-from .flatness import NORMALIZATIONS
-from .generated import BACKENDS
-from .regenerate import DesignOptions, regenerate
-from .runtime import CONTROLLERS, PLANTS
-from .scenarios import SCENARIOS
+from .layout import CONTROLLERS, PLANTS
+from .runtime import artefacts
+from .runtime import loop as runtime
+from .runtime.artefacts import BACKENDS
+from .studies import demo, robustness, scenarios
+from .studies.scenarios import ENGINES, SCENARIOS
 
 __all__ = ["main"]
 
@@ -97,7 +92,7 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument("--duration", type=float, default=None, metavar="S")
     sim.add_argument("--backend", choices=BACKENDS, default="casadi")
     sim.add_argument(
-        "--engine", choices=("python", "c"), default="python",
+        "--engine", choices=ENGINES, default="python",
         help="the Python runtime or the plain-C loop (default: python)",
     )  # fmt: skip
     sim.add_argument(
@@ -123,7 +118,7 @@ def _parser() -> argparse.ArgumentParser:
 
     dem = commands.add_parser("demo", help="all scenarios, figures and the metrics table")
     dem.add_argument("--out", type=Path, default=Path("build/demo"), metavar="DIR")
-    dem.add_argument("--engine", choices=("python", "c"), default="c")
+    dem.add_argument("--engine", choices=ENGINES, default="c")
 
     rob = commands.add_parser(
         "robustness",
@@ -158,7 +153,7 @@ def _simulate(args: argparse.Namespace) -> None:
     if args.plot is not None:
         _require_matplotlib()
         outputs.check_file(args.plot)
-    params = None if args.params is None else parameters.load(args.params).as_vector()
+    params = None if args.params is None else parameters.load(args.params)
     counts = args.encoder_counts or None  # 0: exact wheel angles, as in robustness
     sensors = runtime.Sensors(counts, args.gyro_noise, args.delay, args.seed)
     result = scenarios.simulate(
@@ -166,7 +161,7 @@ def _simulate(args: argparse.Namespace) -> None:
         backend=args.backend, engine=args.engine, params=params, v_max=args.v_max,
         sensors=sensors,
     )  # fmt: skip
-    summary = {**result.summary(), "artefacts": generated.provenance()}
+    summary = {**result.summary(), "artefacts": artefacts.provenance()}
     if args.plot is not None:
         _plot(result, args.plot)
     if args.json:
@@ -197,7 +192,7 @@ def _robustness(args: argparse.Namespace) -> None:
     if args.plot is not None:
         robustness.figures(result, args.plot)
     if args.json:
-        print(outputs.to_json({**result.to_json(), "artefacts": generated.provenance()}, indent=2))
+        print(outputs.to_json({**result.to_json(), "artefacts": artefacts.provenance()}, indent=2))
     else:
         print(robustness.markdown(result), end="")
 
@@ -231,7 +226,9 @@ def _numbers(text: str) -> tuple[float, ...]:
         ) from None
 
 
-def _options(args: argparse.Namespace) -> DesignOptions:
+def _options(args: argparse.Namespace):
+    from .codegen.regenerate import DesignOptions
+
     return DesignOptions(
         pitch_gains=args.pitch_gains,
         yaw_gains=args.yaw_gains,
@@ -275,6 +272,8 @@ def main(argv: list[str] | None = None) -> int:
 
 def _run(args: argparse.Namespace) -> None:
     if args.command == "report":
+        from . import report
+
         params = parameters.load(args.params)
         result = report.build(params, _options(args).design(params))
         print(
@@ -290,6 +289,8 @@ def _run(args: argparse.Namespace) -> None:
     elif args.command == "robustness":
         _robustness(args)
     elif args.command == "regenerate":
+        from .codegen.regenerate import regenerate
+
         regenerate(args.params, args.out, _options(args), compile_check=not args.no_compile_check)
 
 

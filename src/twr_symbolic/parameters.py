@@ -1,9 +1,11 @@
-"""Physical parameters of the robot: presets, TOML files, validation, symbols.
+"""Physical parameters of the robot: presets, TOML files, validation (numbers only).
 
-Every parameter exists twice: as a SymPy symbol (``SYMBOLS``), so the derivation
-stays symbolic until the end, and as a number in a frozen :class:`Parameters`.
+A parameter set is a frozen :class:`Parameters` of floats in SI units; the order of
+:data:`NAMES` is that of every parameter vector (``twr_symbolic.layout``). The
+derivation's SymPy symbols of the same names are in ``twr_symbolic.model.symbols``;
+this module needs no SymPy, so the runtime can read a parameter file too.
 
-Presets (SPEC §3)
+Presets
 -----------------
 ``table-i``
     The paper's Table I exactly as printed (g = 9.8, f_w = 0.0012,
@@ -34,8 +36,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import sympy as sp
 
+from . import layout
 from .errors import InputError
 
 __all__ = [
@@ -43,9 +45,9 @@ __all__ = [
     "DERIVED",
     "DESCRIPTIONS",
     "NAMES",
+    "NONNEGATIVE",
     "PLAUSIBLE",
     "PRESETS",
-    "SYMBOLS",
     "UNITS",
     "ParameterError",
     "Parameters",
@@ -54,10 +56,7 @@ __all__ = [
 ]
 
 #: Parameter names, in the order of :meth:`Parameters.as_vector`.
-NAMES: tuple[str, ...] = (
-    "g", "m", "R", "J_w", "M", "W", "D", "H", "L",
-    "J_psi", "J_phi", "J_m", "R_m", "K_b", "K_t", "n", "f_m", "f_w",
-)  # fmt: skip
+NAMES: tuple[str, ...] = layout.PARAMETERS
 
 DESCRIPTIONS: dict[str, str] = {
     "g": "gravity acceleration",
@@ -87,13 +86,13 @@ UNITS: dict[str, str] = {
     "f_m": "N m s/rad", "f_w": "N m s/rad",
 }  # fmt: skip
 
-# Parameters that may be zero: the motor constants (K_t = 0 is a legal file but an
-# uncontrollable robot, which the design stage reports), frictions and rotor inertia.
-_NONNEGATIVE = frozenset({"J_m", "K_b", "K_t", "f_m", "f_w"})
+#: Parameters that may be zero: the motor constants (K_t = 0 is a legal file but an
+#: uncontrollable robot, which the design stage reports), frictions and rotor inertia.
+NONNEGATIVE = frozenset({"J_m", "K_b", "K_t", "f_m", "f_w"})
 
 #: The magnitudes a balancing robot can have, (low, high) in SI units: from a robot
 #: the size of a matchbox to one that carries a person, and beyond by a margin.
-#: A value outside is refused (a zero is allowed where ``_NONNEGATIVE`` allows it):
+#: A value outside is refused (a zero is allowed where ``NONNEGATIVE`` allows it):
 #: such numbers are typing or unit errors, and magnitudes like 1e-300 make the exact
 #: rational arithmetic of the design take minutes.
 PLAUSIBLE: dict[str, tuple[float, float]] = {
@@ -103,12 +102,6 @@ PLAUSIBLE: dict[str, tuple[float, float]] = {
     "R_m": (1e-4, 1e4), "K_b": (1e-6, 1e2), "K_t": (1e-6, 1e2), "n": (1e-2, 1e4),
     "f_m": (1e-12, 1e3), "f_w": (1e-12, 1e3),
 }  # fmt: skip
-
-#: One SymPy symbol per parameter, with its sign as an assumption.
-SYMBOLS: dict[str, sp.Symbol] = {
-    name: sp.Symbol(name, **({"nonnegative": True} if name in _NONNEGATIVE else {"positive": True}))
-    for name in NAMES
-}
 
 _Rule = Callable[[Mapping[str, float]], float]
 
@@ -202,10 +195,6 @@ class Parameters:
         """Values by name, in the order of :data:`NAMES`."""
         return {name: float(getattr(self, name)) for name in NAMES}
 
-    def substitutions(self) -> dict[sp.Symbol, float]:
-        """``{symbol: value}`` for ``expr.subs(...)`` / ``xreplace``."""
-        return {SYMBOLS[name]: float(getattr(self, name)) for name in NAMES}
-
     def replace(self, **changes: float) -> Parameters:
         """A copy with some values changed (derived ones are *not* recomputed)."""
         for name in changes:
@@ -233,7 +222,7 @@ def _check_value(name: str, value: object, where: str) -> float:
         raise ParameterError(f"{what} must be finite, got an integer of ~{digits} digits") from None
     if not math.isfinite(value):
         raise ParameterError(f"{what} must be finite, got {value!r}")
-    if name in _NONNEGATIVE:
+    if name in NONNEGATIVE:
         if value < 0:
             raise ParameterError(f"{what} must be >= 0, got {value!r}")
         if value == 0:
@@ -242,7 +231,7 @@ def _check_value(name: str, value: object, where: str) -> float:
         raise ParameterError(f"{what} must be > 0, got {value!r}")
     low, high = PLAUSIBLE[name]
     if not low <= value <= high:
-        zero = "0 or " if name in _NONNEGATIVE else ""
+        zero = "0 or " if name in NONNEGATIVE else ""
         raise ParameterError(
             f"{what} = {value!r} {UNITS[name]} is outside the plausible range "
             f"{zero}[{low:g}, {high:g}] {UNITS[name]} (a unit or typing error?)"

@@ -7,8 +7,8 @@ import json
 import numpy as np
 
 from . import __version__
-from .design import ControllerDesign, design_controllers
-from .mechanics import STATE_NAMES
+from .design.controllers import ControllerDesign, design_controllers
+from .model.mechanics import STATE_NAMES
 from .parameters import Parameters
 
 __all__ = ["build", "to_json", "to_text"]
@@ -38,7 +38,7 @@ def _lqr(design) -> dict:
 
 
 def build(params: Parameters, design: ControllerDesign | None = None) -> dict:
-    """The report of SPEC §8 for ``params``.
+    """The report for ``params`` (what ``twr-symbolic report --json`` prints).
 
     Parameters
     ----------

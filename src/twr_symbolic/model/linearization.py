@@ -18,20 +18,9 @@ from dataclasses import dataclass
 import numpy as np
 import sympy as sp
 
-from .mechanics import (
-    INPUTS,
-    STATE,
-    EquationsOfMotion,
-    phi,
-    phi_dot,
-    psi,
-    psi_dot,
-    q,
-    q_dot,
-    theta,
-    theta_dot,
-)
-from .parameters import NAMES, SYMBOLS, Parameters
+from ..parameters import NAMES, Parameters
+from .mechanics import EquationsOfMotion, q, q_dot
+from .symbols import INPUTS, PITCH_STATE, STATE, SYMBOLS, YAW_STATE
 
 __all__ = [
     "INPUT_MAP",
@@ -45,8 +34,6 @@ __all__ = [
     "u2",
 ]
 
-PITCH_STATE = sp.Matrix([theta, psi, theta_dot, psi_dot])
-YAW_STATE = sp.Matrix([phi, phi_dot])
 u1, u2 = sp.symbols("u1 u2", real=True)
 
 #: v = INPUT_MAP · [u1, u2] with u1 = v_l + v_r, u2 = v_r − v_l.

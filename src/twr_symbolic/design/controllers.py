@@ -1,15 +1,6 @@
 """The controller designs for one parameter set: flat output, LQR and backstepping (§III–IV).
 
-Default backstepping gains, and how they were chosen (``derivation/05_backstepping.py``):
-
-* pitch, c = (15, 15, 15, 15). With equal gains the error system's poles are
-  −c ± 1.618i and −c ± 0.618i, so one number sets the speed. From an initial
-  tilt ψ0 = 0.1 rad on the linear model the peak motor voltage grows with c
-  (1.8 V at c = 5, 4.5 V at c = 15, 7.2 V at c = 20); c = 15 is the largest round
-  value below ~60 % of the 8 V limit, keeping headroom for the nonlinear plant and
-  for tracking. It settles ψ to the 2 % band in about 0.7 s.
-* yaw, c = (20, 20): poles −20 ± i. A 1 rad yaw step on the linear model settles
-  to the 2 % band in 0.29 s (the paper reports about 0.3 s) with |v_l,r| ≤ 3.8 V.
+The default gains and their rationale: :mod:`twr_symbolic.design.options`.
 """
 
 from __future__ import annotations
@@ -21,11 +12,8 @@ from dataclasses import dataclass
 import numpy as np
 import sympy as sp
 
-from . import backstepping, flatness, lqr
-from .errors import DesignError, InputError
-from .linearization import (
-    PITCH_STATE,
-    YAW_STATE,
+from ..errors import DesignError, InputError
+from ..model.linearization import (
     LinearModel,
     NumericLinearModel,
     evaluate,
@@ -34,8 +22,11 @@ from .linearization import (
     u1,
     u2,
 )
-from .mechanics import derive
-from .parameters import Parameters
+from ..model.mechanics import derive
+from ..model.symbols import PITCH_REFERENCE, PITCH_STATE, YAW_REFERENCE, YAW_STATE
+from ..parameters import Parameters
+from . import backstepping, flatness, lqr
+from .options import DEFAULT_PITCH_GAINS, DEFAULT_YAW_GAINS
 
 __all__ = [
     "DEFAULT_PITCH_GAINS",
@@ -47,14 +38,10 @@ __all__ = [
     "design_controllers",
 ]
 
-DEFAULT_PITCH_GAINS: tuple[float, ...] = (15.0, 15.0, 15.0, 15.0)
-DEFAULT_YAW_GAINS: tuple[float, ...] = (20.0, 20.0)
 
-#: z = T x of eq. (23); the pitch reference [y_d, ẏ_d, ÿ_d, y⃛_d, y_d⁽⁴⁾] and the
-#: yaw reference [φ_d, φ̇_d, φ̈_d].
+#: z = T x of eq. (23). The references are ``model.symbols.PITCH_REFERENCE``
+#: [y_d, ẏ_d, ÿ_d, y⃛_d, y_d⁽⁴⁾] and ``YAW_REFERENCE`` [φ_d, φ̇_d, φ̈_d].
 FLAT_STATE: tuple[sp.Symbol, ...] = sp.symbols("z1:5", real=True)
-PITCH_REFERENCE: tuple[sp.Symbol, ...] = backstepping.reference_symbols(4, "y_d")
-YAW_REFERENCE: tuple[sp.Symbol, ...] = backstepping.reference_symbols(2, "phi_d")
 
 
 @dataclass(frozen=True)
@@ -127,7 +114,7 @@ def design_controllers(
     Q, R, Q_yaw, R_yaw
         LQR weights (default identity, eq. 26, and R = 1).
     normalization
-        Of the flat output, see :data:`twr_symbolic.flatness.NORMALIZATIONS`.
+        Of the flat output, see :data:`twr_symbolic.design.flatness.NORMALIZATIONS`.
     sample_period
         Of the sampled LQR [s].
 

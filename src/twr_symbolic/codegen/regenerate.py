@@ -1,4 +1,4 @@
-"""``make regenerate-model``: every artefact under ``generated/``, atomically (SPEC §6).
+"""``make regenerate-model``: every artefact under ``generated/``, atomically.
 
 Stages, each logged with its wall time: parameters → equations of motion →
 design → CasADi export → C → compile check → manifest. Everything is written to a
@@ -47,14 +47,16 @@ import casadi as ca
 import numpy as np
 import sympy as sp
 
-from . import __version__, codegen, export, generated, parameters
-from .design import DEFAULT_PITCH_GAINS, DEFAULT_YAW_GAINS, ControllerDesign, design_controllers
-from .errors import InputError, terminate_raises
-from .mechanics import derive
+from .. import __version__, compiler, layout, parameters
+from ..design.controllers import ControllerDesign, design_controllers
+from ..design.options import DEFAULT_PITCH_GAINS, DEFAULT_YAW_GAINS
+from ..errors import InputError, terminate_raises
+from ..model.mechanics import FORMS, derive
+from . import c, export
 
 __all__ = ["DesignOptions", "RegenerationError", "RegenerationResult", "regenerate"]
 
-_DO_NOT_EDIT = generated.DO_NOT_EDIT
+_DO_NOT_EDIT = layout.DO_NOT_EDIT
 
 
 @dataclass(frozen=True)
@@ -118,7 +120,7 @@ def regenerate(
         ``out`` is not a folder regeneration may replace (the message says why).
     twr_symbolic.parameters.ParameterError, twr_symbolic.errors.DesignError
         Bad parameters or design options.
-    twr_symbolic.codegen.CompileError
+    twr_symbolic.compiler.CompileError
         The generated C does not compile cleanly.
     """
     options = options or DesignOptions()
@@ -141,7 +143,7 @@ def regenerate(
             with stage("parameters"):
                 params = parameters.load(params_source)
             with stage("equations of motion"):
-                for form in ("exact", "paper"):
+                for form in FORMS:
                     derive(form)
             with stage("design"):
                 design = options.design(params)
@@ -151,18 +153,19 @@ def regenerate(
                 for name, (function, _) in functions.items():
                     function.save(str(staging / "casadi" / f"{name}.casadi"))
             with stage("C code"):
-                for filename, text in codegen.c_sources(functions).items():
+                for filename, text in c.c_sources(functions).items():
                     _write_text(staging / "c" / filename, text)
+                _write_text(staging / "c" / c.LAYOUT_HEADER, _layout_header(functions))
                 _write_text(staging / "c" / "twr_defaults.h", _defaults_header(params, design))
             if compile_check:
                 with stage("C compile check"), tempfile.TemporaryDirectory() as build:
-                    codegen.compile_c(
-                        [staging / "c" / f"{codegen.C_NAME}.c"], Path(build) / "check.so"
+                    compiler.compile_c(
+                        [staging / "c" / f"{compiler.C_NAME}.c"], Path(build) / "check.so"
                     )
             with stage("manifest"):
                 _write_text(staging / "README.md", _readme(functions))
                 _write_text(staging / "__init__.py", f'"""{_DO_NOT_EDIT}"""\n')
-                _write_text(staging / generated.MARKER, generated.MARKER_TEXT)
+                _write_text(staging / layout.MARKER, layout.MARKER_TEXT)
                 manifest = _manifest(params_source, params, options, design, functions, staging)
                 _write_text(staging / "manifest.json", _json(manifest))
             _check_replaceable(out)  # again: the target may have changed meanwhile
@@ -209,12 +212,12 @@ def _check_replaceable(out: Path) -> None:
         raise RegenerationError(f"refusing to replace {out}: it is a version-control checkout")
     if not any(out.iterdir()):
         return
-    if not generated.is_generated(out):
+    if not layout.is_generated(out):
         raise RegenerationError(
             f"refusing to replace {out}: it was not written by twr-symbolic regenerate "
-            f"(no {generated.MARKER} marker); choose a new or empty folder"
+            f"(no {layout.MARKER} marker); choose a new or empty folder"
         )
-    foreign = generated.foreign_files(out)
+    foreign = layout.foreign_files(out)
     if foreign:
         raise RegenerationError(
             f"refusing to replace {out}: it holds {len(foreign)} file(s) regeneration did not "
@@ -249,7 +252,7 @@ def _recover(out: Path, log: Callable[[str], None]) -> None:
     """
     previous = _sibling(out, "previous")
     if previous.is_dir() and not previous.is_symlink():
-        if not generated.is_generated(previous):
+        if not layout.is_generated(previous):
             raise RegenerationError(
                 f"{previous} is in the way and was not written by twr-symbolic; move it away"
             )
@@ -310,9 +313,16 @@ def _swap(staging: Path, out: Path) -> None:
         signal.pthread_sigmask(signal.SIG_SETMASK, blocked)
 
 
+def _layout_header(functions) -> str:
+    """twr_layout.h, with the largest k of the generated lumped pairs."""
+    sources = {layout.lumped_source(name) for name in functions} - {None}
+    max_lumped = max(functions[name].function.nnz_out(0) for name in sources)
+    return c.layout_header(layout.PARAMETERS, max_lumped)
+
+
 def _defaults_header(params, design) -> str:
-    return codegen.defaults_header(
-        dict(zip(parameters.NAMES, _floats(params.as_vector()))),
+    return c.defaults_header(
+        params.as_dict(),
         {
             "LQR_PITCH_K": _floats(design.lqr_pitch.K.ravel()),
             "LQR_YAW_K": _floats(design.lqr_yaw.K.ravel()),
@@ -350,7 +360,7 @@ def _signature(function: ca.Function) -> dict:
 def _manifest(params_source, params, options, design, functions, staging: Path) -> dict:
     source = str(params_source)
     inputs = {
-        "parameters": dict(zip(parameters.NAMES, _floats(params.as_vector()))),
+        "parameters": params.as_dict(),
         "design": {
             "flat_normalization": options.flat_normalization,
             "lqr_Q": _floats(design.lqr_pitch.Q),
@@ -359,12 +369,16 @@ def _manifest(params_source, params, options, design, functions, staging: Path) 
         "tools": {"twr-symbolic": __version__, "sympy": sp.__version__, "casadi": ca.__version__},
     }
     digest = hashlib.sha256(json.dumps(inputs, sort_keys=True).encode()).hexdigest()
-    defaults = {
-        "twr_backstepping_pitch": {"c": _floats(design.pitch_gains)},
-        "twr_backstepping_yaw": {"c": _floats(design.yaw_gains)},
-        "twr_state_feedback_pitch": {"K": _floats(design.lqr_pitch.K.ravel())},
-        "twr_state_feedback_yaw": {"K": _floats(design.lqr_yaw.K.ravel())},
+    gains = {
+        "lqr": (design.lqr_pitch.K.ravel(), design.lqr_yaw.K.ravel()),
+        "backstepping": (design.pitch_gains, design.yaw_gains),
     }
+    defaults = {
+        law: {layout.GAIN_SLOT[controller]: _floats(values)}
+        for controller in layout.CONTROLLERS
+        for law, values in zip(layout.LAWS[controller], gains[controller])
+    }
+    linear = design.linear
     files = {
         str(p.relative_to(staging)): hashlib.sha256(p.read_bytes()).hexdigest()
         for p in sorted(staging.rglob("*"))
@@ -373,23 +387,21 @@ def _manifest(params_source, params, options, design, functions, staging: Path) 
     manifest = {
         "note": _DO_NOT_EDIT,
         "parameter_source": source if source in parameters.PRESETS else Path(source).name,
-        "parameter_order": list(parameters.NAMES),
+        "parameter_order": list(layout.PARAMETERS),
         **inputs,
         "input_hash": "sha256:" + digest,
         "default_inputs": defaults,
-        "gains": {
-            "lqr_pitch_K": _floats(design.lqr_pitch.K.ravel()),
-            "lqr_yaw_K": _floats(design.lqr_yaw.K.ravel()),
-            "backstepping_pitch_c": _floats(design.pitch_gains),
-            "backstepping_yaw_c": _floats(design.yaw_gains),
+        "linear_model": {
+            key: _floats(getattr(linear, key)) for key in ("pitch_A", "pitch_B", "yaw_A", "yaw_B")
         },
+        "layout": layout.manifest_section(layout.PARAMETERS),
         "functions": {
             name: {"doc": doc, **_signature(function)}
             for name, (function, doc) in functions.items()
         },
         "files": files,
     }
-    return {**manifest, "manifest_hash": generated.manifest_digest(manifest)}
+    return {**manifest, "manifest_hash": layout.manifest_digest(manifest)}
 
 
 def _readme(functions) -> str:

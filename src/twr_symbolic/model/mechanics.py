@@ -5,7 +5,7 @@ Coordinates (paper Fig. 1, NXTway-GS convention)
     The axle centre (x, y) moves under the nonholonomic rolling constraint
     ẋ = R θ̇ cos φ, ẏ = R θ̇ sin φ.
 
-Two forms (SPEC §2)
+Two forms (see ``docs/conventions.md``)
     ``paper``  the constraint substituted into the Lagrangian before the
                Euler-Lagrange equations are formed (what the paper and the
                NXTway-GS model do);
@@ -25,7 +25,23 @@ from typing import Literal
 
 import sympy as sp
 
-from .parameters import SYMBOLS
+from .symbols import (
+    INPUTS,
+    LATEX_NAMES,
+    STATE,
+    SYMBOLS,
+    phi,
+    phi_ddot,
+    phi_dot,
+    psi,
+    psi_ddot,
+    psi_dot,
+    theta,
+    theta_ddot,
+    theta_dot,
+    v_l,
+    v_r,
+)
 
 __all__ = [
     "FORMS",
@@ -62,31 +78,16 @@ __all__ = [
 Form = Literal["paper", "exact"]
 FORMS: tuple[str, ...] = ("exact", "paper")
 
-g, m, R, J_w, M, W, D, H, L, J_psi, J_phi, J_m, R_m, K_b, K_t, n, f_m, f_w = (
-    SYMBOLS[name] for name in SYMBOLS
-)
-
-# Generalized coordinates, velocities and accelerations as plain symbols: the total
-# time derivative is applied by the chain rule (``_time_derivative``).
-theta, psi, phi = sp.symbols("theta psi phi", real=True)
-theta_dot, psi_dot, phi_dot = sp.symbols("theta_dot psi_dot phi_dot", real=True)
-theta_ddot, psi_ddot, phi_ddot = sp.symbols("theta_ddot psi_ddot phi_ddot", real=True)
-v_l, v_r = sp.symbols("v_l v_r", real=True)
+g, m, R, J_w, M, W, L = (SYMBOLS[k] for k in ("g", "m", "R", "J_w", "M", "W", "L"))
+J_psi, J_phi, J_m = (SYMBOLS[k] for k in ("J_psi", "J_phi", "J_m"))
+R_m, K_b, K_t, n, f_m, f_w = (SYMBOLS[k] for k in ("R_m", "K_b", "K_t", "n", "f_m", "f_w"))
 
 q = sp.Matrix([theta, psi, phi])
 q_dot = sp.Matrix([theta_dot, psi_dot, phi_dot])
 q_ddot = sp.Matrix([theta_ddot, psi_ddot, phi_ddot])
 
-#: State x = [θ, ψ, θ̇, ψ̇, φ, φ̇] (x1..x6 of the paper) and inputs v = [v_l, v_r].
-STATE = sp.Matrix([theta, psi, theta_dot, psi_dot, phi, phi_dot])
-INPUTS = sp.Matrix([v_l, v_r])
-STATE_NAMES: tuple[str, ...] = ("theta", "psi", "theta_dot", "psi_dot", "phi", "phi_dot")
-
-#: ``sympy.latex(expr, symbol_names=LATEX_NAMES)`` renders the rates with dots.
-LATEX_NAMES: dict[sp.Symbol, str] = {
-    theta_dot: r"\dot\theta", psi_dot: r"\dot\psi", phi_dot: r"\dot\phi",
-    theta_ddot: r"\ddot\theta", psi_ddot: r"\ddot\psi", phi_ddot: r"\ddot\phi",
-}  # fmt: skip
+#: The state's names (x1..x6 of the paper), as in ``twr_symbolic.layout.STATE``.
+STATE_NAMES: tuple[str, ...] = tuple(str(s) for s in STATE)
 
 # The axle centre, only needed by the exact form.
 x, y = sp.symbols("x y", real=True)

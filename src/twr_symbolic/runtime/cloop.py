@@ -1,8 +1,10 @@
-"""The plain-C closed loop (``twr_symbolic/c/twr_loop.c``) called from Python.
+"""The plain-C closed loop (``runtime/c/twr_loop.c``) called from Python.
 
-The same loop as :func:`twr_symbolic.runtime.run`, compiled once with the generated C
-into a shared library (cached like the C backend) and called through ``ctypes``
-for batch runs; the results agree with the Python runtime to 1e-9.
+The same loop as :func:`twr_symbolic.runtime.loop.run`, compiled once with the
+generated C into a shared library (cached like the C backend) and called through
+``ctypes`` for batch runs; the results agree with the Python runtime to 1e-9. The
+settings record, the enumerations and the widths are those of
+:mod:`twr_symbolic.layout` (in C: the generated ``twr_layout.h``).
 """
 
 from __future__ import annotations
@@ -18,35 +20,27 @@ from typing import NamedTuple
 
 import numpy as np
 
-from . import generated
-from .errors import SettingsError
-from .runtime import LoopSettings, Trajectory, run_inputs
+from .. import layout
+from ..errors import SettingsError
+from . import artefacts
+from .loop import LoopSettings, Trajectory, run_inputs
 
 __all__ = ["Batch", "PreparedRun", "library", "run", "run_batch", "run_many", "runtime_sources"]
 
-_PLANT = {"linear": 0, "paper": 1, "exact": 2}
-_CONTROLLER = {"lqr": 0, "backstepping": 1}
 _double_p = ctypes.POINTER(ctypes.c_double)
+_C_TYPES = {"int": ctypes.c_int, "long": ctypes.c_long, "real": ctypes.c_double, "array": _double_p}
+_N_STATE, _N_LOOP = len(layout.STATE), len(layout.LOOP_STATE)
 
 
 class _Settings(ctypes.Structure):
-    _fields_ = [
-        ("plant", ctypes.c_int),
-        ("controller", ctypes.c_int),
-        ("sample_period", ctypes.c_double),
-        ("substeps", ctypes.c_int),
-        ("v_max", ctypes.c_double),
-        ("p", _double_p),
-        ("pitch_gains", _double_p),
-        ("yaw_gains", _double_p),
-        ("encoder_counts", ctypes.c_long),
-        ("delay", ctypes.c_int),
-    ]
+    """``twr_loop_settings`` (double precision), field by field from the layout."""
+
+    _fields_ = [(f.name, _C_TYPES[f.kind]) for f in layout.LOOP_SETTINGS]
 
 
 def runtime_sources() -> Path:
     """The folder of the hand-written C runtime (twr_loop.c, twr_loop.h, twr_demo.c)."""
-    return Path(str(importlib.resources.files("twr_symbolic") / "c"))
+    return Path(str(importlib.resources.files("twr_symbolic.runtime") / "c"))
 
 
 @functools.cache
@@ -68,17 +62,25 @@ def _load(path: str) -> ctypes.CDLL:
 
 def library(directory=None) -> ctypes.CDLL:
     """The compiled loop over the generated C of ``directory`` (default artefacts)."""
-    path = generated.shared_library(directory, (runtime_sources() / "twr_loop.c",))
+    path = artefacts.shared_library(directory, (runtime_sources() / "twr_loop.c",))
     return _load(str(path))
 
 
 def _c_settings(settings: LoopSettings, p, g_pitch, g_yaw) -> _Settings:
     """The C loop's settings; the arrays must outlive it (only pointers are kept)."""
-    return _Settings(
-        _PLANT[settings.plant], _CONTROLLER[settings.controller], settings.sample_period,
-        settings.substeps, settings.v_max, _pointer(p), _pointer(g_pitch), _pointer(g_yaw),
-        settings.sensors.encoder_counts or 0, settings.sensors.delay,
-    )  # fmt: skip
+    values = {
+        "plant": layout.PLANTS.index(settings.plant),
+        "controller": layout.CONTROLLERS.index(settings.controller),
+        "sample_period": settings.sample_period,
+        "substeps": settings.substeps,
+        "v_max": settings.v_max,
+        "p": _pointer(p),
+        "pitch_gains": _pointer(g_pitch),
+        "yaw_gains": _pointer(g_yaw),
+        "encoder_counts": settings.sensors.encoder_counts or 0,
+        "delay": settings.sensors.delay,
+    }
+    return _Settings(**{f.name: values[f.name] for f in layout.LOOP_SETTINGS})
 
 
 def _pointer(array: np.ndarray):
@@ -93,12 +95,15 @@ class PreparedRun:
     """
 
     def __init__(self, x0, yd, phid, settings: LoopSettings, p, gains, *, directory=None):
-        self._x0, self.yd, self.phid, p, (g_pitch, g_yaw) = run_inputs(x0, yd, phid, p, gains)
+        self._x0, self.yd, self.phid, p, (g_pitch, g_yaw) = run_inputs(
+            x0, yd, phid, p, gains, directory
+        )
         n = len(self.yd)
         self.settings = settings
         self._noise = settings.sensors.noise(n)
         self._arrays = [p, g_pitch, g_yaw]  # the C settings point into these
-        self.states, self.voltages = np.zeros((n + 1, 8)), np.zeros((n, 2))
+        self.states = np.zeros((n + 1, _N_LOOP))
+        self.voltages = np.zeros((n, len(layout.INPUTS)))
         self._settings = _c_settings(settings, p, g_pitch, g_yaw)
         self._function = library(directory).twr_loop_run
         self._fell = ctypes.c_int(0)
@@ -124,7 +129,7 @@ class PreparedRun:
 
 
 def run(x0, yd, phid, settings: LoopSettings, p, gains, *, directory=None) -> Trajectory:
-    """:func:`twr_symbolic.runtime.run`, in C. Same arguments, same result."""
+    """:func:`twr_symbolic.runtime.loop.run`, in C. Same arguments, same result."""
     prepared = PreparedRun(x0, yd, phid, settings, p, gains, directory=directory)
     prepared()
     return prepared.trajectory()
@@ -180,7 +185,8 @@ def run_batch(
     Parameters
     ----------
     x0, p
-        (runs, 6) initial states and (runs, 18) plant parameters.
+        (runs, n_x) initial states and (runs, n_p) plant parameters, in the artefacts'
+        parameter order.
     yd, phid
         The references of every run, (n, 5) and (n, 3).
     settings, gains
@@ -192,12 +198,14 @@ def run_batch(
     """
     x0 = np.ascontiguousarray(np.atleast_2d(x0), dtype=float)
     p = np.ascontiguousarray(np.atleast_2d(p), dtype=float)
-    runs = len(p)
-    if x0.shape != (runs, 6) or p.shape[1:] != (18,):
-        raise SettingsError(f"expected x0 (runs, 6) and p (runs, 18), got {x0.shape} and {p.shape}")
+    runs, n_p = len(p), len(artefacts.parameter_order(directory))
+    if x0.shape != (runs, _N_STATE) or p.shape[1:] != (n_p,):
+        raise SettingsError(
+            f"expected x0 (runs, {_N_STATE}) and p (runs, {n_p}), got {x0.shape} and {p.shape}"
+        )
     if not (np.all(np.isfinite(x0)) and np.all(np.isfinite(p))):
         raise SettingsError("x0 and p must be finite")
-    _, yd, phid, _, (g_pitch, g_yaw) = run_inputs(x0[0], yd, phid, p[0], gains)
+    _, yd, phid, _, (g_pitch, g_yaw) = run_inputs(x0[0], yd, phid, p[0], gains, directory)
     n = len(yd)
     if gyro_noise is None and settings.sensors.gyro_noise > 0:
         raise SettingsError("run_batch takes the gyro noise of each run as gyro_noise (runs, n)")
@@ -207,7 +215,7 @@ def run_batch(
             raise SettingsError(
                 f"gyro_noise must be (runs, n) = {(runs, n)}, got {gyro_noise.shape}"
             )
-    final = np.zeros((runs, 8))
+    final = np.zeros((runs, _N_LOOP))
     done, fell = np.zeros(runs, dtype=ctypes.c_long), np.zeros(runs, dtype=ctypes.c_int)
     c_settings = _c_settings(settings, p, g_pitch, g_yaw)
     function = library(directory).twr_loop_batch

@@ -1,4 +1,4 @@
-"""Closed-loop performance metrics on sampled signals (SPEC §7)."""
+"""Closed-loop performance metrics on sampled signals."""
 
 from __future__ import annotations
 

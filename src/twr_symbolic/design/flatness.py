@@ -19,14 +19,12 @@ from dataclasses import dataclass
 import numpy as np
 import sympy as sp
 
-from .errors import DesignError
+from ..errors import DesignError
 from .lie import controllability_matrix
+from .options import NORMALIZATIONS
 
-__all__ = ["NORMALIZATIONS", "FlatTransform", "flat_transform", "reference_state"]
+__all__ = ["NORMALIZATIONS", "FlatTransform", "flat_transform", "reference_state", "tracking_law"]
 
-#: How c is scaled: the pitch (ψ) coefficient 1 (the paper's), the wheel angle (θ)
-#: coefficient 1, or the input gain b = 1.
-NORMALIZATIONS: tuple[str, ...] = ("pitch", "theta", "unit-gain")
 _NORMALIZED_INDEX = {"pitch": 1, "theta": 0}
 
 
@@ -84,7 +82,7 @@ def flat_transform(
     ----------
     A, B
         (n, n) and (n, 1) SymPy matrices: exact numbers (e.g.
-        :func:`twr_symbolic.linearization.exact`) or symbols.
+        :func:`twr_symbolic.model.linearization.exact`) or symbols.
     normalization
         One of :data:`NORMALIZATIONS`; ``"pitch"`` reproduces eq. (23).
     name
@@ -132,27 +130,8 @@ def flat_transform(
     )
 
 
-def require_controllable(ctrb: np.ndarray, name: str) -> None:
-    """Raise :class:`DesignError` naming ``name`` unless the controllability matrix has full rank.
-
-    The rank is decided on the column-scaled matrix (the columns of [B, AB, …]
-    grow like |A|^k, so an unscaled SVD would call a healthy system singular).
-    """
-    norms = np.linalg.norm(ctrb, axis=0)
-    if np.any(norms == 0):
-        rank = int(np.linalg.matrix_rank(ctrb))
-    else:
-        rank = int(np.linalg.matrix_rank(ctrb / norms, tol=1e-10))
-    n = ctrb.shape[0]
-    if rank < n:
-        raise DesignError(
-            f"{name} is not controllable to working precision (controllability rank "
-            f"{rank} < {n}); check the motor constants (K_t, K_b, R_m, n) and the masses"
-        )
-
-
 def reference_state(flat: FlatTransform, y_ref: sp.Matrix) -> tuple[sp.Matrix, sp.Expr]:
-    """x_ref = T⁻¹ [y_d, ẏ_d, …, y_d^(n−1)] and the feed-forward u_ff (SPEC §5).
+    """x_ref = T⁻¹ [y_d, ẏ_d, …, y_d^(n−1)] and the feed-forward u_ff.
 
     ``y_ref`` holds y_d and its derivatives up to order n (n + 1 entries, SymPy
     symbols or numbers); u_ff = (y_d^(n) − a · z_ref) / b makes x_ref(t) a solution.
@@ -164,3 +143,14 @@ def reference_state(flat: FlatTransform, y_ref: sp.Matrix) -> tuple[sp.Matrix, s
     x_ref = flat.T_inv * z_ref
     u_ff = (y_ref[n] - (flat.a * z_ref)[0, 0]) / flat.b
     return x_ref, u_ff
+
+
+def tracking_law(K, flat: FlatTransform, x: sp.Matrix, y_ref: sp.Matrix) -> sp.Expr:
+    """u = u_ff − K (x − x_ref): state feedback tracking the flat reference (eqs. 24–28).
+
+    ``K`` is 1×n: numbers (an LQR design's gain) or symbols (a gain input of the
+    generated function); ``y_ref`` = [y_d, ẏ_d, …, y_d^(n)]. Returns the SymPy
+    expression of u.
+    """
+    x_ref, u_ff = reference_state(flat, y_ref)
+    return u_ff - (sp.Matrix(K).reshape(1, flat.order) * (sp.Matrix(x) - x_ref))[0, 0]

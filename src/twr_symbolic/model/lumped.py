@@ -1,4 +1,4 @@
-"""The plants in lumped parameters: what the export evaluates (SPEC §6, issue 6).
+"""The plants in lumped parameters: what the export evaluates.
 
 Every entry of M(q) and f(q, q̇, v), and of A(p) x + B(p) v, is a polynomial in the
 state, the inputs and sin ψ, cos ψ whose coefficients depend on the parameters alone.
@@ -12,7 +12,7 @@ k_i(p): for the exact form k = (K_t n / R_m, L M R, …). Evaluating a plant is 
 which is what a careful hand derivation does, and about half the work of
 evaluating F(x, v, p) from the parameters at every call. ``twr_plant_<form>`` is
 the same computation with k(p) inlined. Substituting k(p) back gives M and f
-exactly (``tests/test_lumped.py``).
+exactly (checked in the tests).
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ import sympy as sp
 
 from . import mechanics
 from .linearization import linearize
-from .mechanics import INPUTS, STATE
+from .symbols import INPUTS, STATE
 
 __all__ = ["LumpedModel", "lump", "lump_expressions", "lumped_plant"]
 

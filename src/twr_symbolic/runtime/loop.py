@@ -1,4 +1,4 @@
-"""The closed loop: generated controllers at a sample period, the generated plant between (SPEC §7).
+"""The closed loop: generated controllers at a sample period, the generated plant between.
 
 Each sample k at t_k = k h:
 
@@ -10,11 +10,13 @@ Each sample k at t_k = k h:
    in ``substeps`` steps, with the planar position ẋ = R θ̇ cos φ, ẏ = R θ̇ sin φ;
 4. a fall, |ψ| > π/2, ends the run (status ``"fell"``, its time in ``fell_at``).
 
-Only generated functions are evaluated (``twr_symbolic.generated``), with either
-backend: one sample (sensors, controller, RK4 step) is a CasADi graph over them and
-``mapaccum`` chains the samples, so a run is one CasADi call. :func:`cloop.run` runs
-the same loop in the plain-C runtime (``twr_symbolic/c/twr_loop.c``); both use the
-``_lumped`` plants and laws, and give the same trajectories.
+Only generated functions are evaluated (:mod:`twr_symbolic.runtime.artefacts`), with
+either backend: one sample (sensors, controller, RK4 step) is a CasADi graph over them
+and ``mapaccum`` chains the samples, so a run is one CasADi call.
+:func:`twr_symbolic.runtime.cloop.run` runs the same loop in the plain-C runtime
+(``runtime/c/twr_loop.c``); both use the ``_lumped`` plants and laws, take their
+orders, widths and defaults from :mod:`twr_symbolic.layout`, read the parameters by
+name in the artefacts' order, and give the same trajectories.
 
 Defaults: h = 1 ms (1 kHz, a usual IMU rate; the fastest closed-loop poles are at
 about 20 rad/s, so the hold's h/2 delay is negligible) and 2 RK4 substeps (the
@@ -25,13 +27,26 @@ accuracy region).
 from __future__ import annotations
 
 import functools
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
 
-from . import generated
-from .errors import SettingsError, integer_setting, number_setting
+from .. import layout
+from ..errors import SettingsError, integer_setting, number_setting
+from ..layout import (
+    CONTROLLERS,
+    DEFAULT_SAMPLE_PERIOD,
+    DEFAULT_SUBSTEPS,
+    DEFAULT_V_MAX,
+    FALL_ANGLE,
+    MAX_DELAY,
+    MAX_ENCODER_COUNTS,
+    MAX_SAMPLES,
+    PLANTS,
+)
+from . import artefacts
 
 __all__ = [
     "CONTROLLERS",
@@ -46,22 +61,13 @@ __all__ = [
     "Trajectory",
     "controller_gains",
     "run",
+    "run_inputs",
 ]
 
-PLANTS = ("linear", "paper", "exact")
-CONTROLLERS = ("lqr", "backstepping")
-DEFAULT_SAMPLE_PERIOD = 1e-3
-DEFAULT_SUBSTEPS = 2
-DEFAULT_V_MAX = 8.0
-FALL_ANGLE = np.pi / 2
-#: The longest sensor delay [samples] both loops hold (the C loop's ring buffer).
-MAX_DELAY = 64
-#: The most samples in one run (10 min at 1 kHz): memory stays below ~100 MB.
-MAX_SAMPLES = 600_000
-#: The largest encoder resolution [counts per revolution] (a C ``long`` on every target).
-MAX_ENCODER_COUNTS = 2**31 - 1
-_R, _W = 2, 5  # indices of the wheel radius and the track width in the parameter vector
-_N_PARAMETERS = 18
+_N_STATE, _N_LOOP = len(layout.STATE), len(layout.LOOP_STATE)
+_N_PITCH, _N_YAW = len(layout.PITCH_STATE), len(layout.YAW_STATE)
+_N_YD, _N_PHID = len(layout.PITCH_REFERENCE), len(layout.YAW_REFERENCE)
+_X = {name: i for i, name in enumerate(layout.STATE)}  # index of each state by name
 
 
 @dataclass(frozen=True)
@@ -161,12 +167,12 @@ class Trajectory:
     @classmethod
     def from_loop(cls, states, voltages, yd, phid, done: int, fell: bool, h: float):
         """Cut the loop's buffers ((n+1, 8) states [x, X, Y], (n, 2) v) at ``done`` samples."""
-        x = states[: done + 1, :6]
+        x = states[: done + 1, :_N_STATE]
         status = "ok" if not fell else "fell" if np.all(np.isfinite(x[-1])) else "diverged"
         return cls(
             t=np.arange(done + 1) * h,
             x=x,
-            position=states[: done + 1, 6:],
+            position=states[: done + 1, _N_STATE:],
             v=voltages[:done],
             yd=yd[:done],
             phid=phid[:done],
@@ -177,32 +183,23 @@ class Trajectory:
 
 def controller_gains(controller: str, directory=None) -> tuple[np.ndarray, np.ndarray]:
     """The recorded defaults: LQR K (pitch 4, yaw 2) or backstepping c (4, 2)."""
-    defaults = generated.manifest(directory)["default_inputs"]
-    if controller == "lqr":
-        keys = ("twr_state_feedback_pitch", "K"), ("twr_state_feedback_yaw", "K")
-    else:
-        keys = ("twr_backstepping_pitch", "c"), ("twr_backstepping_yaw", "c")
-    return tuple(np.array(defaults[name][slot], dtype=float) for name, slot in keys)
-
-
-_CONTROL_FUNCTIONS = {
-    "lqr": ("twr_state_feedback_pitch", "twr_state_feedback_yaw"),
-    "backstepping": ("twr_backstepping_pitch", "twr_backstepping_yaw"),
-}
+    defaults = artefacts.manifest(directory)["default_inputs"]
+    slot = layout.GAIN_SLOT[controller]
+    return tuple(np.array(defaults[law][slot], dtype=float) for law in layout.LAWS[controller])
 
 
 @functools.cache
 def _controller(controller: str, v_max: float, backend: str, directory) -> ca.Function:
-    """(x_meas[6], yd[5], phid[3], g_pitch[4], g_yaw[2]) → v[2], mixed and clipped."""
-    # As the C loop does: the laws with their gains lumped (twr_symbolic.export).
+    """(x_meas, yd, phid, g_pitch, g_yaw) → v = [v_l, v_r], mixed and clipped."""
+    # As the C loop does: the laws with their gains lumped.
     pitch, yaw = (
-        [generated.load(name, backend, directory) for name in generated.lumped_names(law)]
-        for law in _CONTROL_FUNCTIONS[controller]
+        [artefacts.load(name, backend, directory) for name in layout.lumped_names(law)]
+        for law in layout.LAWS[controller]
     )
-    x, yd, phid = ca.MX.sym("x", 6), ca.MX.sym("yd", 5), ca.MX.sym("phid", 3)
-    g_pitch, g_yaw = ca.MX.sym("g_pitch", 4), ca.MX.sym("g_yaw", 2)
-    u1 = pitch[1](x[:4], yd, pitch[0](g_pitch))
-    u2 = yaw[1](x[4:], phid, yaw[0](g_yaw))
+    x, yd, phid = ca.MX.sym("x", _N_STATE), ca.MX.sym("yd", _N_YD), ca.MX.sym("phid", _N_PHID)
+    g_pitch, g_yaw = ca.MX.sym("g_pitch", _N_PITCH), ca.MX.sym("g_yaw", _N_YAW)
+    u1 = pitch[1](x[:_N_PITCH], yd, pitch[0](g_pitch))
+    u2 = yaw[1](x[_N_PITCH:], phid, yaw[0](g_yaw))
     v = ca.vertcat((u1 - u2) / 2, (u1 + u2) / 2)
     v = ca.fmin(ca.fmax(v, -v_max), v_max)
     return ca.Function("twr_control", [x, yd, phid, g_pitch, g_yaw], [v])
@@ -210,18 +207,21 @@ def _controller(controller: str, v_max: float, backend: str, directory) -> ca.Fu
 
 @functools.cache
 def _step(plant: str, h: float, substeps: int, backend: str, directory) -> ca.Function:
-    """(s[8] = [x, X, Y], v[2], p[18]) → s after one sample period of RK4 substeps."""
+    """(s = [x, X, Y], v, p) → s after one sample period of RK4 substeps."""
     lumped, f = (
-        generated.load(name, backend, directory)
-        for name in generated.lumped_names(f"twr_plant_{plant}")
+        artefacts.load(name, backend, directory)
+        for name in layout.lumped_names(layout.plant_function(plant))
     )
-    s, v, p = ca.MX.sym("s", 8), ca.MX.sym("v", 2), ca.MX.sym("p", 18)
+    order = artefacts.parameter_order(directory)
+    s, v = ca.MX.sym("s", _N_LOOP), ca.MX.sym("v", len(layout.INPUTS))
+    p = ca.MX.sym("p", len(order))
     k = lumped(p)  # as the C loop does: the same k at every stage
+    radius = p[order.index("R")]
 
     def rate(state):
-        x = state[:6]
-        speed = p[_R] * x[2]
-        return ca.vertcat(f(x, v, k), speed * ca.cos(x[4]), speed * ca.sin(x[4]))
+        x = state[:_N_STATE]
+        speed, heading = radius * x[_X["theta_dot"]], x[_X["phi"]]
+        return ca.vertcat(f(x, v, k), speed * ca.cos(heading), speed * ca.sin(heading))
 
     dt = h / substeps
     state = s
@@ -234,26 +234,27 @@ def _step(plant: str, h: float, substeps: int, backend: str, directory) -> ca.Fu
     return ca.Function("twr_step", [s, v, p], [state])
 
 
-def _measure(x, noise, p, encoder_counts: int | None):
+def _measure(x, noise, p, order: tuple[str, ...], encoder_counts: int | None):
     """The measured state (CasADi): quantized wheel angles, gyro noise on ψ̇ (no delay)."""
-    y = [x[i] for i in range(6)]
+    y = [x[i] for i in range(_N_STATE)]
+    theta, phi, psi_dot = _X["theta"], _X["phi"], _X["psi_dot"]
     if encoder_counts is not None:
         q = 2 * np.pi / encoder_counts
-        half_track = p[_W] / (2 * p[_R])
-        left = ca.floor((y[0] - half_track * y[4]) / q + 0.5) * q
-        right = ca.floor((y[0] + half_track * y[4]) / q + 0.5) * q
-        y[0], y[4] = (left + right) / 2, (right - left) / (2 * half_track)
-    y[3] = y[3] + noise
+        half_track = p[order.index("W")] / (2 * p[order.index("R")])
+        left = ca.floor((y[theta] - half_track * y[phi]) / q + 0.5) * q
+        right = ca.floor((y[theta] + half_track * y[phi]) / q + 0.5) * q
+        y[theta], y[phi] = (left + right) / 2, (right - left) / (2 * half_track)
+    y[psi_dot] = y[psi_dot] + noise
     return ca.vertcat(*y)
 
 
 def _loop(settings: LoopSettings, n: int, backend: str, directory) -> tuple[ca.Function, ...]:
     """(measure, the n-sample loop) of ``settings`` as CasADi functions.
 
-    One sample maps s = [x (6), X, Y, the last ``delay`` measurements (6 each, oldest
-    first)] to the next s and the voltages v; ``mapaccum`` chains n of them, so the
-    whole run is one call (a Python loop over the samples costs ~100 µs each). The
-    graph does not depend on the noise's level or seed (the noise is an input).
+    One sample maps s = [x, X, Y, the last ``delay`` measurements (oldest first)] to
+    the next s and the voltages v; ``mapaccum`` chains n of them, so the whole run is
+    one call (a Python loop over the samples costs ~100 µs each). The graph does not
+    depend on the noise's level or seed (the noise is an input).
     """
     sensors = settings.sensors
     return _loop_graph(
@@ -268,16 +269,20 @@ def _loop_graph(
 ) -> tuple[ca.Function, ...]:
     control = _controller(controller, v_max, backend, directory)
     step = _step(plant, h, substeps, backend, directory)
-    s = ca.MX.sym("s", 8 + 6 * delay)
-    yd, phid, noise = ca.MX.sym("yd", 5), ca.MX.sym("phid", 3), ca.MX.sym("noise")
-    p, g_pitch, g_yaw = ca.MX.sym("p", 18), ca.MX.sym("g_pitch", 4), ca.MX.sym("g_yaw", 2)
-    x = ca.MX.sym("x", 6)
-    measure = ca.Function("twr_measure", [x, noise, p], [_measure(x, noise, p, encoder_counts)])
-    y = measure(s[:6], noise, p)
-    history = s[8:]
-    seen = history[:6] if delay else y  # measured[max(k − delay, 0)]
+    order = artefacts.parameter_order(directory)
+    s = ca.MX.sym("s", _N_LOOP + _N_STATE * delay)
+    yd, phid, noise = ca.MX.sym("yd", _N_YD), ca.MX.sym("phid", _N_PHID), ca.MX.sym("noise")
+    p = ca.MX.sym("p", len(order))
+    g_pitch, g_yaw = ca.MX.sym("g_pitch", _N_PITCH), ca.MX.sym("g_yaw", _N_YAW)
+    x = ca.MX.sym("x", _N_STATE)
+    measured = _measure(x, noise, p, order, encoder_counts)
+    measure = ca.Function("twr_measure", [x, noise, p], [measured])
+    y = measure(s[:_N_STATE], noise, p)
+    history = s[_N_LOOP:]
+    seen = history[:_N_STATE] if delay else y  # measured[max(k − delay, 0)]
     v = control(seen, yd, phid, g_pitch, g_yaw)
-    following = ca.vertcat(step(s[:8], v, p), history[6:], y) if delay else step(s[:8], v, p)
+    now = step(s[:_N_LOOP], v, p)
+    following = ca.vertcat(now, history[_N_STATE:], y) if delay else now
     sample = ca.Function("twr_sample", [s, yd, phid, noise, p, g_pitch, g_yaw], [following, v])
     return measure, sample.mapaccum(n)
 
@@ -294,24 +299,28 @@ def _array(name: str, value, shape: tuple, shown: str | None = None) -> np.ndarr
     return array
 
 
-def run_inputs(x0, yd, phid, p, gains):
+def run_inputs(x0, yd, phid, p, gains, directory=None):
     """The arrays of one run, checked as both loops read them (C reads whole rows).
 
-    Returns (x0 (6,), yd (n, 5), phid (n, 3), p (18,), (pitch gains (4,), yaw (2,))),
-    contiguous floats; a :class:`SettingsError` names an array that is not finite or
-    not of its shape, or a run longer than ``MAX_SAMPLES``.
+    ``p`` is given by name (a mapping, or :class:`twr_symbolic.parameters.Parameters`)
+    or as a vector in the artefacts' :func:`~twr_symbolic.runtime.artefacts.parameter_order`.
+    Returns (x0, yd (n, ·), phid (n, ·), p, (pitch gains, yaw gains)), contiguous
+    floats; a :class:`SettingsError` names an array that is not finite or not of its
+    shape, or a run longer than ``MAX_SAMPLES``.
     """
+    if hasattr(p, "as_dict") or isinstance(p, Mapping):
+        p = artefacts.parameter_vector(p, directory)
     yd = np.atleast_2d(np.asarray(yd, dtype=float))
     n = len(yd)
     if not 1 <= n <= MAX_SAMPLES:
         raise SettingsError(f"a run has 1 to {MAX_SAMPLES} samples, got {n}")
     pitch, yaw = gains
     return (
-        _array("x0", x0, (6,)),
-        _array("yd", yd, (n, 5), "(n, 5)"),
-        _array("phid", np.atleast_2d(phid), (n, 3), f"(n, 3) with n = {n} as yd"),
-        _array("p", p, (_N_PARAMETERS,)),
-        (_array("pitch gains", pitch, (4,)), _array("yaw gains", yaw, (2,))),
+        _array("x0", x0, (_N_STATE,)),
+        _array("yd", yd, (n, _N_YD), f"(n, {_N_YD})"),
+        _array("phid", np.atleast_2d(phid), (n, _N_PHID), f"(n, {_N_PHID}) with n = {n} as yd"),
+        _array("p", p, (len(artefacts.parameter_order(directory)),)),
+        (_array("pitch gains", pitch, (_N_PITCH,)), _array("yaw gains", yaw, (_N_YAW,))),
     )
 
 
@@ -337,26 +346,27 @@ def run(
     settings
         Plant, controller, timing, saturation and sensors.
     p
-        The plant's parameters (18, order of ``parameters.NAMES``); they may differ
-        from the ones the controllers were designed for.
+        The plant's parameters, by name (a mapping or ``Parameters``) or in the
+        artefacts' parameter order; they may differ from the ones the controllers
+        were designed for.
     gains
         (pitch, yaw): K[4], K[2] for LQR or c[4], c[2] for backstepping.
     backend
         ``"casadi"`` or ``"c"`` for the generated functions.
     """
-    x0, yd, phid, p, (g_pitch, g_yaw) = run_inputs(x0, yd, phid, p, gains)
+    x0, yd, phid, p, (g_pitch, g_yaw) = run_inputs(x0, yd, phid, p, gains, directory)
     n, h = len(yd), settings.sample_period
     noise = settings.sensors.noise(n)
     measure, loop = _loop(settings, n, backend, directory)
-    s0 = np.concatenate([np.asarray(x0, dtype=float), [0.0, 0.0]])
+    s0 = np.concatenate([x0, np.zeros(_N_LOOP - _N_STATE)])  # the axle starts at X = Y = 0
     # Before the first `delay` samples the controller sees the first measurement.
-    y0 = np.array(measure(s0[:6], noise[0], p)).ravel()
+    y0 = np.array(measure(x0, noise[0], p)).ravel()
     s0 = np.concatenate([s0, np.tile(y0, settings.sensors.delay)])
     s, v = loop(s0, yd.T, phid.T, noise[None, :], p, g_pitch, g_yaw)
-    states = np.vstack([s0[:8], np.array(s).T[:, :8]])
+    states = np.vstack([s0[:_N_LOOP], np.array(s).T[:, :_N_LOOP]])
     voltages = np.array(v).T
     # The loop runs all n samples; the run ends at the first fall (NaN counts as one),
     # which may be the initial state itself.
-    falls = np.flatnonzero(~(np.abs(states[:, 1]) <= FALL_ANGLE))
+    falls = np.flatnonzero(~(np.abs(states[:, _X["psi"]]) <= FALL_ANGLE))
     done = int(falls[0]) if len(falls) else n
     return Trajectory.from_loop(states, voltages, yd, phid, done, len(falls) > 0, h)

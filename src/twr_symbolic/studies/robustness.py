@@ -51,10 +51,12 @@ from pathlib import Path
 
 import numpy as np
 
-from . import cloop, metrics, outputs, runtime, scenarios
-from .errors import SettingsError, integer_setting, number_setting
-from .parameters import NAMES
-from .runtime import CONTROLLERS, PLANTS, LoopSettings, Sensors, Trajectory
+from .. import layout, outputs
+from ..errors import SettingsError, integer_setting, number_setting
+from ..runtime import cloop
+from ..runtime import loop as runtime
+from ..runtime.loop import CONTROLLERS, PLANTS, LoopSettings, Sensors, Trajectory
+from . import metrics, scenarios
 
 __all__ = [
     "STUDY_SCENARIOS",
@@ -70,7 +72,7 @@ __all__ = [
 ]
 
 #: The parameters the mismatch perturbs (all but gravity and the gear ratio).
-UNCERTAIN: tuple[str, ...] = tuple(name for name in NAMES if name not in ("g", "n"))
+UNCERTAIN: tuple[str, ...] = tuple(name for name in layout.PARAMETERS if name not in ("g", "n"))
 #: The scenarios of the study: regulation (settling of ψ) and tracking (flat output).
 STUDY_SCENARIOS = ("balance", "sine")
 DEFAULT_GYRO_NOISE = 0.02  # rad/s
@@ -78,7 +80,6 @@ DEFAULT_ENCODER_COUNTS = 360  # per wheel revolution
 STEADY_STATE_TAIL = 0.1  # the last 10 % of a run, as metrics.steady_state_error
 #: The most samples in one study (about 30 min on two cores; a record takes ~1 kB).
 MAX_RUNS = 100_000
-_UNCERTAIN_INDEX = np.array([NAMES.index(name) for name in UNCERTAIN])
 
 
 @dataclass(frozen=True)
@@ -168,11 +169,12 @@ class RunRecord:
 class StudyResult:
     """The runs of a study, with the plants and sensor seeds they were drawn from.
 
-    ``plants`` (runs, 18) holds each sample's plant parameters (order of
-    ``parameters.NAMES``), ``nominal`` (18,) the design model's.
+    ``plants`` (runs, n_p) holds each sample's plant parameters, ``nominal`` the
+    design model's, both in ``parameter_order`` (the artefacts').
     """
 
     settings: RobustnessSettings
+    parameter_order: tuple[str, ...]
     nominal: np.ndarray
     plants: np.ndarray
     sensor_seeds: tuple[int, ...]
@@ -197,18 +199,23 @@ class StudyResult:
         }
 
 
-def draw_samples(settings: RobustnessSettings, nominal: np.ndarray) -> tuple[np.ndarray, list]:
-    """Each sample's plant parameters (runs, 18) and sensor seed.
+def draw_samples(
+    settings: RobustnessSettings, nominal: Mapping[str, float]
+) -> tuple[np.ndarray, list]:
+    """Each sample's plant parameters (runs, len(nominal)) and sensor seed.
 
-    Sample i uses only the i-th child of ``SeedSequence(settings.seed)``: first the
-    factors u of :data:`UNCERTAIN`, then the sensor seed.
+    The columns are ``nominal``'s names, in its order. Sample i uses only the i-th
+    child of ``SeedSequence(settings.seed)``: first the factors u of
+    :data:`UNCERTAIN` (in that order), then the sensor seed.
     """
-    nominal = np.asarray(nominal, dtype=float)
-    plants, seeds = np.tile(nominal, (settings.runs, 1)), []
+    order = list(nominal)
+    uncertain = np.array([order.index(name) for name in UNCERTAIN])
+    plants = np.tile(np.array(list(nominal.values()), dtype=float), (settings.runs, 1))
+    seeds = []
     for i, child in enumerate(np.random.SeedSequence(settings.seed).spawn(settings.runs)):
         rng = np.random.default_rng(child)
         u = rng.uniform(-1.0, 1.0, len(UNCERTAIN))
-        plants[i, _UNCERTAIN_INDEX] *= 1 + settings.mismatch * u
+        plants[i, uncertain] *= 1 + settings.mismatch * u
         seeds.append(int(rng.integers(2**63)))
     return plants, seeds
 
@@ -256,7 +263,8 @@ def run_study(
         n = round(scenarios.DURATION[scenario] / h)
         # The references are the design model's: the controllers plan with it.
         yd, phid = scenarios.references(scenario, np.arange(n) * h, nominal, directory)
-        x0 = np.array([0.0, psi0, 0.0, 0.0, 0.0, 0.0])
+        x0 = np.zeros(len(layout.STATE))
+        x0[layout.STATE.index("psi")] = psi0
         batch = [(x0, yd, phid, loop, plants[i], gains[c]) for (i, c), loop in loops.items()]
 
         def reduce(tr: Trajectory, scenario=scenario, psi0=psi0) -> dict:
@@ -264,7 +272,9 @@ def run_study(
 
         results = cloop.run_many(batch, reduce=reduce, threads=threads, directory=directory)
         records += [RunRecord(c, scenario, i, **fields) for (i, c), fields in zip(loops, results)]
-    return StudyResult(settings, nominal, plants, tuple(seeds), tuple(records))
+    order = tuple(nominal)
+    nominal_vector = np.array(list(nominal.values()), dtype=float)
+    return StudyResult(settings, order, nominal_vector, plants, tuple(seeds), tuple(records))
 
 
 def _measure(tr: Trajectory, scenario: str, psi0: float, flat: np.ndarray) -> dict:

@@ -24,14 +24,18 @@ the final φ_d).
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
-from . import cloop, generated, metrics, runtime
-from .errors import SettingsError, number_setting
-from .runtime import LoopSettings, Trajectory
+from .. import layout
+from ..design.lqr import lqr
+from ..errors import SettingsError, number_setting
+from ..runtime import artefacts, cloop
+from ..runtime import loop as runtime
+from ..runtime.loop import LoopSettings, Trajectory
+from . import metrics
 
 __all__ = [
     "SCENARIOS",
@@ -44,6 +48,7 @@ __all__ = [
 ]
 
 SCENARIOS = ("balance", "sine", "yaw-ramp", "xy")
+_PSI, _PHI = layout.STATE.index("psi"), layout.STATE.index("phi")
 #: The closed loops: the Python runtime over CasADi functions, or the plain-C loop.
 ENGINES = ("python", "c")
 DURATION = {"balance": 3.0, "sine": 8.0, "yaw-ramp": 5.0, "xy": 4 * np.pi}
@@ -64,7 +69,7 @@ class Result:
     tracked: np.ndarray  # the tracking error (or ψ) the metrics are computed on
 
     def summary(self) -> dict:
-        """``status``, ``fell_at``, ``metrics``, ``final_state`` (SPEC §8, ``--json``)."""
+        """``status``, ``fell_at``, ``metrics``, ``final_state`` (what ``--json`` prints)."""
         tr = self.trajectory
         return {
             "scenario": self.scenario,
@@ -80,7 +85,7 @@ class Result:
 
 def flat_coefficients(directory=None) -> np.ndarray:
     """c of the flat output y = c·x, read off the generated twr_flat_map (first row of T)."""
-    flat_map = generated.load("twr_flat_map", directory=directory)
+    flat_map = artefacts.load("twr_flat_map", directory=directory)
     return np.array([float(flat_map(e)[0]) for e in np.eye(4)])
 
 
@@ -91,11 +96,15 @@ def _check_scenario(scenario: str) -> None:
         )
 
 
-def references(scenario: str, t: np.ndarray, p: np.ndarray, directory=None):
-    """(yd (n, 5), phid (n, 3)) of a scenario at the sample times t (exact derivatives)."""
+def references(scenario: str, t: np.ndarray, params: Mapping[str, float], directory=None):
+    """(yd, phid) of a scenario at the sample times t (exact derivatives).
+
+    ``params`` by name (the reference of ``xy`` needs the wheel radius R).
+    """
     _check_scenario(scenario)
     t = np.asarray(t, dtype=float)
-    yd, phid = np.zeros((len(t), 5)), np.zeros((len(t), 3))
+    yd = np.zeros((len(t), len(layout.PITCH_REFERENCE)))
+    phid = np.zeros((len(t), len(layout.YAW_REFERENCE)))
     if scenario == "sine":
         w = 2 * np.pi * SINE_FREQUENCY
         for k in range(5):  # d^k/dt^k A sin(wt) = A w^k sin(wt + k π/2)
@@ -103,7 +112,8 @@ def references(scenario: str, t: np.ndarray, p: np.ndarray, directory=None):
     if scenario in ("yaw-ramp", "xy"):
         phid[:, 0], phid[:, 1] = YAW_RATE * t, YAW_RATE
     if scenario == "xy":
-        slope = flat_coefficients(directory)[0] * FORWARD_SPEED / p[2]
+        theta = layout.PITCH_STATE.index("theta")
+        slope = flat_coefficients(directory)[theta] * FORWARD_SPEED / params["R"]
         yd[:, 0], yd[:, 1] = slope * t, slope
     return yd, phid
 
@@ -117,7 +127,7 @@ def simulate(
     duration: float | None = None,
     backend: str = "casadi",
     engine: str = "python",
-    params: Sequence[float] | None = None,
+    params: Mapping[str, float] | None = None,
     gains: tuple[Sequence[float], Sequence[float]] | None = None,
     sample_period: float = runtime.DEFAULT_SAMPLE_PERIOD,
     substeps: int = runtime.DEFAULT_SUBSTEPS,
@@ -140,7 +150,9 @@ def simulate(
     engine
         ``"python"`` (:func:`runtime.run`) or ``"c"`` (the plain-C loop).
     params
-        The plant's parameters (default: those the artefacts were generated for).
+        The plant's parameters by name (a mapping, or
+        :class:`twr_symbolic.parameters.Parameters`); default: those the artefacts
+        were generated for.
     gains
         (pitch, yaw) gains; default: the recorded defaults of ``controller``.
     """
@@ -159,10 +171,11 @@ def simulate(
     if psi0 is None:
         psi0 = DEFAULT_PSI0 if scenario == "balance" else 0.0
     psi0 = number_setting("psi0", psi0, unit="rad")  # past ±π/2 it is a fall at t = 0
-    p = design_parameters(directory) if params is None else np.asarray(params, dtype=float)
+    p = design_parameters(directory) if params is None else _by_name(params)
     gains = runtime.controller_gains(controller, directory) if gains is None else gains
     yd, phid = references(scenario, np.arange(n) * sample_period, p, directory)
-    x0 = np.array([0.0, psi0, 0.0, 0.0, 0.0, 0.0])
+    x0 = np.zeros(len(layout.STATE))
+    x0[_PSI] = psi0
     if engine == "python":
         trajectory = runtime.run(
             x0, yd, phid, settings, p, gains, backend=backend, directory=directory
@@ -173,9 +186,13 @@ def simulate(
     return Result(scenario, settings, trajectory, _metrics(trajectory, tracked, scale), tracked)
 
 
-def design_parameters(directory=None) -> np.ndarray:
-    """The parameter vector the artefacts were generated for."""
-    return np.array(list(generated.manifest(directory)["parameters"].values()), dtype=float)
+def design_parameters(directory=None) -> dict[str, float]:
+    """The parameters the artefacts were generated for, by name."""
+    return dict(artefacts.manifest(directory)["parameters"])
+
+
+def _by_name(params) -> dict[str, float]:
+    return dict(params.as_dict() if hasattr(params, "as_dict") else params)
 
 
 def tracked_signal(
@@ -189,15 +206,15 @@ def tracked_signal(
     """
     n = len(tr.v)
     if scenario == "balance":
-        return tr.x[:n, 1], psi0 if psi0 else 1.0
+        return tr.x[:n, _PSI], psi0 if psi0 else 1.0
     if scenario == "sine":
         if flat is None:
             raise SettingsError(
                 "the sine scenario's tracked signal needs flat (flat_coefficients())"
             )
-        return tr.x[:n, :4] @ flat - tr.yd[:, 0], SINE_AMPLITUDE
+        return tr.x[:n, : len(flat)] @ flat - tr.yd[:, 0], SINE_AMPLITUDE
     final = YAW_RATE * DURATION[scenario] if n == 0 else max(abs(tr.phid[-1, 0]), 1e-12)
-    return tr.x[:n, 4] - tr.phid[:, 0], final
+    return tr.x[:n, _PHI] - tr.phid[:, 0], final
 
 
 def _tracked(scenario: str, tr: Trajectory, psi0: float, directory) -> tuple[np.ndarray, float]:
@@ -272,15 +289,12 @@ def equal_peak_tuning(
 
     Backstepping: equal gains c_i = c (one number sets the error poles, see
     ``design``), bisected on c. LQR: Q = q·I, R = 1, bisected on log q; each K from
-    SciPy's Riccati solver on the design's linear model. Peak voltage grows
+    SciPy's Riccati solver on the linear model the manifest records. Peak voltage grows
     monotonically with c and with q here; both are matched to 0.5 %.
     """
-    from .design import design_controllers
-    from .lqr import lqr
-    from .parameters import NAMES, from_mapping
-
-    params = from_mapping(dict(zip(NAMES, design_parameters(directory))))
-    linear = design_controllers(params).linear
+    linear = artefacts.manifest(directory)["linear_model"]  # recorded by the design
+    pitch_A, pitch_B = (np.array(linear[key], dtype=float) for key in ("pitch_A", "pitch_B"))
+    n = len(pitch_A)
     _, yaw_default = runtime.controller_gains("backstepping", directory)
     _, lqr_yaw = runtime.controller_gains("lqr", directory)
 
@@ -300,9 +314,9 @@ def equal_peak_tuning(
             low, high = (middle, high) if peak < target_peak else (low, middle)
         return middle, make_gains(middle)
 
-    c, bs_gains = bisect(lambda c: (np.full(4, c), yaw_default), "backstepping", 0.5, 200.0)
+    c, bs_gains = bisect(lambda c: (np.full(n, c), yaw_default), "backstepping", 0.5, 200.0)
     q, lqr_gains = bisect(
-        lambda q: (lqr(linear.pitch_A, linear.pitch_B, q * np.eye(4), 1.0).K[0], lqr_yaw),
+        lambda q: (lqr(pitch_A, pitch_B, q * np.eye(n), 1.0).K[0], lqr_yaw),
         "lqr",
         1e-4,
         1e6,

@@ -6,7 +6,7 @@ Writes, under the output folder (default ``build/demo``): ``metrics.json``,
 
 The comparison has two parts: the default gains (LQR with Q = I, R = 1 of eq. 26;
 backstepping c = 15, yaw c = 20), and both controllers tuned to the same peak
-voltage on the balance test (:func:`twr_symbolic.scenarios.equal_peak_tuning`),
+voltage on the balance test (:func:`twr_symbolic.studies.scenarios.equal_peak_tuning`),
 compared on settling time, error and region of attraction.
 """
 
@@ -16,7 +16,10 @@ from pathlib import Path
 
 import numpy as np
 
-from . import generated, outputs, runtime, scenarios
+from .. import outputs
+from ..runtime import artefacts
+from ..runtime import loop as runtime
+from . import scenarios
 
 __all__ = ["EQUAL_PEAK_VOLTAGE", "comparison", "figures", "main_table", "run_demo"]
 
@@ -171,7 +174,7 @@ def run_demo(out: str | Path = "build/demo", engine: str = "c", plots: bool = Tr
     compared = comparison(engine)
     text = markdown(rows, compared)
     outputs.write_text(out / "metrics.md", text)
-    results = {"runs": rows, "equal_peak": compared, "artefacts": generated.provenance()}
+    results = {"runs": rows, "equal_peak": compared, "artefacts": artefacts.provenance()}
     outputs.write_text(out / "metrics.json", outputs.to_json(results, indent=2) + "\n")
     if plots:
         figures(out, engine)

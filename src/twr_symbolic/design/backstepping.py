@@ -14,21 +14,23 @@ carry the reference derivatives exactly: α_i depends on y_d … y_d^(i), and u 
 y_d … y_d^(n) (the paper's eqs. 39–52 write z̈_d where y⃛_d and y_d^(4) belong).
 Then ė_i = −c_i e_i − g_{i−1} e_{i−1} + g_i e_{i+1} and, with V = ½ Σ e_i²,
 
-    V̇ = −Σ c_i e_i²   exactly (the certificate, checked by :meth:`certificate_residual`).
+    V̇ = −Σ c_i e_i²   exactly (the certificate, checked by
+                       :meth:`BacksteppingDesign.certificate_residual`).
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import sympy as sp
 
-from .errors import DesignError
+from ..errors import DesignError
 
 __all__ = [
     "BacksteppingDesign",
+    "Differentiator",
     "StrictFeedbackSystem",
     "chain_with_drift",
     "check_gains",
@@ -104,6 +106,61 @@ def check_gains(gains: Sequence[float], n: int, name: str = "backstepping") -> n
     return values
 
 
+class Differentiator:
+    """∂expr/∂var with every partial derivative and every set of free symbols kept.
+
+    A virtual control α_i holds α_{i−1} and its derivatives, so a chain's expressions
+    share most of their subtrees; SymPy's ``diff`` (and ``free_symbols``) walk each
+    subtree anew every time, which makes a design of n = 7 take minutes. Remembering
+    them makes it seconds. The product, power and chain rules are SymPy's own
+    (``fdiff``); anything else goes to ``sp.diff``.
+    """
+
+    def __init__(self):
+        self._derivatives: dict[tuple[sp.Expr, sp.Symbol], sp.Expr] = {}
+        self._free: dict[sp.Expr, frozenset] = {}
+
+    def free_symbols(self, expr: sp.Expr) -> frozenset:
+        found = self._free.get(expr)
+        if found is None:
+            if expr.is_Symbol:
+                found = frozenset((expr,))
+            else:
+                found = frozenset().union(*(self.free_symbols(a) for a in expr.args))
+            self._free[expr] = found
+        return found
+
+    def __call__(self, expr: sp.Expr, var: sp.Symbol) -> sp.Expr:
+        key = (expr, var)
+        found = self._derivatives.get(key)
+        if found is not None:
+            return found
+        if var not in self.free_symbols(expr):
+            found = sp.S.Zero
+        elif expr == var:
+            found = sp.S.One
+        elif expr.is_Add:
+            found = sp.Add(*(self(a, var) for a in expr.args))
+        elif expr.is_Mul:
+            args = expr.args
+            found = sp.Add(
+                *(
+                    sp.Mul(*args[:i], d, *args[i + 1 :])
+                    for i, a in enumerate(args)
+                    if (d := self(a, var)) != 0
+                )
+            )
+        elif expr.is_Pow and var not in self.free_symbols(expr.exp):
+            base, exponent = expr.args
+            found = exponent * base ** (exponent - 1) * self(base, var)
+        elif isinstance(expr, sp.Function) and len(expr.args) == 1:
+            found = expr.fdiff(1) * self(expr.args[0], var)
+        else:
+            found = sp.diff(expr, var)
+        self._derivatives[key] = found
+        return found
+
+
 @dataclass(frozen=True)
 class BacksteppingDesign:
     """Result of :func:`design`.
@@ -127,21 +184,80 @@ class BacksteppingDesign:
     virtual_controls: tuple[sp.Expr, ...]
     law: sp.Expr
     lyapunov: sp.Expr
+    differentiate: Differentiator = field(default_factory=Differentiator, repr=False, compare=False)
 
     def time_derivative(self, expr: sp.Expr, closed_loop: bool = True) -> sp.Expr:
         """d/dt of expr(x, reference) along the dynamics (with u = law if closed_loop)."""
         return _time_derivative(
-            expr, self.system, self.reference, self.law if closed_loop else None
-        )
+            expr, self.system, self.reference, self.law if closed_loop else None,
+            self.differentiate,
+        )  # fmt: skip
 
     def lyapunov_rate(self) -> sp.Expr:
         """V̇ along the closed loop."""
         return self.time_derivative(self.lyapunov)
 
-    def certificate_residual(self, simplify: Callable[[sp.Expr], sp.Expr] = sp.simplify) -> sp.Expr:
-        """V̇ + Σ c_i e_i², which must simplify to exactly 0."""
-        target = sum((c * e**2 for c, e in zip(self.gains, self.errors)), sp.S.Zero)
-        return simplify(sp.expand(self.lyapunov_rate() + target))
+    def error_rates(self) -> tuple[sp.Expr, ...]:
+        """ė_i along the closed loop minus −c_i e_i − g_{i−1} e_{i−1} + g_i e_{i+1}.
+
+        Each entry must be exactly 0: that is the error dynamics ė = A_e e
+        (:meth:`error_matrix`). ė_i is differentiated here, along the closed loop,
+        from the errors; the target is written from the errors and the next virtual
+        control, whose definition g_i α_i = −c_i e_i − g_{i−1} e_{i−1} − f_i + α̇_{i−1}
+        then cancels what the recursion promises term by term (summing the terms'
+        coefficients, without building the long negated sums). Whatever does not
+        cancel so is decided by :func:`_decided`.
+        """
+        system, n = self.system, self.system.order
+        rates = tuple(r.xreplace({system.input: self.law}) for r in system.vector_field())
+        alphas = (self.reference[0], *self.virtual_controls, self.law)
+        residuals = []
+        for i in range(n):
+            signed = [
+                (1, rates[i]),
+                (-1, self.time_derivative(alphas[i])),
+                (1, self.gains[i] * self.errors[i]),
+            ]
+            if i > 0:
+                signed.append((1, system.g[i - 1] * self.errors[i - 1]))
+            if i < n - 1:  # − g_i e_{i+1} = − g_i x_{i+1} + g_i α_{i+1}
+                signed += [
+                    (-1, system.g[i] * system.states[i + 1]),
+                    (1, system.g[i] * alphas[i + 1]),
+                ]
+            residual = _leftover(signed)
+            residuals.append(residual if residual == 0 else _decided(residual))
+        return tuple(residuals)
+
+    def certificate_residual(
+        self,
+        method: str = "error",
+        simplify: Callable[[sp.Expr], sp.Expr] = sp.simplify,
+    ) -> sp.Expr:
+        """V̇ + Σ c_i e_i², which must be exactly 0.
+
+        ``method="error"`` (default) works in the error coordinates: with ė = A_e e
+        checked step by step (:meth:`error_rates`), V̇ = Σ e_i ė_i, and
+        eᵀ A_e e + Σ c_i e_i² = 0 is a polynomial identity in symbols E_i, G_i
+        (A_e is diagonal plus skew-symmetric); it scales to long chains.
+        ``method="expanded"`` differentiates V along the closed loop in the original
+        coordinates and simplifies the expanded sum (``simplify``): independent of
+        the recursion's structure, but minutes for a nonlinear chain of n = 4.
+        """
+        if method == "expanded":
+            target = sum((c * e**2 for c, e in zip(self.gains, self.errors)), sp.S.Zero)
+            return simplify(sp.expand(self.lyapunov_rate() + target))
+        if method != "error":
+            raise DesignError(f"unknown certificate method {method!r} (error or expanded)")
+        n = self.system.order
+        E, G = sp.symbols(f"E1:{n + 1}"), sp.symbols(f"G1:{n}")
+        A_e = sp.diag(*[-c for c in self.gains])
+        for i in range(n - 1):
+            A_e[i, i + 1], A_e[i + 1, i] = G[i], -G[i]
+        e = sp.Matrix(E)
+        identity = sp.expand((e.T * A_e * e)[0, 0] + sum(c * s**2 for c, s in zip(self.gains, E)))
+        step = sum((ei * r for ei, r in zip(self.errors, self.error_rates())), sp.S.Zero)
+        return identity + step
 
     def error_matrix(self) -> sp.Matrix:
         """A_e of ė = A_e e: −c_i on the diagonal, ±g_i beside it (skew + diagonal)."""
@@ -172,21 +288,65 @@ class BacksteppingDesign:
         return sp.Matrix([law]).jacobian(self.reference).subs(origin)
 
 
+def _leftover(signed: list[tuple[int, sp.Expr]]) -> sp.Expr:
+    """Σ sign · expr with equal terms cancelled by their coefficients alone."""
+    coefficients: dict[sp.Expr, sp.Expr] = {}
+    for sign, expr in signed:
+        for term in sp.Add.make_args(expr):
+            coefficient, rest = term.as_coeff_Mul()
+            coefficients[rest] = coefficients.get(rest, 0) + sign * coefficient
+    return sp.Add(*(c * rest for rest, c in coefficients.items() if c != 0))
+
+
+def _decided(expr: sp.Expr, points: int = 3) -> sp.Expr:
+    """``expr`` if it is not identically zero, else 0 (after ``sp.simplify`` proves it).
+
+    A nonzero value at one point proves an expression is not zero; it is looked for
+    first, at seeded random rational points with 30 digits (memoized over the shared
+    subtrees), so that a wrong design is reported without simplifying it.
+    """
+    symbols = sorted(expr.free_symbols, key=sp.default_sort_key)
+    rng = np.random.default_rng(0)
+    for _ in range(points):
+        point = {s: sp.Rational(int(rng.integers(-997, 997)), 331) for s in symbols}
+        value = _evaluate(expr, point, {})
+        if value.is_finite and abs(value) > sp.Float(10) ** -20:
+            return expr
+    return sp.simplify(expr)
+
+
+def _evaluate(expr: sp.Expr, point: dict, memo: dict) -> sp.Expr:
+    """expr at ``point`` as a 30-digit float, each shared subtree evaluated once."""
+    found = memo.get(expr)
+    if found is None:
+        if expr.is_Symbol:
+            found = sp.Float(point[expr], 30)
+        elif expr.is_Number:
+            found = sp.Float(expr, 30)
+        else:
+            args = [_evaluate(a, point, memo) for a in expr.args]
+            found = expr.func(*args).evalf(30)
+        memo[expr] = found
+    return found
+
+
 def _time_derivative(
     expr: sp.Expr,
     system: StrictFeedbackSystem,
     reference: Sequence[sp.Symbol],
     law: sp.Expr | None,
+    differentiate: Differentiator,
 ) -> sp.Expr:
     rates = system.vector_field()
     if law is not None:
         rates = tuple(r.xreplace({system.input: law}) for r in rates)
-    total = sum((sp.diff(expr, x) * r for x, r in zip(system.states, rates)), sp.S.Zero)
-    for k in range(len(reference) - 1):
-        total += sp.diff(expr, reference[k]) * reference[k + 1]
-    if sp.diff(expr, reference[-1]) != 0:
+    total = [differentiate(expr, x) * r for x, r in zip(system.states, rates)]
+    total += [
+        differentiate(expr, reference[k]) * reference[k + 1] for k in range(len(reference) - 1)
+    ]
+    if differentiate(expr, reference[-1]) != 0:
         raise DesignError("the reference needs one more derivative than the law uses")
-    return total
+    return sp.Add(*total)
 
 
 def design(
@@ -218,6 +378,7 @@ def design(
     if len(gains) != n or len(reference) != n + 1:
         raise DesignError(f"order {n} needs {n} gains and {n + 1} reference terms")
 
+    differentiate = Differentiator()
     errors: list[sp.Expr] = []
     alphas: list[sp.Expr] = []
     previous_alpha: sp.Expr = reference[0]
@@ -225,14 +386,16 @@ def design(
         e_i = system.states[i] - previous_alpha
         # α̇_{i−1} along the open-loop dynamics: it only reaches x_{i} (strict feedback).
         alpha_rate = (
-            _time_derivative(previous_alpha, system, reference, None) if i > 0 else reference[1]
+            _time_derivative(previous_alpha, system, reference, None, differentiate)
+            if i > 0
+            else reference[1]
         )
         coupling = system.g[i - 1] * errors[i - 1] if i > 0 else sp.S.Zero
         alpha_i = (-gains[i] * e_i - coupling - system.f[i] + alpha_rate) / system.g[i]
         errors.append(e_i)
         alphas.append(alpha_i)
         previous_alpha = alpha_i
-    lyapunov = sum((e**2 for e in errors), sp.S.Zero) / 2
+    lyapunov = sp.Add(*(sp.Pow(e, 2, evaluate=False) for e in errors)) / 2
     return BacksteppingDesign(
         system=system,
         gains=gains,
@@ -241,4 +404,5 @@ def design(
         virtual_controls=tuple(alphas[:-1]),
         law=alphas[-1],
         lyapunov=lyapunov,
+        differentiate=differentiate,
     )

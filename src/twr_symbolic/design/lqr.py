@@ -1,7 +1,10 @@
-"""Linear quadratic regulators: continuous (eqs. 24–25) and sampled, with flat tracking.
+"""Linear quadratic regulators: continuous (eqs. 24–25) and sampled (numbers only).
 
 The Riccati equations are SciPy's (``solve_continuous_are``, ``solve_discrete_are``);
-the sampled design discretizes the plant exactly under a zero-order hold.
+the sampled design discretizes the plant exactly under a zero-order hold. Nothing
+here is symbolic (the flat tracking law u = u_ff − K (x − x_ref) is
+:func:`twr_symbolic.design.flatness.tracking_law`), so a study can tune an LQR from
+the linear model the manifest records without SymPy.
 """
 
 from __future__ import annotations
@@ -9,24 +12,20 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import sympy as sp
 from scipy.linalg import expm, solve_continuous_are, solve_discrete_are
 
-from .errors import DesignError
-from .flatness import FlatTransform, reference_state, require_controllable
-from .lie import controllability_matrix
+from ..errors import DesignError
+from ..layout import DEFAULT_SAMPLE_PERIOD
 
 __all__ = [
     "DEFAULT_SAMPLE_PERIOD",
     "LQRDesign",
+    "controllability_matrix",
     "dlqr",
     "lqr",
-    "tracking_law",
+    "require_controllable",
     "zoh_discretize",
 ]
-
-#: Controller sample period of the runtime [s] (1 kHz).
-DEFAULT_SAMPLE_PERIOD = 1e-3
 
 
 @dataclass(frozen=True)
@@ -44,6 +43,35 @@ class LQRDesign:
     R: np.ndarray
     closed_loop_poles: np.ndarray
     sample_period: float | None = None
+
+
+def controllability_matrix(A, B) -> np.ndarray:
+    """[B, AB, …, A^{n−1}B] of a linear system, as floats."""
+    A = np.asarray(A, dtype=float)
+    B = np.asarray(B, dtype=float).reshape(A.shape[0], -1)
+    blocks = [B]
+    for _ in range(A.shape[0] - 1):
+        blocks.append(A @ blocks[-1])
+    return np.hstack(blocks)
+
+
+def require_controllable(ctrb: np.ndarray, name: str) -> None:
+    """Raise :class:`DesignError` naming ``name`` unless the controllability matrix has full rank.
+
+    The rank is decided on the column-scaled matrix (the columns of [B, AB, …]
+    grow like |A|^k, so an unscaled SVD would call a healthy system singular).
+    """
+    norms = np.linalg.norm(ctrb, axis=0)
+    if np.any(norms == 0):
+        rank = int(np.linalg.matrix_rank(ctrb))
+    else:
+        rank = int(np.linalg.matrix_rank(ctrb / norms, tol=1e-10))
+    n = ctrb.shape[0]
+    if rank < n:
+        raise DesignError(
+            f"{name} is not controllable to working precision (controllability rank "
+            f"{rank} < {n}); check the motor constants (K_t, K_b, R_m, n) and the masses"
+        )
 
 
 def _weights(n: int, m: int, Q, R, name: str) -> tuple[np.ndarray, np.ndarray]:
@@ -96,7 +124,7 @@ def lqr(A, B, Q=None, R=None, name: str = "system") -> LQRDesign:
     A = np.asarray(A, dtype=float)
     B = np.asarray(B, dtype=float).reshape(A.shape[0], -1)
     Q, R = _weights(A.shape[0], B.shape[1], Q, R, name)
-    require_controllable(np.array(controllability_matrix(A, B), dtype=float), name)
+    require_controllable(controllability_matrix(A, B), name)
     P = solve_continuous_are(A, B, Q, R)
     K = _rounded(np.linalg.solve(R, B.T @ P))
     return LQRDesign(K=K, P=P, Q=Q, R=R, closed_loop_poles=np.linalg.eigvals(A - B @ K))
@@ -126,7 +154,7 @@ def dlqr(
     A = np.asarray(A, dtype=float)
     B = np.asarray(B, dtype=float).reshape(A.shape[0], -1)
     Q, R = _weights(A.shape[0], B.shape[1], Q, R, name)
-    require_controllable(np.array(controllability_matrix(A, B), dtype=float), name)
+    require_controllable(controllability_matrix(A, B), name)
     Ad, Bd = zoh_discretize(A, B, sample_period)
     # Weights scaled by h so that the sampled cost approximates the continuous one.
     Qd, Rd = Q * sample_period, R * sample_period
@@ -140,12 +168,3 @@ def dlqr(
         closed_loop_poles=np.linalg.eigvals(Ad - Bd @ K),
         sample_period=sample_period,
     )
-
-
-def tracking_law(design: LQRDesign, flat: FlatTransform, x: sp.Matrix, y_ref: sp.Matrix):
-    """u = u_ff − K (x − x_ref): LQR tracking of the flat reference (SPEC §5).
-
-    ``y_ref`` = [y_d, ẏ_d, …, y_d^(n)]; returns the SymPy expression of u.
-    """
-    x_ref, u_ff = reference_state(flat, y_ref)
-    return u_ff - (sp.Matrix(design.K) * (sp.Matrix(x) - x_ref))[0, 0]

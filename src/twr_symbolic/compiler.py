@@ -1,0 +1,97 @@
+"""The C compiler, with the strict flags every build of the generated C uses.
+
+The generated C and the plain-C runtime compile with ``-std=c99 -pedantic -Wall
+-Wextra -Werror`` (:data:`STRICT_FLAGS`), in double or single precision
+(``-Dcasadi_real=float``). Regeneration compiles once to check the code; the runtime
+compiles it into its cache to load it; both through :func:`compile_c`.
+"""
+
+from __future__ import annotations
+
+import os
+import shlex
+import shutil
+import subprocess
+from collections.abc import Sequence
+from pathlib import Path
+
+__all__ = ["C_NAME", "STRICT_FLAGS", "CompileError", "compile_c", "compile_flags", "compiler"]
+
+#: Base name of the generated C file and header (``generated/c/twr_generated.{c,h}``).
+C_NAME = "twr_generated"
+
+#: Flags every build of the generated C uses.
+STRICT_FLAGS: tuple[str, ...] = ("-std=c99", "-pedantic", "-Wall", "-Wextra", "-Werror")
+
+
+class CompileError(RuntimeError):
+    """The C compiler is missing or rejected the code (the message holds its output)."""
+
+
+def compiler() -> list[str]:
+    """The C compiler command: ``$CC`` split as a shell would (``ccache gcc``), else ``cc``.
+
+    Raises
+    ------
+    CompileError
+        If ``$CC`` cannot be parsed or its program is not found.
+    """
+    text = os.environ.get("CC", "").strip() or "cc"
+    try:
+        command = shlex.split(text)
+    except ValueError as exc:
+        raise CompileError(f"cannot parse CC={text!r}: {exc}") from None
+    if shutil.which(command[0]) is None:
+        raise CompileError(f"no C compiler found (tried {command[0]!r}; set CC)")
+    return command
+
+
+def compile_flags(shared: bool = True, single_precision: bool = False) -> list[str]:
+    """The flags :func:`compile_c` passes before the sources."""
+    flags = [*STRICT_FLAGS, "-O2"]
+    if shared:
+        # Without it every call to an exported function of the same library, CasADi's
+        # casadi_sq included, goes through the PLT (measured: the C loop 15 % slower).
+        flags += ["-fPIC", "-shared", "-fno-semantic-interposition"]
+    if single_precision:
+        flags.append("-Dcasadi_real=float")
+    return flags
+
+
+def compile_c(
+    sources: Sequence[Path],
+    output: Path,
+    *,
+    shared: bool = True,
+    single_precision: bool = False,
+    extra_flags: Sequence[str] = (),
+) -> Path:
+    """Compile with :data:`STRICT_FLAGS`; the output appears only if the build succeeds.
+
+    Parameters
+    ----------
+    sources
+        C files (with the generated header next to the generated source).
+    output
+        The shared library (``shared=True``) or executable to write.
+    single_precision
+        Build with ``casadi_real`` = ``float``.
+    extra_flags
+        Appended to the command line (e.g. ``-lm`` for an executable).
+
+    Raises
+    ------
+    CompileError
+        No compiler, or a diagnostic (the message holds the compiler's output).
+    """
+    output = Path(output)
+    output.parent.mkdir(parents=True, exist_ok=True)
+    command = [*compiler(), *compile_flags(shared, single_precision)]
+    partial = output.with_name(f".{output.name}.{os.getpid()}.tmp")
+    command += [*map(str, sources), "-o", str(partial), *extra_flags]
+    result = subprocess.run(command, capture_output=True, text=True, check=False)
+    if result.returncode != 0:
+        partial.unlink(missing_ok=True)
+        raise CompileError(f"{' '.join(command)} failed:\n{result.stderr.strip()}")
+    os.replace(partial, output)
+    return output

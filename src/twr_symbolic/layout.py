@@ -1,0 +1,243 @@
+"""The one contract between the generated code and the runtime, written once.
+
+Everything both sides of the seam must agree on lives here: the names and order of
+the parameters, the state, the inputs and the references; the plants and
+controllers and their generated functions; the record of loop settings; the
+defaults and limits of the loop. Regeneration writes it into the manifest
+(``manifest["layout"]``) and as the C header ``generated/c/twr_layout.h``; the plain-C
+runtime, the ``ctypes`` binding and the Python runtime take it from there or from
+here, and nothing else spells these facts out. So does the format of the generated
+folder itself: its marker file, the manifest's note and the hash a manifest records
+of its own content. See ``docs/conventions.md``.
+
+Nothing here imports SymPy or CasADi: the runtime, a firmware build or a batch
+worker use this module as it is.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+__all__ = [
+    "CONTROLLERS",
+    "DEFAULT_SAMPLE_PERIOD",
+    "DEFAULT_SUBSTEPS",
+    "DEFAULT_V_MAX",
+    "DO_NOT_EDIT",
+    "FALL_ANGLE",
+    "GAIN_SLOT",
+    "INPUTS",
+    "LAWS",
+    "LOOP_SETTINGS",
+    "LOOP_STATE",
+    "MARKER",
+    "MARKER_TEXT",
+    "MAX_DELAY",
+    "MAX_ENCODER_COUNTS",
+    "MAX_SAMPLES",
+    "PARAMETERS",
+    "PITCH_REFERENCE",
+    "PITCH_STATE",
+    "PLANTS",
+    "STATE",
+    "YAW_REFERENCE",
+    "YAW_STATE",
+    "Field",
+    "foreign_files",
+    "is_generated",
+    "lumped_names",
+    "lumped_source",
+    "manifest_digest",
+    "manifest_section",
+    "plant_function",
+]
+
+#: The robot's parameters, in the order of every parameter vector p (SI units).
+PARAMETERS: tuple[str, ...] = (
+    "g", "m", "R", "J_w", "M", "W", "D", "H", "L",
+    "J_psi", "J_phi", "J_m", "R_m", "K_b", "K_t", "n", "f_m", "f_w",
+)  # fmt: skip
+
+#: x = [θ, ψ, θ̇, ψ̇, φ, φ̇]: mean wheel angle, body pitch, their rates, yaw, its rate.
+STATE: tuple[str, ...] = ("theta", "psi", "theta_dot", "psi_dot", "phi", "phi_dot")
+#: v = [v_l, v_r], the motor voltages [V]; u1 = v_l + v_r (pitch), u2 = v_r − v_l (yaw).
+INPUTS: tuple[str, ...] = ("v_l", "v_r")
+#: The pitch / drive subsystem (driven by u1) and the yaw subsystem (driven by u2).
+PITCH_STATE: tuple[str, ...] = STATE[:4]
+YAW_STATE: tuple[str, ...] = STATE[4:]
+#: yd = [y_d, ẏ_d, ÿ_d, y⃛_d, y_d⁽⁴⁾] of the flat output, phid = [φ_d, φ̇_d, φ̈_d].
+PITCH_REFERENCE: tuple[str, ...] = tuple(f"y_d{k}" for k in range(5))
+YAW_REFERENCE: tuple[str, ...] = tuple(f"phi_d{k}" for k in range(3))
+#: What the loops integrate: the state and the planar position [X, Y] of the axle [m].
+LOOP_STATE: tuple[str, ...] = (*STATE, "X", "Y")
+
+#: The plant forms, in the order of their enumeration (``TWR_PLANT_<FORM>`` in C).
+PLANTS: tuple[str, ...] = ("linear", "paper", "exact")
+#: The controllers (``TWR_<CONTROLLER>`` in C) and their (pitch, yaw) laws, each
+#: ``twr_<law>(x, reference, gains) -> u``: state feedback K for LQR, c for backstepping.
+CONTROLLERS: tuple[str, ...] = ("lqr", "backstepping")
+LAWS: dict[str, tuple[str, str]] = {
+    "lqr": ("twr_state_feedback_pitch", "twr_state_feedback_yaw"),
+    "backstepping": ("twr_backstepping_pitch", "twr_backstepping_yaw"),
+}
+#: The input slot of each law's gains (manifest ``default_inputs``).
+GAIN_SLOT: dict[str, str] = {"lqr": "K", "backstepping": "c"}
+
+#: Controller sample period [s] (1 kHz), RK4 substeps per sample, voltage limit [V].
+DEFAULT_SAMPLE_PERIOD = 1e-3
+DEFAULT_SUBSTEPS = 2
+DEFAULT_V_MAX = 8.0
+#: |ψ| beyond which the robot has fallen [rad].
+FALL_ANGLE = math.pi / 2
+#: The longest sensor delay [samples] the loops hold (exclusive bound).
+MAX_DELAY = 64
+#: The most samples in one run (10 min at 1 kHz: memory stays below ~100 MB).
+MAX_SAMPLES = 600_000
+#: The largest encoder resolution [counts per wheel revolution] (a C ``long`` anywhere).
+MAX_ENCODER_COUNTS = 2**31 - 1
+
+
+def plant_function(form: str) -> str:
+    """The generated plant of a form: ``twr_plant_<form>(x, v, p) -> xdot``."""
+    return f"twr_plant_{form}"
+
+
+def lumped_names(name: str) -> tuple[str, str]:
+    """(the function computing k, the function taking k) of a plant or a law.
+
+    ``twr_plant_<form>`` → (``twr_lumped_parameters_<form>``, ``twr_plant_<form>_lumped``);
+    a law ``twr_<law>`` → (``twr_lumped_gains_<law>``, ``twr_<law>_lumped``).
+    """
+    if name.startswith("twr_plant_"):
+        return "twr_lumped_parameters_" + name.removeprefix("twr_plant_"), name + "_lumped"
+    return "twr_lumped_gains_" + name.removeprefix("twr_"), name + "_lumped"
+
+
+def lumped_source(name: str) -> str | None:
+    """The function computing the input k of ``name`` (``None`` unless a ``_lumped`` one)."""
+    return lumped_names(name.removesuffix("_lumped"))[0] if name.endswith("_lumped") else None
+
+
+@dataclass(frozen=True)
+class Field:
+    """One field of the loop settings record: its name, C type and meaning.
+
+    ``kind`` is ``"int"``, ``"long"``, ``"real"`` (``casadi_real``) or ``"array"``
+    (``const casadi_real *``).
+    """
+
+    name: str
+    kind: str
+    doc: str
+
+
+#: ``twr_loop_settings`` in C, the ``ctypes`` structure in Python, field by field.
+LOOP_SETTINGS: tuple[Field, ...] = (
+    Field("plant", "int", "TWR_PLANT_*"),
+    Field("controller", "int", "TWR_LQR (gains = K) or TWR_BACKSTEPPING (gains = c)"),
+    Field("sample_period", "real", "h [s]"),
+    Field("substeps", "int", "RK4 steps per sample, >= 1"),
+    Field("v_max", "real", "saturation of each motor voltage [V]"),
+    Field("p", "array", "TWR_N_PARAMETERS plant parameters, in TWR_P_* order"),
+    Field("pitch_gains", "array", "TWR_N_PITCH_GAINS"),
+    Field("yaw_gains", "array", "TWR_N_YAW_GAINS"),
+    Field("encoder_counts", "long", "counts per wheel revolution; 0: exact angles"),
+    Field("delay", "int", "samples between measuring and acting, < TWR_MAX_DELAY"),
+)
+
+
+def manifest_section(parameter_order: tuple[str, ...] = PARAMETERS) -> dict:
+    """The layout as the manifest records it (the order of ``p`` is the artefacts')."""
+    return {
+        "parameters": list(parameter_order),
+        "state": list(STATE),
+        "inputs": list(INPUTS),
+        "pitch_state": list(PITCH_STATE),
+        "yaw_state": list(YAW_STATE),
+        "pitch_reference": list(PITCH_REFERENCE),
+        "yaw_reference": list(YAW_REFERENCE),
+        "loop_state": list(LOOP_STATE),
+        "plants": list(PLANTS),
+        "controllers": {name: list(LAWS[name]) for name in CONTROLLERS},
+        "loop_settings": [{"name": f.name, "kind": f.kind} for f in LOOP_SETTINGS],
+        "defaults": {
+            "sample_period": DEFAULT_SAMPLE_PERIOD,
+            "substeps": DEFAULT_SUBSTEPS,
+            "v_max": DEFAULT_V_MAX,
+            "fall_angle": FALL_ANGLE,
+            "max_delay": MAX_DELAY,
+        },
+    }
+
+
+# --- the generated folder ---------------------------------------------------------------
+# What regeneration writes and the loader reads besides the layout: the marker that makes
+# a folder regeneration's to replace, the manifest's note, and its hash of itself.
+
+#: The file that marks a folder as regeneration's own (and so replaceable by it).
+MARKER = ".twr-symbolic-generated"
+MARKER_TEXT = (
+    "This folder was written by `twr-symbolic regenerate`, which replaces it whole.\n"
+    "Keep nothing else here.\n"
+)
+
+
+#: The note every manifest starts with.
+DO_NOT_EDIT = "Generated by twr-symbolic; do not edit: run `make regenerate-model`."
+
+
+def is_generated(directory: str | os.PathLike) -> bool:
+    """Whether ``directory`` is regeneration's: a manifest, and the marker beside it.
+
+    A folder from before the marker existed counts when its manifest carries
+    regeneration's note.
+    """
+    directory = Path(directory)
+    marker, manifest_file = directory / MARKER, directory / "manifest.json"
+    if not manifest_file.is_file() or manifest_file.is_symlink():
+        return False
+    if marker.is_file() and not marker.is_symlink():
+        return marker.read_bytes() == MARKER_TEXT.encode()
+    try:
+        return json.loads(manifest_file.read_bytes()).get("note") == DO_NOT_EDIT
+    except (OSError, ValueError, AttributeError):
+        return False
+
+
+# The files of a regenerated folder, for one whose manifest cannot be read.
+_FOLDER_FILES = ("manifest.json", MARKER, "README.md", "__init__.py", "casadi/*.casadi", "c/*.[ch]")
+
+
+def foreign_files(directory: str | os.PathLike) -> list[str]:
+    """Files under ``directory`` that its manifest does not list (``__pycache__`` aside).
+
+    With an unreadable manifest, the files outside the layout regeneration writes.
+    """
+    directory = Path(directory)
+    try:
+        listed = set(json.loads((directory / "manifest.json").read_bytes())["files"])
+        listed |= {"manifest.json"}
+    except (OSError, ValueError, KeyError, TypeError):
+        listed = {
+            str(p.relative_to(directory))
+            for pattern in _FOLDER_FILES
+            for p in directory.glob(pattern)
+        }
+    present = (
+        str(p.relative_to(directory))
+        for p in directory.rglob("*")
+        if (p.is_file() or p.is_symlink()) and "__pycache__" not in p.relative_to(directory).parts
+    )
+    return sorted(set(present) - listed)
+
+
+def manifest_digest(data: dict) -> str:
+    """The hash a manifest records of its own content (all but ``manifest_hash``)."""
+    content = {key: value for key, value in data.items() if key != "manifest_hash"}
+    text = json.dumps(content, sort_keys=True, separators=(",", ":"))
+    return "sha256:" + hashlib.sha256(text.encode()).hexdigest()

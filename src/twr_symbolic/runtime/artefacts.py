@@ -1,0 +1,494 @@
+"""The generated functions, as ``casadi.Function`` objects.
+
+>>> from twr_symbolic.generated import load
+>>> u = load("twr_backstepping_pitch")              # serialized CasADi
+>>> u_c = load("twr_backstepping_pitch", backend="c")  # the generated C
+
+The artefacts are those of ``make regenerate-model``: in a checkout the top-level
+``generated/`` folder, in an installed wheel the package data
+``twr_symbolic._generated`` (the same files), or any folder written by
+``twr-symbolic regenerate --out DIR`` passed as ``directory``.
+
+Nothing is used unchecked. The manifest carries the hash of its own content and of
+every file; a file is checked against it (once per process while it is unchanged)
+before it is deserialized or compiled, and a loaded function must have the name and
+signature the manifest records. A file edited by hand is refused with an error
+naming it; regenerate, or set ``TWR_SYMBOLIC_ALLOW_MODIFIED=1`` to use edited
+artefacts anyway: each use then warns, and :func:`provenance` (which every output
+of the studies records) lists the modified files.
+
+The C backend compiles the generated C once per content hash into a private cache
+(``$TWR_SYMBOLIC_CACHE``, else ``$XDG_CACHE_HOME/twr-symbolic``, else
+``~/.cache/twr-symbolic``; created 0700) and loads it with ``casadi.external``. A
+cache folder that is a symbolic link, not yours, or writable by others is refused;
+each compiled object's hash is recorded when it is built and checked before it is
+loaded, and an object that does not match (truncated, corrupt, replaced) is rebuilt.
+"""
+
+from __future__ import annotations
+
+import copy
+import functools
+import hashlib
+import importlib.resources
+import json
+import os
+import stat
+import warnings
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from .. import layout
+from ..compiler import C_NAME, compile_c, compile_flags, compiler
+from ..errors import InputError
+from ..layout import (
+    DO_NOT_EDIT,
+    MARKER,
+    MARKER_TEXT,
+    foreign_files,
+    is_generated,
+    lumped_names,
+    lumped_source,
+    manifest_digest,
+)
+
+__all__ = [
+    "ALLOW_MODIFIED",
+    "BACKENDS",
+    "DO_NOT_EDIT",
+    "MARKER",
+    "MARKER_TEXT",
+    "CacheError",
+    "GeneratedError",
+    "ModifiedArtefactWarning",
+    "artefacts",
+    "cache_directory",
+    "foreign_files",
+    "is_generated",
+    "load",
+    "lumped_names",
+    "lumped_source",
+    "manifest",
+    "manifest_digest",
+    "names",
+    "parameter_order",
+    "parameter_vector",
+    "provenance",
+    "shared_library",
+]
+
+BACKENDS = ("casadi", "c")
+
+#: The environment variable that lets edited artefacts be used (recorded, with a warning).
+ALLOW_MODIFIED = "TWR_SYMBOLIC_ALLOW_MODIFIED"
+
+
+class GeneratedError(InputError, LookupError):
+    """No generated artefacts, no function of that name, or an artefact that fails its check."""
+
+
+class CacheError(InputError):
+    """The compile cache folder cannot be trusted or created (the message says why)."""
+
+
+class ModifiedArtefactWarning(UserWarning):
+    """An artefact differs from its manifest and is used because ``ALLOW_MODIFIED`` is set."""
+
+
+# --- where the artefacts are ---------------------------------------------------------------
+
+
+def artefacts(directory: str | os.PathLike | None = None) -> Path:
+    """The folder holding ``manifest.json``, ``casadi/`` and ``c/``.
+
+    Raises
+    ------
+    GeneratedError
+        If there is no manifest there (run ``make regenerate-model``).
+    """
+    if directory is not None:
+        candidates = [Path(directory)]
+    else:
+        candidates = [Path(__file__).resolve().parents[2] / "generated"]  # a checkout
+        try:
+            candidates.insert(0, Path(str(importlib.resources.files("twr_symbolic._generated"))))
+        except ModuleNotFoundError:
+            pass
+    for candidate in candidates:
+        if (candidate / "manifest.json").is_file():
+            return candidate
+    interrupted = [c for c in candidates if c.with_name(f".{c.name}.previous").is_dir()]
+    hint = (
+        f"; an interrupted regeneration left {interrupted[0].name} aside: run "
+        "`twr-symbolic regenerate` again to restore or finish it"
+        if interrupted
+        else ""
+    )
+    raise GeneratedError(
+        f"no generated artefacts (no manifest.json) in {', '.join(map(str, candidates))}: "
+        f"run `make regenerate-model` (or `twr-symbolic regenerate`){hint}"
+    )
+
+
+# --- checking what is used ------------------------------------------------------------------
+
+
+# Modified artefacts seen in this process, by folder (only with ALLOW_MODIFIED set).
+_MODIFIED: dict[Path, set[str]] = {}
+
+
+def _allow_modified() -> bool:
+    return os.environ.get(ALLOW_MODIFIED, "") not in ("", "0")
+
+
+def _mismatch(root: Path, relative: str, why: str) -> None:
+    """Refuse an artefact, or with ``ALLOW_MODIFIED`` warn and record it."""
+    if not _allow_modified():
+        raise GeneratedError(
+            f"{root / relative}: {why}; it was changed after regeneration. Run "
+            "`make regenerate-model` (or `twr-symbolic regenerate`), or set "
+            f"{ALLOW_MODIFIED}=1 to use edited artefacts (recorded in every output)"
+        )
+    if relative not in _MODIFIED.setdefault(root.resolve(), set()):
+        warnings.warn(
+            f"using the modified artefact {root / relative} ({why})",
+            ModifiedArtefactWarning,
+            stacklevel=3,
+        )
+    _MODIFIED[root.resolve()].add(relative)
+
+
+@functools.lru_cache(maxsize=512)
+def _digest_of(path: str, _stamp: tuple) -> str:
+    with open(path, "rb") as file:
+        return hashlib.sha256(file.read()).hexdigest()
+
+
+def _file_digest(path: Path) -> str:
+    """sha256 of a file, computed again only when its size, time or inode change."""
+    return _digest_of(str(path), _stamp(path))
+
+
+@functools.lru_cache(maxsize=64)
+def _manifest_at(path: str, _stamp: tuple) -> dict:
+    root = Path(path).parent
+    try:
+        data = json.loads(Path(path).read_bytes())
+    except (ValueError, UnicodeDecodeError) as exc:
+        raise GeneratedError(f"{path}: not a valid manifest ({exc})") from None
+    required = ("parameters", "parameter_order", "functions", "files", "default_inputs")
+    missing = [key for key in required if not isinstance(data, dict) or key not in data]
+    if missing:
+        raise GeneratedError(f"{path}: not a valid manifest (no {missing[0]!r})")
+    if data.get("manifest_hash") != manifest_digest(data):
+        _mismatch(root, "manifest.json", "its content does not match the hash it records")
+    order = data["parameter_order"]
+    recorded = data.get("layout", {}).get("parameters", order)
+    if list(data["parameters"]) != order or recorded != order:
+        raise GeneratedError(
+            f"{path}: parameter_order {order} disagrees with the parameters or the layout "
+            "recorded beside it; regenerate"
+        )
+    return data
+
+
+def manifest(directory: str | os.PathLike | None = None) -> dict:
+    """The manifest: parameters, default inputs (gains), versions, functions, files.
+
+    Raises
+    ------
+    GeneratedError
+        No artefacts, or a manifest that is not valid or was edited.
+    """
+    path = artefacts(directory) / "manifest.json"
+    return copy.deepcopy(_manifest_at(str(path), _stamp(path)))
+
+
+def _check_file(root: Path, relative: str, info: dict) -> Path:
+    """The path of ``relative`` once it matches the hash the manifest records."""
+    path = root / relative
+    expected = info["files"].get(relative)
+    if expected is None:
+        raise GeneratedError(f"{path}: not listed in the manifest")
+    if path.is_symlink() or not path.is_file():
+        raise GeneratedError(f"{path}: missing (or not a regular file); regenerate")
+    if _file_digest(path) != expected:
+        _mismatch(root, relative, "its content does not match the manifest's hash")
+    return path
+
+
+def _check_signature(function: ca.Function, name: str, info: dict, where: Path) -> ca.Function:
+    """``function`` if it has the name, inputs and outputs the manifest records."""
+    entry = info["functions"][name]
+
+    def slots(n, slot_name, size):
+        return [{"name": slot_name(i), "size": int(size(i))} for i in range(n)]
+
+    found = {
+        "inputs": slots(function.n_in(), function.name_in, function.nnz_in),
+        "outputs": slots(function.n_out(), function.name_out, function.nnz_out),
+    }
+    expected = {key: entry.get(key) for key in found}
+    if function.name() != name or found != expected:
+        raise GeneratedError(
+            f"{where}: holds {function.name()}({_slots(found['inputs'])}) → "
+            f"({_slots(found['outputs'])}), not the {name}({_slots(expected['inputs'])}) "
+            "of the manifest; regenerate"
+        )
+    if function.is_a("SXFunction"):  # its inputs' entries carry their names
+        for i in range(function.n_in()):
+            slot = function.name_in(i)
+            if slot == "p":
+                wanted = tuple(info["parameter_order"])
+            else:
+                wanted = _ENTRIES.get((slot, function.nnz_in(i)))
+            entries = tuple(str(e) for e in ca.vertsplit(function.sx_in(i)))
+            if wanted is not None and entries != wanted:
+                raise GeneratedError(
+                    f"{where}: input {slot} of {name} is [{', '.join(entries)}], not the "
+                    f"[{', '.join(wanted)}] of the layout this runtime reads; regenerate"
+                )
+    return function
+
+
+# The inputs whose order the runtime relies on, by (slot name, size).
+_ENTRIES = {
+    ("x", len(layout.STATE)): layout.STATE,
+    ("x", len(layout.PITCH_STATE)): layout.PITCH_STATE,
+    ("x", len(layout.YAW_STATE)): layout.YAW_STATE,
+    ("v", len(layout.INPUTS)): layout.INPUTS,
+    ("yd", len(layout.PITCH_REFERENCE)): layout.PITCH_REFERENCE,
+    ("phid", len(layout.YAW_REFERENCE)): layout.YAW_REFERENCE,
+}
+
+
+def _slots(slots) -> str:
+    return ", ".join(f"{s['name']}[{s['size']}]" for s in slots or ())
+
+
+def provenance(directory: str | os.PathLike | None = None) -> dict:
+    """What a result was computed from: folder, parameter source, input hash, modifications.
+
+    ``verified`` is false when an artefact that differs from the manifest was used
+    (possible only with ``ALLOW_MODIFIED`` set); ``modified`` lists those files.
+    """
+    root = artefacts(directory)
+    info = manifest(root)
+    modified = sorted(_MODIFIED.get(root.resolve(), ()))
+    return {
+        "directory": str(root.resolve()),
+        "parameter_source": info.get("parameter_source"),
+        "input_hash": info.get("input_hash"),
+        "verified": not modified,
+        "modified": modified,
+    }
+
+
+def parameter_order(directory: str | os.PathLike | None = None) -> tuple[str, ...]:
+    """The order of the parameter vector p of these artefacts (the manifest's)."""
+    return tuple(manifest(directory)["parameter_order"])
+
+
+def parameter_vector(values, directory: str | os.PathLike | None = None) -> np.ndarray:
+    """p for these artefacts from parameters given by name.
+
+    ``values`` is a mapping name → value (or anything with ``as_dict()``, such as
+    :class:`twr_symbolic.parameters.Parameters`); every name of the artefacts'
+    :func:`parameter_order` must be there.
+    """
+    values = values.as_dict() if hasattr(values, "as_dict") else dict(values)
+    order = parameter_order(directory)
+    missing = [name for name in order if name not in values]
+    if missing:
+        raise GeneratedError(
+            f"the parameters lack {', '.join(missing)}, which these artefacts take"
+        )
+    return np.array([float(values[name]) for name in order])
+
+
+def names(directory: str | os.PathLike | None = None) -> list[str]:
+    """The names of the generated functions."""
+    return list(manifest(directory)["functions"])
+
+
+def load(
+    name: str, backend: str = "casadi", directory: str | os.PathLike | None = None
+) -> ca.Function:
+    """One generated function, checked against the manifest.
+
+    Parameters
+    ----------
+    name
+        E.g. ``"twr_plant_exact"``; :func:`names` lists them, the manifest documents them.
+    backend
+        ``"casadi"`` (the serialized function) or ``"c"`` (the generated C, compiled).
+    directory
+        Artefacts written with ``--out``; default: the installed or checked-out ones.
+
+    Raises
+    ------
+    GeneratedError
+        Unknown function, no artefacts, or an artefact that fails its check (edited,
+        missing, another function's); unknown backend.
+    """
+    if backend not in BACKENDS:
+        raise GeneratedError(f"unknown backend {backend!r} (expected one of {', '.join(BACKENDS)})")
+    root = artefacts(directory)
+    info = manifest(root)
+    if name not in info["functions"]:
+        raise GeneratedError(
+            f"no generated function {name!r} (have: {', '.join(info['functions'])})"
+        )
+    if backend == "casadi":
+        path = _check_file(root, f"casadi/{name}.casadi", info)
+        try:
+            function = ca.Function.load(str(path))
+        except RuntimeError as exc:
+            raise GeneratedError(f"{path}: cannot be loaded ({exc})") from None
+        return _check_signature(function, name, info, path)
+    library = shared_library(root)
+    try:
+        function = _external(name, str(library))
+    except RuntimeError as exc:
+        raise GeneratedError(f"{library}: has no function {name} ({exc})") from None
+    return _check_signature(function, name, info, root / "c" / f"{C_NAME}.c")
+
+
+@functools.cache
+def _external(name: str, library: str) -> ca.Function:
+    return ca.external(name, library)
+
+
+# --- the compile cache ----------------------------------------------------------------------
+
+
+def cache_directory() -> Path:
+    """Where compiled generated C is kept (never inside the package); not created here."""
+    if os.environ.get("TWR_SYMBOLIC_CACHE"):
+        return Path(os.environ["TWR_SYMBOLIC_CACHE"])
+    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+    return Path(base) / "twr-symbolic"
+
+
+def _private_folder(path: Path) -> Path:
+    """``path`` as a folder only this user can write, created 0700 if missing."""
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.mkdir(mode=0o700)
+    except FileExistsError:
+        pass  # checked below, whatever it is
+    except OSError as exc:
+        raise CacheError(f"cannot create the compile cache {path}: {exc.strerror}") from None
+    st = os.lstat(path)
+    if stat.S_ISLNK(st.st_mode) or not stat.S_ISDIR(st.st_mode):
+        raise CacheError(
+            f"the compile cache {path} is a symbolic link or not a folder: point "
+            "TWR_SYMBOLIC_CACHE at a folder of your own"
+        )
+    if st.st_uid != os.getuid():
+        raise CacheError(
+            f"the compile cache {path} belongs to user id {st.st_uid}, not to you: point "
+            "TWR_SYMBOLIC_CACHE at a folder of your own"
+        )
+    if st.st_mode & (stat.S_IWGRP | stat.S_IWOTH):
+        raise CacheError(
+            f"the compile cache {path} is writable by others (mode {stat.S_IMODE(st.st_mode):o}): "
+            "delete it, or check its contents and `chmod 700` it"
+        )
+    if st.st_mode & 0o077:
+        os.chmod(path, 0o700)  # ours, merely readable by others: make it private
+    return path
+
+
+def _trusted(library: Path) -> bool:
+    """Whether ``library`` is a regular file of ours whose hash matches its record."""
+    record = library.with_name(library.name + ".sha256")
+    try:
+        st = os.lstat(library)
+        if (
+            not stat.S_ISREG(st.st_mode)
+            or st.st_uid != os.getuid()
+            or st.st_mode & (stat.S_IWGRP | stat.S_IWOTH)
+            or os.lstat(record).st_uid != os.getuid()
+        ):
+            return False
+        fd = os.open(library, os.O_RDONLY | os.O_NOFOLLOW)
+        with os.fdopen(fd, "rb") as file:
+            digest = hashlib.sha256(file.read()).hexdigest()
+        return record.read_text().strip() == digest
+    except (OSError, UnicodeDecodeError):
+        return False
+
+
+def _build(sources: list[Path], library: Path, includes: list[str]) -> None:
+    """Compile ``library`` and record its hash beside it (both replaced atomically)."""
+    for stale in (library, library.with_name(library.name + ".sha256")):
+        if stale.is_symlink() or (stale.exists() and not stale.is_file()):
+            stale.unlink()
+    compile_c(sources, library, extra_flags=[*includes, "-lm"])
+    digest = _file_digest(library)
+    record = library.with_name(f".{library.name}.sha256.{os.getpid()}.tmp")
+    record.write_text(digest + "\n")
+    os.replace(record, library.with_name(library.name + ".sha256"))
+
+
+def shared_library(
+    directory: str | os.PathLike | None = None, extra_sources: tuple[Path, ...] = ()
+) -> Path:
+    """The generated C (plus ``extra_sources``) as a shared library, built once per content hash.
+
+    The generated sources are checked against the manifest first. ``extra_sources``
+    are compiled with the generated folder and their own folder on the include path
+    (the plain-C runtime uses this).
+
+    Raises
+    ------
+    GeneratedError
+        A generated source that fails its check.
+    CacheError
+        A compile cache that cannot be trusted.
+    twr_symbolic.compiler.CompileError
+        No compiler, or the build failed.
+    """
+    root = artefacts(directory)
+    c_dir = root / "c"
+    sources = [c_dir / f"{C_NAME}.c", *map(Path, extra_sources)]
+    build = [*compiler(), *compile_flags()]
+    # Hashing the sources costs more than a short closed-loop run: remember the
+    # answer while the sources are unchanged (size and modification time; the
+    # headers are written with them).
+    files = sorted({*sources, *c_dir.glob("*.h"), *(s.with_suffix(".h") for s in sources)})
+    files = [path for path in files if path.is_file()]
+    stats = [os.stat(path) for path in files]
+    key = (cache_directory(), *build, *files, *((st.st_size, st.st_mtime_ns) for st in stats))
+    if key in _LIBRARIES:
+        library, stamp = _LIBRARIES[key]
+        if _stamp(library) == stamp:  # still the object that was checked
+            return library
+    info = manifest(root)
+    for relative in sorted(name for name in info["files"] if name.startswith("c/")):
+        _check_file(root, relative, info)
+    digest = hashlib.sha256(" ".join(build).encode())
+    for path in files:
+        digest.update(path.name.encode() + path.read_bytes())
+    name = "twr_loop" if extra_sources else C_NAME
+    folder = _private_folder(_private_folder(cache_directory()) / digest.hexdigest()[:20])
+    library = folder / f"lib{name}.so"
+    if not _trusted(library):
+        includes = sorted({f"-I{c_dir}", *(f"-I{Path(s).parent}" for s in extra_sources)})
+        _build(sources, library, includes)
+    _LIBRARIES[key] = library, _stamp(library)
+    return library
+
+
+def _stamp(path: Path) -> tuple | None:
+    try:
+        st = os.lstat(path)
+    except OSError:
+        return None
+    return st.st_mode, st.st_size, st.st_mtime_ns, st.st_ino, st.st_dev
+
+
+_LIBRARIES: dict[tuple, tuple[Path, tuple | None]] = {}

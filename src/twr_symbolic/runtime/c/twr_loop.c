@@ -1,0 +1,194 @@
+/* The plain-C closed loop; see twr_loop.h. Every order, width and default is the
+ * generated layout's (twr_layout.h). */
+#include "twr_loop.h"
+
+#include <math.h>
+#include <stddef.h>
+#include <string.h>
+
+typedef int (*twr_function)(const casadi_real **arg, casadi_real **res, casadi_int *iw,
+                            casadi_real *w, int mem);
+
+/* A generated pair: k = of_inputs(p or gains), once per run; then apply(..., k). */
+typedef struct {
+  twr_function of_inputs, apply;
+  const casadi_int *(*k_sparsity)(casadi_int);
+} lumped_pair;
+
+#define PAIR(of_inputs, apply) {of_inputs, apply, of_inputs##_sparsity_out},
+/* Indexed by TWR_PLANT_* and by TWR_LQR / TWR_BACKSTEPPING. */
+static const lumped_pair PLANTS[TWR_N_PLANTS] = {TWR_PLANT_PAIRS(PAIR)};
+static const lumped_pair PITCH_LAWS[TWR_N_CONTROLLERS] = {TWR_PITCH_LAW_PAIRS(PAIR)};
+static const lumped_pair YAW_LAWS[TWR_N_CONTROLLERS] = {TWR_YAW_LAW_PAIRS(PAIR)};
+#undef PAIR
+
+/* A pair with the k of this run. */
+typedef struct {
+  const lumped_pair *pair;
+  casadi_real k[TWR_MAX_LUMPED];
+} lumped;
+
+/* k of `pair` from `in`; 0 if k does not fit or the generated function fails. */
+static int prepare(const lumped_pair *pair, const casadi_real *in, lumped *out) {
+  const casadi_real *arg[1];
+  casadi_real *res[1];
+  if (pair->k_sparsity(0)[0] > TWR_MAX_LUMPED) return 0;
+  out->pair = pair;
+  arg[0] = in;
+  res[0] = out->k;
+  return pair->of_inputs(arg, res, NULL, NULL, 0) == 0;
+}
+
+typedef struct {
+  lumped plant;
+  casadi_real R;
+} plant_model;
+
+/* d/dt [x, X, Y] with v held; nonzero if the generated plant fails. */
+static int rate(const plant_model *model, const casadi_real *s, const casadi_real *v,
+                casadi_real *ds) {
+  const casadi_real *arg[3];
+  casadi_real *res[1];
+  /* Read before the plant writes ds (which might alias s), so that sin and cos of
+   * the one heading can be computed together. */
+  casadi_real speed = model->R * s[TWR_X_THETA_DOT], heading = s[TWR_X_PHI];
+  int status;
+  arg[0] = s;
+  arg[1] = v;
+  arg[2] = model->plant.k;
+  res[0] = ds;
+  status = model->plant.pair->apply(arg, res, NULL, NULL, 0);
+  ds[TWR_N_STATE] = speed * cos(heading);
+  ds[TWR_N_STATE + 1] = speed * sin(heading);
+  return status;
+}
+
+static int rk4_step(const plant_model *model, casadi_real dt, const casadi_real *v,
+                    casadi_real *s) {
+  casadi_real k1[TWR_N_LOOP_STATE], k2[TWR_N_LOOP_STATE], k3[TWR_N_LOOP_STATE];
+  casadi_real k4[TWR_N_LOOP_STATE], tmp[TWR_N_LOOP_STATE];
+  casadi_real half = dt / 2, sixth = dt / 6;
+  int i, status = rate(model, s, v, k1);
+  for (i = 0; i < TWR_N_LOOP_STATE; ++i) tmp[i] = s[i] + half * k1[i];
+  status |= rate(model, tmp, v, k2);
+  for (i = 0; i < TWR_N_LOOP_STATE; ++i) tmp[i] = s[i] + half * k2[i];
+  status |= rate(model, tmp, v, k3);
+  for (i = 0; i < TWR_N_LOOP_STATE; ++i) tmp[i] = s[i] + dt * k3[i];
+  status |= rate(model, tmp, v, k4);
+  for (i = 0; i < TWR_N_LOOP_STATE; ++i)
+    s[i] = s[i] + sixth * (k1[i] + 2 * k2[i] + 2 * k3[i] + k4[i]);
+  return status;
+}
+
+static void measure(const twr_loop_settings *st, const casadi_real *x, casadi_real noise,
+                    casadi_real *y) {
+  memcpy(y, x, TWR_N_STATE * sizeof(casadi_real));
+  if (st->encoder_counts > 0) {
+    casadi_real q = TWR_TWO_PI / (casadi_real)st->encoder_counts;
+    casadi_real half_track = st->p[TWR_P_W] / (2 * st->p[TWR_P_R]);
+    casadi_real left = floor((y[TWR_X_THETA] - half_track * y[TWR_X_PHI]) / q + 0.5) * q;
+    casadi_real right = floor((y[TWR_X_THETA] + half_track * y[TWR_X_PHI]) / q + 0.5) * q;
+    y[TWR_X_THETA] = (left + right) / 2;
+    y[TWR_X_PHI] = (right - left) / (2 * half_track);
+  }
+  y[TWR_X_PSI_DOT] += noise;
+}
+
+static casadi_real clip(casadi_real v, casadi_real limit) {
+  return v > limit ? limit : (v < -limit ? -limit : v);
+}
+
+static int evaluate_law(const lumped *law, const casadi_real *x, const casadi_real *r,
+                        casadi_real *u) {
+  const casadi_real *arg[3];
+  casadi_real *res[1];
+  arg[0] = x;
+  arg[1] = r;
+  arg[2] = law->k;
+  res[0] = u;
+  return law->pair->apply(arg, res, NULL, NULL, 0);
+}
+
+static int control(const twr_loop_settings *st, const lumped *pitch, const lumped *yaw,
+                   const casadi_real *y, const casadi_real *yd, const casadi_real *phid,
+                   casadi_real *v) {
+  casadi_real u1 = 0, u2 = 0;
+  int status = evaluate_law(pitch, y, yd, &u1);
+  status |= evaluate_law(yaw, y + TWR_N_PITCH_STATE, phid, &u2);
+  v[0] = clip((u1 - u2) / 2, st->v_max);
+  v[1] = clip((u1 + u2) / 2, st->v_max);
+  return status;
+}
+
+/* The loop; state k is states[k * state_stride], the voltages of sample k
+ * voltages[k * voltage_stride] (stride 0: one row, overwritten, for batch runs). */
+static long loop(const twr_loop_settings *st, long n, const casadi_real *x0,
+                 const casadi_real *yd, const casadi_real *phid,
+                 const casadi_real *gyro_noise, casadi_real *states, long state_stride,
+                 casadi_real *voltages, long voltage_stride, int *fell) {
+  casadi_real measured[TWR_MAX_DELAY][TWR_N_STATE];
+  plant_model model;
+  lumped pitch, yaw;
+  casadi_real dt;
+  long k;
+  int i;
+  *fell = 0;
+  if (st->plant < 0 || st->plant >= TWR_N_PLANTS || st->controller < 0 ||
+      st->controller >= TWR_N_CONTROLLERS || st->substeps < 1 || st->delay < 0 ||
+      st->delay >= TWR_MAX_DELAY || st->encoder_counts < 0)
+    return TWR_INVALID_SETTINGS;
+  if (!prepare(&PLANTS[st->plant], st->p, &model.plant) ||
+      !prepare(&PITCH_LAWS[st->controller], st->pitch_gains, &pitch) ||
+      !prepare(&YAW_LAWS[st->controller], st->yaw_gains, &yaw))
+    return TWR_FUNCTION_FAILED;
+  model.R = st->p[TWR_P_R];
+  dt = st->sample_period / st->substeps;
+  memcpy(states, x0, TWR_N_STATE * sizeof(casadi_real));
+  for (i = TWR_N_STATE; i < TWR_N_LOOP_STATE; ++i) states[i] = 0; /* the axle at X = Y = 0 */
+  if (!(fabs(states[TWR_X_PSI]) <= TWR_FALL_ANGLE)) { /* already fallen: a fall at t = 0 */
+    *fell = 1;
+    return 0;
+  }
+  for (k = 0; k < n; ++k) {
+    casadi_real *now = states + k * state_stride, *s = now + state_stride;
+    casadi_real *v = voltages + k * voltage_stride;
+    long seen = k - st->delay < 0 ? 0 : k - st->delay;
+    measure(st, now, gyro_noise ? gyro_noise[k] : 0, measured[k % TWR_MAX_DELAY]);
+    if (control(st, &pitch, &yaw, measured[seen % TWR_MAX_DELAY],
+                yd + TWR_N_PITCH_REFERENCE * k, phid + TWR_N_YAW_REFERENCE * k, v))
+      return TWR_FUNCTION_FAILED;
+    if (s != now) memcpy(s, now, TWR_N_LOOP_STATE * sizeof(casadi_real));
+    for (i = 0; i < st->substeps; ++i)
+      if (rk4_step(&model, dt, v, s)) return TWR_FUNCTION_FAILED;
+    if (!(fabs(s[TWR_X_PSI]) <= TWR_FALL_ANGLE)) {
+      *fell = 1;
+      return k + 1;
+    }
+  }
+  return n;
+}
+
+long twr_loop_run(const twr_loop_settings *st, long n, const casadi_real *x0,
+                  const casadi_real *yd, const casadi_real *phid,
+                  const casadi_real *gyro_noise, casadi_real *states,
+                  casadi_real *voltages, int *fell) {
+  return loop(st, n, x0, yd, phid, gyro_noise, states, TWR_N_LOOP_STATE, voltages,
+              TWR_N_INPUTS, fell);
+}
+
+int twr_loop_batch(const twr_loop_settings *st, long runs, long n, const casadi_real *x0,
+                   const casadi_real *p, const casadi_real *yd, const casadi_real *phid,
+                   const casadi_real *gyro_noise, casadi_real *final_states, long *done,
+                   int *fell) {
+  twr_loop_settings one = *st;
+  casadi_real v[TWR_N_INPUTS];
+  long r;
+  for (r = 0; r < runs; ++r) {
+    one.p = p + TWR_N_PARAMETERS * r;
+    done[r] = loop(&one, n, x0 + TWR_N_STATE * r, yd, phid,
+                   gyro_noise ? gyro_noise + n * r : NULL,
+                   final_states + TWR_N_LOOP_STATE * r, 0, v, 0, fell + r);
+    if (done[r] < 0) return (int)done[r];
+  }
+  return 0;
+}

@@ -1,0 +1,10 @@
+"""Studies over closed-loop runs: scenarios, metrics, robustness, the demo.
+
+``scenarios``   the paper's scenarios, region of attraction, equal-peak tuning
+``metrics``     settling time, errors, voltages
+``robustness``  Monte Carlo over plant mismatch and sensors, both controllers
+``demo``        ``make demo``: the table and the figures
+
+Studies compose runtime runs; what they need of a design (gains, the linear model)
+they read from the manifest, never by re-running the symbolic design.
+"""

@@ -1,0 +1,167 @@
+"""The layout contract and the package's shape: one source for the seam, imports that
+run one way, a runtime without SymPy, parameters read by name."""
+
+from __future__ import annotations
+
+import ctypes
+import json
+import re
+import shutil
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from twr_symbolic import generated, layout
+from twr_symbolic.runtime import artefacts, cloop
+from twr_symbolic.studies import scenarios
+
+ROOT = Path(__file__).resolve().parents[1]
+COMMITTED = ROOT / "generated"
+
+
+def _defines(header: str) -> dict[str, str]:
+    return dict(re.findall(r"^#define (\w+) (.+)$", header, re.M))
+
+
+def test_the_c_header_is_the_layout():
+    """twr_layout.h, parsed back, holds what twr_symbolic.layout says."""
+    header = (COMMITTED / "c" / "twr_layout.h").read_text()
+    defines = _defines(header)
+    order = generated.parameter_order()
+    assert int(defines["TWR_N_STATE"]) == len(layout.STATE)
+    assert [int(defines[f"TWR_X_{n.upper()}"]) for n in layout.STATE] == list(range(6))
+    assert int(defines["TWR_N_PARAMETERS"]) == len(order)
+    assert all(int(defines[f"TWR_P_{name}"]) == i for i, name in enumerate(order))
+    assert int(defines["TWR_N_LOOP_STATE"]) == len(layout.LOOP_STATE)
+    assert float(defines["TWR_FALL_ANGLE"]) == layout.FALL_ANGLE
+    assert int(defines["TWR_MAX_DELAY"]) == layout.MAX_DELAY
+    assert defines["TWR_LOOP_STATE_NAMES"] == '"' + ",".join(layout.LOOP_STATE) + '"'
+    plants = re.search(r"enum \{ (TWR_PLANT_\w+ = \d+(?:, TWR_PLANT_\w+ = \d+)*)", header)
+    assert plants.group(1) == ", ".join(
+        f"TWR_PLANT_{p.upper()} = {i}" for i, p in enumerate(layout.PLANTS)
+    )
+    fields = re.search(r"typedef struct \{(.*?)\} twr_loop_settings;", header, re.S).group(1)
+    assert re.findall(r"(\w+); /\*", fields) == [f.name for f in layout.LOOP_SETTINGS]
+    # The ctypes record of the binding is made from the same fields, in the same order.
+    assert [name for name, _ in cloop._Settings._fields_] == [f.name for f in layout.LOOP_SETTINGS]
+    assert ctypes.sizeof(cloop._Settings) > 0
+
+
+def test_the_manifest_records_the_layout():
+    recorded = generated.manifest()["layout"]
+    assert recorded == json.loads(json.dumps(layout.manifest_section(generated.parameter_order())))
+
+
+def test_no_runtime_source_spells_out_the_layout():
+    """No hand-typed strides, indices, π or delay bound left in the C runtime."""
+    for path in (ROOT / "src/twr_symbolic/runtime/c").glob("*.[ch]"):
+        text = path.read_text()
+        for pattern in (
+            r"\b3\.14159", r"\b1\.5707", r"\b(?:18|64)\b", r"R_INDEX|W_INDEX",
+            r"\[(?:5|6|8)\]", r"[*+] (?:3|4|5|6|8)\b",  # widths and strides of the layout
+        ):  # fmt: skip
+            assert not re.search(pattern, text), (path.name, pattern)
+
+
+@pytest.mark.slow
+def test_the_import_contracts_hold_and_can_fail(tmp_path):
+    """lint-imports on the package, and on a copy whose runtime imports SymPy."""
+    lint = Path(sys.executable).with_name("lint-imports")
+    kept = subprocess.run([lint], cwd=ROOT, capture_output=True, text=True, check=False)
+    assert kept.returncode == 0, kept.stdout
+    assert "6 kept, 0 broken" in kept.stdout
+    shutil.copytree(ROOT / "src", tmp_path / "src")
+    shutil.copy(ROOT / "pyproject.toml", tmp_path)
+    with open(tmp_path / "src/twr_symbolic/runtime/loop.py", "a") as module:
+        module.write("\nimport sympy  # a forbidden import\n")
+    broken = subprocess.run(
+        [lint], cwd=tmp_path, capture_output=True, text=True, check=False,
+        env={"PYTHONPATH": str(tmp_path / "src"), "PATH": "/usr/bin:/bin"},
+    )  # fmt: skip
+    assert broken.returncode != 0 and "BROKEN" in broken.stdout
+
+
+WITHOUT_SYMPY = textwrap.dedent(
+    """
+    import sys, time
+    sys.modules["sympy"] = None  # importing SymPy now fails
+    start = time.perf_counter()
+    import twr_symbolic.runtime
+    print(f"{time.perf_counter() - start:.3f}")
+    import numpy as np
+    from twr_symbolic import cli, parameters
+    from twr_symbolic.runtime import cloop, loop
+    from twr_symbolic.studies import scenarios
+    params = parameters.load(sys.argv[1])  # a parameter file, read without SymPy
+    runs = [scenarios.simulate("balance", duration=0.3, engine=e, params=params)
+            for e in ("python", "c")]
+    assert np.array_equal(runs[0].trajectory.x, runs[1].trajectory.x)
+    assert cli.main(["simulate", "--duration", "0.2", "--engine", "c"]) == 0
+    assert "sympy" not in sys.modules or sys.modules["sympy"] is None
+    """
+)
+
+
+@pytest.mark.slow
+def test_the_runtime_and_the_studies_run_without_sympy(tmp_path):
+    robot = tmp_path / "robot.toml"
+    robot.write_text("[parameters]\nM = 0.7\n")
+    run = subprocess.run(
+        [sys.executable, "-c", WITHOUT_SYMPY, str(robot)],
+        capture_output=True, text=True, check=False,
+    )  # fmt: skip
+    assert run.returncode == 0, run.stderr
+    assert float(run.stdout.split()[0]) < 5.0  # seconds to import the runtime
+
+
+# Regenerates into OUT with the parameter order reversed (set before anything reads it).
+REVERSED = textwrap.dedent(
+    """
+    import sys
+    import twr_symbolic.layout as layout
+    layout.PARAMETERS = tuple(reversed(layout.PARAMETERS))
+    from twr_symbolic.codegen import regenerate
+    regenerate.regenerate("paper", sys.argv[1], log=lambda _: None)
+    """
+)
+
+
+@pytest.mark.slow
+def test_a_permuted_parameter_order_gives_the_same_runs(tmp_path):
+    """Artefacts whose p is in another order: the runtime reads parameters by name."""
+    out = tmp_path / "reversed"
+    subprocess.run([sys.executable, "-c", REVERSED, str(out)], check=True, capture_output=True)
+    order = generated.parameter_order(out)
+    assert order == tuple(reversed(generated.parameter_order()))
+    plant = {p: dict(scenarios.design_parameters()) for p in ("nominal", "heavier")}
+    plant["heavier"]["M"] *= 1.3
+    for params in plant.values():
+        for engine in scenarios.ENGINES:
+            runs = [
+                scenarios.simulate("xy", duration=1.0, engine=engine, params=params, directory=d)
+                for d in (COMMITTED, out)
+            ]
+            np.testing.assert_allclose(
+                runs[1].trajectory.x, runs[0].trajectory.x, rtol=0, atol=1e-12
+            )
+            np.testing.assert_allclose(
+                runs[1].trajectory.position, runs[0].trajectory.position, rtol=0, atol=1e-12
+            )
+
+
+def test_a_manifest_whose_order_disagrees_with_its_functions_is_refused(tmp_path):
+    """The order recorded in the manifest is checked against the functions' own inputs."""
+    copy = tmp_path / "generated"
+    shutil.copytree(COMMITTED, copy)
+    info = json.loads((copy / "manifest.json").read_text())
+    order = list(reversed(info["parameter_order"]))
+    info["parameter_order"] = info["layout"]["parameters"] = order
+    info["parameters"] = {name: info["parameters"][name] for name in order}
+    info["manifest_hash"] = layout.manifest_digest(info)
+    (copy / "manifest.json").write_text(json.dumps(info))
+    with pytest.raises(artefacts.GeneratedError, match="input p of twr_plant_exact is"):
+        artefacts.load("twr_plant_exact", directory=copy)
