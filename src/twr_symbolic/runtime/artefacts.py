@@ -202,8 +202,13 @@ def manifest(directory: str | os.PathLike | None = None) -> dict:
     GeneratedError
         No artefacts, or a manifest that is not valid or was edited.
     """
+    return copy.deepcopy(_recorded(directory))
+
+
+def _recorded(directory: str | os.PathLike | None = None) -> dict:
+    """The checked manifest, shared (not copied): for reading inside the runtime."""
     path = artefacts(directory) / "manifest.json"
-    return copy.deepcopy(_manifest_at(str(path), _stamp(path)))
+    return _manifest_at(str(path), _stamp(path))
 
 
 def _check_file(root: Path, relative: str, info: dict) -> Path:
@@ -275,7 +280,7 @@ def provenance(directory: str | os.PathLike | None = None) -> dict:
     (possible only with ``ALLOW_MODIFIED`` set); ``modified`` lists those files.
     """
     root = artefacts(directory)
-    info = manifest(root)
+    info = _recorded(root)
     modified = sorted(_MODIFIED.get(root.resolve(), ()))
     return {
         "directory": str(root.resolve()),
@@ -288,7 +293,7 @@ def provenance(directory: str | os.PathLike | None = None) -> dict:
 
 def parameter_order(directory: str | os.PathLike | None = None) -> tuple[str, ...]:
     """The order of the parameter vector p of these artefacts (the manifest's)."""
-    return tuple(manifest(directory)["parameter_order"])
+    return tuple(_recorded(directory)["parameter_order"])
 
 
 def parameter_vector(values, directory: str | os.PathLike | None = None) -> np.ndarray:
@@ -310,7 +315,7 @@ def parameter_vector(values, directory: str | os.PathLike | None = None) -> np.n
 
 def names(directory: str | os.PathLike | None = None) -> list[str]:
     """The names of the generated functions."""
-    return list(manifest(directory)["functions"])
+    return list(_recorded(directory)["functions"])
 
 
 def load(
@@ -336,7 +341,7 @@ def load(
     if backend not in BACKENDS:
         raise GeneratedError(f"unknown backend {backend!r} (expected one of {', '.join(BACKENDS)})")
     root = artefacts(directory)
-    info = manifest(root)
+    info = _recorded(root)
     if name not in info["functions"]:
         raise GeneratedError(
             f"no generated function {name!r} (have: {', '.join(info['functions'])})"
@@ -467,7 +472,7 @@ def shared_library(
         library, stamp = _LIBRARIES[key]
         if _stamp(library) == stamp:  # still the object that was checked
             return library
-    info = manifest(root)
+    info = _recorded(root)
     for relative in sorted(name for name in info["files"] if name.startswith("c/")):
         _check_file(root, relative, info)
     digest = hashlib.sha256(" ".join(build).encode())

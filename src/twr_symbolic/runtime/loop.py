@@ -183,7 +183,7 @@ class Trajectory:
 
 def controller_gains(controller: str, directory=None) -> tuple[np.ndarray, np.ndarray]:
     """The recorded defaults: LQR K (pitch 4, yaw 2) or backstepping c (4, 2)."""
-    defaults = artefacts.manifest(directory)["default_inputs"]
+    defaults = artefacts._recorded(directory)["default_inputs"]
     slot = layout.GAIN_SLOT[controller]
     return tuple(np.array(defaults[law][slot], dtype=float) for law in layout.LAWS[controller])
 

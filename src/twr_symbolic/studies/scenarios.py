@@ -188,7 +188,7 @@ def simulate(
 
 def design_parameters(directory=None) -> dict[str, float]:
     """The parameters the artefacts were generated for, by name."""
-    return dict(artefacts.manifest(directory)["parameters"])
+    return dict(artefacts._recorded(directory)["parameters"])
 
 
 def _by_name(params) -> dict[str, float]:
