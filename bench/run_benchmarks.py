@@ -13,11 +13,12 @@ from pathlib import Path
 import bench_backstepping
 import bench_closed_loop
 import bench_codegen
+import bench_estimation
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
-BENCHMARKS = (bench_codegen, bench_closed_loop, bench_backstepping)
+BENCHMARKS = (bench_codegen, bench_closed_loop, bench_estimation, bench_backstepping)
 
 
 def measure(quick: bool) -> dict:

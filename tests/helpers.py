@@ -28,14 +28,48 @@ def tree(directory: Path) -> dict[str, bytes]:
     return out
 
 
+#: The generated sensors and estimators.
+ESTIMATION = {
+    layout.SENSORS_FUNCTION,
+    *(name for e in layout.ESTIMATORS[1:] for name in layout.estimator_functions(e)),
+}
+
+
+def _estimation_slot(function, slot: str, size: int, rng, params, n: int) -> np.ndarray | None:
+    """Inputs an estimator sees (its recorded constants e, readings near upright, an EKF
+    state whose covariance is the recorded P0), or None for the generic ones."""
+    from twr_symbolic import generated
+
+    if slot == "e":
+        e = np.array(generated.manifest()["default_inputs"][function.name()]["e"])
+        return np.tile(e[:, None], (1, n))
+    if slot == "y":
+        low = np.array([-1.0, -2.0, params.g - 1.0, -1.5, -1.5])
+        return rng.uniform(low, low + np.array([2.0, 4.0, 2.0, 3.0, 3.0]), (n, size)).T
+    if slot == "mount":
+        return np.vstack([rng.uniform(0, params.H, n), rng.uniform(-params.D / 2, params.D / 2, n)])
+    if slot == "z" and size > len(layout.ESTIMATE):  # the EKF: [z_hat, P]
+        e = np.array(generated.manifest()["default_inputs"][function.name()]["e"])
+        P0 = e[-(len(layout.ESTIMATE) ** 2) :]
+        z_hat = rng.uniform(-0.3, 0.3, (len(layout.ESTIMATE), n))
+        return np.vstack([z_hat, np.tile(P0[:, None], (1, n))])
+    return None
+
+
 def random_inputs(function, rng: np.random.Generator, params: parameters.Parameters, n: int):
     """n seeded random inputs per slot, as (size, n) arrays: states and references in
     ±1.5, gains c in (0.5, 30), state-feedback gains K in ±70, parameters ±50 % (and
-    1e-5 ± 50 % for a parameter that is zero)."""
+    1e-5 ± 50 % for a parameter that is zero); for the estimators, what they see
+    (:func:`_estimation_slot`)."""
     values = []
     for i in range(function.n_in()):
         name, size = function.name_in(i), function.size1_in(i)
-        if name == "p":
+        special = None
+        if function.name() in ESTIMATION:
+            special = _estimation_slot(function, name, size, rng, params, n)
+        if special is not None:
+            values.append(special)
+        elif name == "p":
             # A zero (f_w, J_wd of the presets) would hide its terms: give it a value.
             base = np.where(params.as_vector() == 0, 1e-5, params.as_vector())
             values.append(base[:, None] * rng.uniform(0.5, 1.5, (size, n)))

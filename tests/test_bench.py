@@ -98,3 +98,17 @@ def test_the_designer_scales_and_every_certificate_holds(quick):
     # The CSE'd law grows with the order, but stays far below its expanded tree.
     operations = [row["operations"] for row in rows]
     assert operations == sorted(operations) and operations[0] > 0
+
+
+@pytest.mark.slow
+def test_every_estimator_is_benchmarked_on_a_full_run(quick):
+    """Each estimator's loop keeps the robot up for the whole run it is timed on, and the
+    instruction counts are the generated steps'."""
+    from twr_symbolic import generated, layout
+
+    data = quick["bench_estimation"]
+    assert data["upright"] == {name: "ok" for name in layout.ESTIMATORS}
+    functions = generated.manifest()["functions"]
+    for name in layout.ESTIMATORS[1:]:
+        step = layout.estimator_functions(name)[1]
+        assert data["instructions"][name] == functions[step]["instructions"] > 0

@@ -123,7 +123,7 @@ def test_batch_and_many_runs_check_their_arguments():
                         np.zeros((5, 3)), settings, gains)  # fmt: skip
     with pytest.raises(ValueError, match="yd must have shape \\(n, 5\\)"):
         cloop.run(np.zeros(6), np.zeros((5, 4)), np.zeros((5, 3)), settings, p, gains)
-    with pytest.raises(ValueError, match="gyro noise of each run"):
+    with pytest.raises(ValueError, match="the noise of each run"):
         noisy = runtime.LoopSettings(sensors=runtime.Sensors(gyro_noise=0.1))
         cloop.run_batch(np.zeros((1, 6)), p, np.zeros((5, 5)), np.zeros((5, 3)), noisy, gains)
     with pytest.raises(ValueError, match="gyro_noise must be"):

@@ -31,6 +31,8 @@ def params() -> parameters.Parameters:
 
 @pytest.fixture(scope="module")
 def kf(params) -> E.KalmanFilter:
+    """The filter of the noise model the tests simulate: the model trusted (no model noise)."""
+    assert E.DEFAULT_MODEL_NOISE == 0.0
     return E.kalman_filter(params)
 
 
@@ -38,7 +40,7 @@ def kf(params) -> E.KalmanFilter:
 def plant(params):
     """(ẋ(x, v), y(x, v, bias)) of the exact form at the paper robot, default mount."""
     eom = mechanics.derive("exact")
-    mount = SensorSettings().mount_substitutions(params)
+    mount = sensors.mount_substitutions(SensorSettings(), params)
     f = sp.lambdify([list(STATE), list(INPUTS), P_SYMBOLS], eom.state_derivative, cse=True)
     y = sensors.measurement(eom).xreplace(mount)
     g = sp.lambdify([list(STATE), list(INPUTS), P_SYMBOLS, sensors.gyro_bias], y, cse=True)
@@ -143,6 +145,11 @@ def test_the_discrete_model_and_its_noise(kf, params):
     R_sensors = np.diag(SensorSettings().measurement_std(H) ** 2)
     np.testing.assert_allclose(kf.R, R_sensors + sigma * kf.D @ kf.D.T, rtol=1e-12)
     np.testing.assert_allclose(kf.N, sigma * kf.Bd @ kf.D.T, rtol=1e-12, atol=1e-14)
+    # Model noise: σ_m² h on θ̇ and ψ̇ only, the rest unchanged.
+    tuned = E.kalman_filter(params, model_noise_density=3.0)
+    added = np.diag([0, 0, 1, 1, 0, 0, 0]) * 3.0**2 * H
+    np.testing.assert_allclose(tuned.Q - kf.Q, added, rtol=1e-12, atol=1e-18)
+    np.testing.assert_array_equal(tuned.R, kf.R)
 
 
 def test_the_steady_gain_is_the_riccati_recursion_iterated_to_convergence(kf):
@@ -215,7 +222,8 @@ def test_bad_filter_settings_are_refused(params):
 def test_initial_estimate_from_samples_at_rest(params, rng):
     # Held still, tilted: no acceleration (a hand holds it, not the model).
     held = dict(zip(STATE, (0.3, 0.1, 0, 0, 0.2, 0))) | {sensors.gyro_bias: 0.02}
-    held |= dict(zip(mechanics.q_ddot, (0, 0, 0))) | SensorSettings().mount_substitutions(params)
+    held |= dict(zip(mechanics.q_ddot, (0, 0, 0)))
+    held |= sensors.mount_substitutions(SensorSettings(), params)
     held |= {SYMBOLS[k]: value for k, value in params.as_dict().items()}
     y = np.array(sensors.measurement().xreplace(held), dtype=float).ravel()
     z0 = E.initial_estimate(np.tile(y, (50, 1)), params)

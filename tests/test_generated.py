@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 import sympy as sp
 from helpers import (
+    ESTIMATION,
     composite_inputs,
     evaluate_many,
     evaluate_sympy,
@@ -45,7 +46,8 @@ _snapshot = tree  # every file with its bytes
 def test_artefacts_are_found_and_listed(manifest):
     assert generated.artefacts() == COMMITTED  # the editable install maps the package data here
     assert generated.names() == list(manifest["functions"])
-    assert len(manifest["functions"]) == 13 + 4 * 2 + 4 * 2  # + lumped pairs: 4 plants, 4 laws
+    # + lumped pairs (4 plants, 4 laws), the sensors and 3 estimator pairs
+    assert len(manifest["functions"]) == 13 + 4 * 2 + 4 * 2 + 1 + 3 * 2
     for name in manifest["functions"]:
         assert (COMMITTED / "casadi" / f"{name}.casadi").is_file()
 
@@ -58,6 +60,8 @@ def test_every_backend_agrees_with_sympy(symbolic_sources, manifest, paper_param
     """
     sources = set()
     for name in manifest["functions"]:
+        if name in ESTIMATION:
+            continue  # against their own references in test_estimation.py
         if name in {layout.lumped_source(n) for n in manifest["functions"]}:
             sources.add(name)
             continue
@@ -196,6 +200,9 @@ def test_c_in_double_and_single_precision(evaluators, manifest, paper_params, rn
 
     Float: 1e-4 = ~800 ulp. At parameters ±50 % the pitch block's determinant
     M11 M22 − M12² cancels up to ~3 digits, which float carries into θ̈ and ψ̈.
+    Not the EKF's step: its covariance update is nearly singular (the accelerometer
+    almost measures the disturbance) and float keeps no digit of some entries; a float
+    build takes the steady-state Kalman filter.
     """
     for index, name in enumerate(manifest["functions"]):
         function = generated.load(name)
@@ -205,7 +212,8 @@ def test_c_in_double_and_single_precision(evaluators, manifest, paper_params, rn
         double = _run_driver(evaluators["double"], calls)
         single = _run_driver(evaluators["float"], calls)
         assert worst_relative_error(double, expected) < 1e-12, name
-        assert worst_relative_error(single, expected) < 1e-4, name
+        if name != layout.estimator_functions("ekf")[1]:
+            assert worst_relative_error(single, expected) < 1e-4, name
 
 
 def test_strict_flags_reject_a_warning(tmp_path):

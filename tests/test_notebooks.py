@@ -25,6 +25,7 @@ def test_the_notebooks_are_there():
         "06_closed_loop_results",
         "07_robustness",
         "08_rigid_body_and_mujoco",
+        "09_estimation",
     ]
 
 

@@ -158,7 +158,7 @@ def test_default_settings_are_the_datasheet_numbers_per_sample():
     deg = math.pi / 180
     assert s.gyro_noise_density == pytest.approx(0.005 * deg)  # MPU-6050 §6.1
     assert s.accel_noise_density == pytest.approx(400e-6 * 9.80665)  # MPU-6050 §6.2
-    assert s.accel_bias == pytest.approx(0.050 * 9.80665)
+    assert s.accel_bias == pytest.approx(0.001 * 9.80665)  # calibrated (50 mg raw, §6.2)
     assert s.gyro_initial_bias == pytest.approx(20 * deg)
     assert s.encoder_counts == 360
     std = s.measurement_std(1e-3)
@@ -182,7 +182,7 @@ def test_the_mount_defaults_to_the_centre_of_mass_and_must_lie_in_the_body():
         SensorSettings(imu_height=0.2).mount(p)
     with pytest.raises(SettingsError, match=r"imu_forward must be in \[-D/2, D/2\]"):
         SensorSettings(imu_forward=0.03).mount(p)
-    subs = SensorSettings(imu_height=0.1).mount_substitutions(p)
+    subs = sensors.mount_substitutions(SensorSettings(imu_height=0.1), p)
     assert subs == {imu_height: 0.1, imu_forward: 0.0}
 
 

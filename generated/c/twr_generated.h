@@ -661,6 +661,166 @@ int twr_backstepping_yaw_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_re
 #define twr_backstepping_yaw_lumped_SZ_RES 1
 #define twr_backstepping_yaw_lumped_SZ_IW 0
 #define twr_backstepping_yaw_lumped_SZ_W 0
+
+/* twr_sensors:(x[6],xdot[6],p[20],mount[2])->(y[5]): y = [gyro_y, acc_x, acc_z, enc_l,
+ * enc_r]: the IMU's pitch rate [rad/s] and specific force along the body's x and z [m/s^2]
+ * at the mount [imu_height, imu_forward] [m], and the encoders (wheels relative to the
+ * body) [rad], without bias or noise; the accelerations from xdot = F(x, v, p) of any
+ * plant */
+int twr_sensors(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int twr_sensors_checkout(void);
+void twr_sensors_release(int mem);
+void twr_sensors_incref(void);
+void twr_sensors_decref(void);
+casadi_int twr_sensors_n_in(void);
+casadi_int twr_sensors_n_out(void);
+casadi_real twr_sensors_default_in(casadi_int i);
+const char* twr_sensors_name_in(casadi_int i);
+const char* twr_sensors_name_out(casadi_int i);
+const casadi_int* twr_sensors_sparsity_in(casadi_int i);
+const casadi_int* twr_sensors_sparsity_out(casadi_int i);
+int twr_sensors_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int twr_sensors_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define twr_sensors_SZ_ARG 4
+#define twr_sensors_SZ_RES 1
+#define twr_sensors_SZ_IW 0
+#define twr_sensors_SZ_W 0
+
+/* twr_complementary_init:(y[5],p[20],e[3])->(z[6]): z0 of the complementary filter, z =
+ * [cf_psi, cf_gyro_bias, cf_enc_l, cf_enc_r, cf_wheel_rate, cf_yaw_rate] from the mean y
+ * of readings at rest; e = [h, crossover, rate_cutoff] (matrices column-major) */
+int twr_complementary_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int twr_complementary_init_checkout(void);
+void twr_complementary_init_release(int mem);
+void twr_complementary_init_incref(void);
+void twr_complementary_init_decref(void);
+casadi_int twr_complementary_init_n_in(void);
+casadi_int twr_complementary_init_n_out(void);
+casadi_real twr_complementary_init_default_in(casadi_int i);
+const char* twr_complementary_init_name_in(casadi_int i);
+const char* twr_complementary_init_name_out(casadi_int i);
+const casadi_int* twr_complementary_init_sparsity_in(casadi_int i);
+const casadi_int* twr_complementary_init_sparsity_out(casadi_int i);
+int twr_complementary_init_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int twr_complementary_init_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define twr_complementary_init_SZ_ARG 3
+#define twr_complementary_init_SZ_RES 1
+#define twr_complementary_init_SZ_IW 0
+#define twr_complementary_init_SZ_W 0
+
+/* twr_complementary_step:(z[6],y[5],v[2],p[20],e[3])->(z_next[6],x_hat[7]): One sample of
+ * the complementary filter, z = [cf_psi, cf_gyro_bias, cf_enc_l, cf_enc_r, cf_wheel_rate,
+ * cf_yaw_rate]: (z, y_k, v_(k-1)) -> (z_next, x_hat = [x, gyro_bias] estimated); e = [h,
+ * crossover, rate_cutoff] (matrices column-major) */
+int twr_complementary_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int twr_complementary_step_checkout(void);
+void twr_complementary_step_release(int mem);
+void twr_complementary_step_incref(void);
+void twr_complementary_step_decref(void);
+casadi_int twr_complementary_step_n_in(void);
+casadi_int twr_complementary_step_n_out(void);
+casadi_real twr_complementary_step_default_in(casadi_int i);
+const char* twr_complementary_step_name_in(casadi_int i);
+const char* twr_complementary_step_name_out(casadi_int i);
+const casadi_int* twr_complementary_step_sparsity_in(casadi_int i);
+const casadi_int* twr_complementary_step_sparsity_out(casadi_int i);
+int twr_complementary_step_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int twr_complementary_step_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define twr_complementary_step_SZ_ARG 5
+#define twr_complementary_step_SZ_RES 2
+#define twr_complementary_step_SZ_IW 0
+#define twr_complementary_step_SZ_W 0
+
+/* twr_kalman_init:(y[5],p[20],e[105])->(z[7]): z0 of the steady-state Kalman filter, z =
+ * [theta, psi, theta_dot, psi_dot, phi, phi_dot, gyro_bias] from the mean y of readings at
+ * rest; e = [F[7, 7], G[7, 5], H[7, 2], c[7]] (matrices column-major) */
+int twr_kalman_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int twr_kalman_init_checkout(void);
+void twr_kalman_init_release(int mem);
+void twr_kalman_init_incref(void);
+void twr_kalman_init_decref(void);
+casadi_int twr_kalman_init_n_in(void);
+casadi_int twr_kalman_init_n_out(void);
+casadi_real twr_kalman_init_default_in(casadi_int i);
+const char* twr_kalman_init_name_in(casadi_int i);
+const char* twr_kalman_init_name_out(casadi_int i);
+const casadi_int* twr_kalman_init_sparsity_in(casadi_int i);
+const casadi_int* twr_kalman_init_sparsity_out(casadi_int i);
+int twr_kalman_init_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int twr_kalman_init_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define twr_kalman_init_SZ_ARG 3
+#define twr_kalman_init_SZ_RES 1
+#define twr_kalman_init_SZ_IW 0
+#define twr_kalman_init_SZ_W 0
+
+/* twr_kalman_step:(z[7],y[5],v[2],p[20],e[105])->(z_next[7],x_hat[7]): One sample of the
+ * steady-state Kalman filter, z = [theta, psi, theta_dot, psi_dot, phi, phi_dot,
+ * gyro_bias]: (z, y_k, v_(k-1)) -> (z_next, x_hat = [x, gyro_bias] estimated); e = [F[7,
+ * 7], G[7, 5], H[7, 2], c[7]] (matrices column-major) */
+int twr_kalman_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int twr_kalman_step_checkout(void);
+void twr_kalman_step_release(int mem);
+void twr_kalman_step_incref(void);
+void twr_kalman_step_decref(void);
+casadi_int twr_kalman_step_n_in(void);
+casadi_int twr_kalman_step_n_out(void);
+casadi_real twr_kalman_step_default_in(casadi_int i);
+const char* twr_kalman_step_name_in(casadi_int i);
+const char* twr_kalman_step_name_out(casadi_int i);
+const casadi_int* twr_kalman_step_sparsity_in(casadi_int i);
+const casadi_int* twr_kalman_step_sparsity_out(casadi_int i);
+int twr_kalman_step_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int twr_kalman_step_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define twr_kalman_step_SZ_ARG 5
+#define twr_kalman_step_SZ_RES 2
+#define twr_kalman_step_SZ_IW 0
+#define twr_kalman_step_SZ_W 0
+
+/* twr_ekf_init:(y[5],p[20],e[161])->(z[56]): z0 of the extended Kalman filter on the exact
+ * form (RK4 over h), z = [z_hat[7], P[49]]: the Kalman filter's z0 and P0; e = [h,
+ * mount[2], Q[7, 7], R[5, 5], N[7, 5], P0[7, 7]] (matrices column-major) */
+int twr_ekf_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int twr_ekf_init_checkout(void);
+void twr_ekf_init_release(int mem);
+void twr_ekf_init_incref(void);
+void twr_ekf_init_decref(void);
+casadi_int twr_ekf_init_n_in(void);
+casadi_int twr_ekf_init_n_out(void);
+casadi_real twr_ekf_init_default_in(casadi_int i);
+const char* twr_ekf_init_name_in(casadi_int i);
+const char* twr_ekf_init_name_out(casadi_int i);
+const casadi_int* twr_ekf_init_sparsity_in(casadi_int i);
+const casadi_int* twr_ekf_init_sparsity_out(casadi_int i);
+int twr_ekf_init_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int twr_ekf_init_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define twr_ekf_init_SZ_ARG 3
+#define twr_ekf_init_SZ_RES 1
+#define twr_ekf_init_SZ_IW 0
+#define twr_ekf_init_SZ_W 0
+
+/* twr_ekf_step:(z[56],y[5],v[2],p[20],e[161])->(z_next[56],x_hat[7]): One sample of the
+ * extended Kalman filter on the exact form (RK4 over h), z = [z_hat[7], P[49]]: (z, y_k,
+ * v_(k-1)) -> (z_next, x_hat = [x, gyro_bias] estimated), Joseph-form update with the
+ * process-measurement cross-covariance N; e = [h, mount[2], Q[7, 7], R[5, 5], N[7, 5],
+ * P0[7, 7]] (matrices column-major) */
+int twr_ekf_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int twr_ekf_step_checkout(void);
+void twr_ekf_step_release(int mem);
+void twr_ekf_step_incref(void);
+void twr_ekf_step_decref(void);
+casadi_int twr_ekf_step_n_in(void);
+casadi_int twr_ekf_step_n_out(void);
+casadi_real twr_ekf_step_default_in(casadi_int i);
+const char* twr_ekf_step_name_in(casadi_int i);
+const char* twr_ekf_step_name_out(casadi_int i);
+const casadi_int* twr_ekf_step_sparsity_in(casadi_int i);
+const casadi_int* twr_ekf_step_sparsity_out(casadi_int i);
+int twr_ekf_step_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int twr_ekf_step_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define twr_ekf_step_SZ_ARG 5
+#define twr_ekf_step_SZ_RES 2
+#define twr_ekf_step_SZ_IW 0
+#define twr_ekf_step_SZ_W 0
 void twr_generated_casadi_version(int* major, int* minor, int* patch);
 int twr_generated_casadi_int_size(void);
 int twr_generated_casadi_real_size(void);

@@ -61,14 +61,41 @@
 #define TWR_TWO_PI 6.283185307179586
 #define TWR_MAX_DELAY 64
 
+/* y = [gyro_y, acc_x, acc_z, enc_l, enc_r], what the estimators read */
+#define TWR_N_MEASUREMENTS 5
+#define TWR_Y_GYRO_Y 0
+#define TWR_Y_ACC_X 1
+#define TWR_Y_ACC_Z 2
+#define TWR_Y_ENC_L 3
+#define TWR_Y_ENC_R 4
+#define TWR_N_MOUNT 2
+#define TWR_N_SENSOR_BIAS 3
+/* a row of the loops' noise: [gyro_y, acc_x, acc_z, gyro_bias_walk] */
+#define TWR_N_NOISE 4
+#define TWR_NOISE_GYRO_Y 0
+#define TWR_NOISE_ACC_X 1
+#define TWR_NOISE_ACC_Z 2
+#define TWR_NOISE_GYRO_BIAS_WALK 3
+#define TWR_INITIAL_SAMPLES 200
+/* x_hat = [theta, psi, theta_dot, psi_dot, phi, phi_dot, gyro_bias], an estimator step's estimate */
+#define TWR_N_ESTIMATE 7
+/* a row of the loops' estimation record: [theta_hat, psi_hat, theta_dot_hat, psi_dot_hat, phi_hat, phi_dot_hat, gyro_bias_hat, gyro_bias] */
+#define TWR_N_ESTIMATE_RECORD 8
+#define TWR_MAX_ESTIMATOR_STATE 56
+#define TWR_MAX_ESTIMATOR_CONSTANTS 161
+
 enum { TWR_PLANT_LINEAR = 0, TWR_PLANT_PAPER = 1, TWR_PLANT_EXACT = 2, TWR_PLANT_RIGID = 3, TWR_N_PLANTS = 4 };
 enum { TWR_LQR = 0, TWR_BACKSTEPPING = 1, TWR_N_CONTROLLERS = 2 };
+enum { TWR_ESTIMATOR_NONE = 0, TWR_ESTIMATOR_COMPLEMENTARY = 1, TWR_ESTIMATOR_KALMAN = 2, TWR_ESTIMATOR_EKF = 3, TWR_N_ESTIMATORS = 4 };
 
 /* The generated pairs (k from the parameters or gains, then the plant or law
  * in k), in enumeration order: X(k_of_inputs, apply). */
 #define TWR_PLANT_PAIRS(X) X(twr_lumped_parameters_linear, twr_plant_linear_lumped) X(twr_lumped_parameters_paper, twr_plant_paper_lumped) X(twr_lumped_parameters_exact, twr_plant_exact_lumped) X(twr_lumped_parameters_rigid, twr_plant_rigid_lumped)
 #define TWR_PITCH_LAW_PAIRS(X) X(twr_lumped_gains_state_feedback_pitch, twr_state_feedback_pitch_lumped) X(twr_lumped_gains_backstepping_pitch, twr_backstepping_pitch_lumped)
 #define TWR_YAW_LAW_PAIRS(X) X(twr_lumped_gains_state_feedback_yaw, twr_state_feedback_yaw_lumped) X(twr_lumped_gains_backstepping_yaw, twr_backstepping_yaw_lumped)
+/* The generated estimators after NONE, in enumeration order: X(init, step). */
+#define TWR_ESTIMATOR_PAIRS(X) X(twr_complementary_init, twr_complementary_step) X(twr_kalman_init, twr_kalman_step) X(twr_ekf_init, twr_ekf_step)
+#define TWR_SENSORS twr_sensors
 
 typedef struct {
   int plant; /* TWR_PLANT_* */
@@ -81,6 +108,11 @@ typedef struct {
   const casadi_real * yaw_gains; /* TWR_N_YAW_GAINS */
   long encoder_counts; /* counts per wheel revolution; 0: exact angles */
   int delay; /* samples between measuring and acting, < TWR_MAX_DELAY */
+  int estimator; /* TWR_ESTIMATOR_*; NONE: the controller reads the true state */
+  const casadi_real * estimator_p; /* TWR_N_PARAMETERS the estimator's (design) parameters */
+  const casadi_real * estimator_constants; /* e of the estimator (manifest default_inputs) */
+  const casadi_real * mount; /* TWR_N_MOUNT [imu_height, imu_forward] of the simulated IMU [m] */
+  const casadi_real * sensor_bias; /* TWR_N_SENSOR_BIAS simulated biases [gyro_y, acc_x, acc_z] */
 } twr_loop_settings;
 
 #endif /* TWR_LAYOUT_H */

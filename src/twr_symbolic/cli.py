@@ -23,6 +23,7 @@ from .design.options import DEFAULT_PITCH_GAINS, DEFAULT_YAW_GAINS, NORMALIZATIO
 from .errors import InputError, Interrupted, number_setting, terminate_raises
 from .layout import (
     CONTROLLERS,
+    ESTIMATORS,
     GENERATED,
     MAX_DELAY,
     MAX_SAMPLES,
@@ -37,6 +38,7 @@ from .physics.mjcf import DEFAULT_STEP_AT as MJCF_STEP_AT
 from .runtime import artefacts
 from .runtime import loop as runtime
 from .runtime.artefacts import BACKENDS
+from .sensor_settings import SensorSettings
 from .studies import demo, robots, robustness, scenarios
 from .studies.scenarios import CONTACT_SCENARIOS, ENGINES, SCENARIOS
 
@@ -149,6 +151,38 @@ def _parser() -> argparse.ArgumentParser:
         "--delay", type=int, default=None, metavar="SAMPLES",
         help=f"samples between measuring and acting, below {MAX_DELAY} and the run's length "
         f"(default: 0, robustness {study.delay})",
+    )  # fmt: skip
+    imu = SensorSettings()  # the simulated sensors' defaults, in one place
+    loop.add_argument(
+        "--estimator", choices=ESTIMATORS, default="none",
+        help="what the controllers read: the true state (none), or the estimate of a "
+        "complementary, Kalman or extended Kalman filter from the simulated IMU and "
+        "encoders (default: none)",
+    )  # fmt: skip
+    loop.add_argument(
+        "--gyro-noise-density", type=float, default=None, metavar="RAD_PER_S_SQRT_HZ",
+        help="with an estimator: the gyro's rate noise density [rad/s/√Hz] "
+        f"(default: {imu.gyro_noise_density:.3g}, MPU-6050)",
+    )  # fmt: skip
+    loop.add_argument(
+        "--accel-noise-density", type=float, default=None, metavar="M_PER_S2_SQRT_HZ",
+        help="with an estimator: the accelerometer's noise density [m/s²/√Hz] "
+        f"(default: {imu.accel_noise_density:.3g}, MPU-6050)",
+    )  # fmt: skip
+    loop.add_argument(
+        "--accel-bias", type=float, default=None, metavar="M_PER_S2",
+        help="with an estimator: the accelerometer's offset on x and z [m/s²] "
+        f"(default: {imu.accel_bias:.3g}, 1 mg after calibration; uncalibrated up to 0.49)",
+    )  # fmt: skip
+    loop.add_argument(
+        "--gyro-bias", type=float, default=None, metavar="RAD_PER_S",
+        help="with an estimator: the gyro's bias at the start [rad/s] "
+        f"(default: {imu.gyro_initial_bias:.3g}, 20 °/s)",
+    )  # fmt: skip
+    loop.add_argument(
+        "--imu-height", type=float, default=None, metavar="M",
+        help="with an estimator: the IMU's height above the axle, in [0, H] [m] "
+        "(default: the body's centre of mass, L)",
     )  # fmt: skip
     loop.add_argument(
         "--plot", type=Path, default=None, metavar="DIR",
@@ -336,6 +370,38 @@ def _loop_options(args: argparse.Namespace, defaults: dict) -> dict:
     return values
 
 
+_IMU_OPTIONS = {
+    "gyro_noise_density": "gyro_noise_density",
+    "accel_noise_density": "accel_noise_density",
+    "accel_bias": "accel_bias",
+    "gyro_bias": "gyro_initial_bias",
+    "imu_height": "imu_height",
+}
+
+
+def _imu(args: argparse.Namespace) -> SensorSettings:
+    """The simulated sensors an estimator reads, from the options given."""
+    given = {
+        field: getattr(args, o) for o, field in _IMU_OPTIONS.items() if getattr(args, o) is not None
+    }
+    if given and args.estimator == "none":
+        names = ", ".join(
+            "--" + o.replace("_", "-") for o in _IMU_OPTIONS if getattr(args, o) is not None
+        )
+        raise InputError(f"{names}: the simulated IMU is read by an estimator only (--estimator)")
+    if args.estimator != "none" and args.encoder_counts == 0:
+        raise InputError(
+            "--encoder-counts 0 (exact wheel angles) is for the true state; an estimator "
+            "reads encoders of a resolution: counts ≥ 1 (default: 360)"
+        )
+    if args.estimator != "none" and args.gyro_noise is not None:
+        raise InputError(
+            "--gyro-noise is the noise on the true pitch rate without an estimator; with "
+            "--estimator the gyro's noise is --gyro-noise-density"
+        )
+    return SensorSettings(**given)
+
+
 def _report(args: argparse.Namespace) -> None:
     from . import report
     from .codegen import request
@@ -359,7 +425,9 @@ def _simulate(args: argparse.Namespace) -> None:
     folder = _folder(args)
     plant = None if args.plant_params is None else parameters.load(args.plant_params)
     sensors = runtime.Sensors(
-        seed=args.seed, **_loop_options(args, {"gyro_noise": 0.0, "encoder_counts": 0, "delay": 0})
+        seed=args.seed,
+        imu=_imu(args),
+        **_loop_options(args, {"gyro_noise": 0.0, "encoder_counts": 0, "delay": 0}),
     )
     max_samples = MAX_SAMPLES
     if args.max_duration is not None:
@@ -368,7 +436,7 @@ def _simulate(args: argparse.Namespace) -> None:
     result = scenarios.simulate(
         args.scenario, args.controller, args.plant, psi0=args.psi0, duration=args.duration,
         backend=args.backend, engine=args.engine, params=plant, v_max=args.v_max,
-        sensors=sensors, directory=folder, max_samples=max_samples,
+        sensors=sensors, estimator=args.estimator, directory=folder, max_samples=max_samples,
     )  # fmt: skip
     summary = {**result.summary(), "artefacts": artefacts.provenance(folder)}
     if args.plot is not None:
@@ -382,7 +450,8 @@ def _simulate(args: argparse.Namespace) -> None:
         return
     ended = {"ok": "ok", "fell": "fell at {:.3f} s", "diverged": "diverged at {:.3f} s"}
     status = ended[summary["status"]].format(summary["fell_at"])
-    print(f"{args.scenario}, {args.controller}, {args.plant} plant: {status}")
+    reads = "" if args.estimator == "none" else f", {args.estimator} estimator"
+    print(f"{args.scenario}, {args.controller}, {args.plant} plant{reads}: {status}")
     print(f"  {robots.describe(result.robots)}")
     for key, value in summary["metrics"].items():
         label, unit, _ = scenarios.METRICS[key]
@@ -392,6 +461,12 @@ def _simulate(args: argparse.Namespace) -> None:
     print(f"  final state [rad, rad/s]: {state}")
     x, y = summary["final_position"]
     print(f"  final position [m]: X {x:.4g}, Y {y:.4g}")
+    if "estimation" in summary:
+        errors = summary["estimation"]
+        shown = ", ".join(
+            f"{name} {errors[name]['rms']:.3g} / {errors[name]['peak']:.3g}" for name in errors
+        )
+        print(f"  estimate's error, RMS / peak [rad, rad/s]: {shown}")
     if "contact" in summary:
         c = summary["contact"]
         friction = (
@@ -431,7 +506,7 @@ def _robustness(args: argparse.Namespace) -> None:
     }
     settings = robustness.RobustnessSettings(
         runs=args.runs, seed=args.seed, mismatch=args.mismatch, plant=args.plant,
-        **_loop_options(args, defaults),
+        estimator=args.estimator, imu=_imu(args), **_loop_options(args, defaults),
     )  # fmt: skip
     if args.plot is not None:
         _require_matplotlib()

@@ -29,9 +29,13 @@ __all__ = [
     "DEFAULT_SUBSTEPS",
     "DEFAULT_V_MAX",
     "DO_NOT_EDIT",
+    "ESTIMATE",
+    "ESTIMATE_RECORD",
+    "ESTIMATORS",
     "FALL_ANGLE",
     "GAIN_SLOT",
     "GENERATED",
+    "INITIAL_SAMPLES",
     "INPUTS",
     "LAWS",
     "LOOP_SETTINGS",
@@ -41,16 +45,22 @@ __all__ = [
     "MAX_DELAY",
     "MAX_ENCODER_COUNTS",
     "MAX_SAMPLES",
+    "MEASUREMENTS",
+    "MOUNT",
+    "NOISE",
     "PARAMETERS",
     "PHYSICS_PLANTS",
     "PITCH_REFERENCE",
     "PITCH_STATE",
     "PLANTS",
+    "SENSORS_FUNCTION",
+    "SENSOR_BIAS",
     "STATE",
     "YAW_REFERENCE",
     "YAW_STATE",
     "Field",
     "default_folder",
+    "estimator_functions",
     "foreign_files",
     "is_generated",
     "lumped_names",
@@ -93,6 +103,38 @@ LAWS: dict[str, tuple[str, str]] = {
 }
 #: The input slot of each law's gains (manifest ``default_inputs``).
 GAIN_SLOT: dict[str, str] = {"lqr": "K", "backstepping": "c"}
+
+#: y, what the estimators read each sample: the IMU's pitch rate [rad/s] and specific
+#: force along the body's x and z [m/s²], the two motor encoders relative to the body [rad].
+MEASUREMENTS: tuple[str, ...] = ("gyro_y", "acc_x", "acc_z", "enc_l", "enc_r")
+#: The IMU's mount on the body [m]: height above the axle, forward offset.
+MOUNT: tuple[str, ...] = ("imu_height", "imu_forward")
+#: The generated sensors: ``twr_sensors(x, xdot, p, mount) -> y`` without bias or noise.
+SENSORS_FUNCTION = "twr_sensors"
+#: The simulated sensors' biases: the gyro's at t = 0 [rad/s], the accelerometer's [m/s²].
+SENSOR_BIAS: tuple[str, ...] = ("gyro_y", "acc_x", "acc_z")
+#: The noise of one sample, a row of the loops' noise input: white noise on the gyro and
+#: the accelerometer, and the gyro bias's random-walk step. Row 0 is the initialisation's
+#: (the noise of the mean of INITIAL_SAMPLES readings at rest), row k + 1 sample k's.
+NOISE: tuple[str, ...] = ("gyro_y", "acc_x", "acc_z", "gyro_bias_walk")
+#: Readings averaged at rest before a run to initialise an estimator (0.2 s at 1 kHz).
+INITIAL_SAMPLES = 200
+#: The state estimators (``TWR_ESTIMATOR_<NAME>`` in C). ``none``: the controller reads
+#: the true state (with quantized wheel angles and gyro noise on ψ̇, if asked for); each
+#: other is a generated pair ``twr_<name>_init(y, p, e) -> z`` (from the mean of readings
+#: at rest) and ``twr_<name>_step(z, y, v, p, e) -> (z, x_hat)`` (a sample's readings y and
+#: the voltages v applied over the sample before), e its recorded constants.
+ESTIMATORS: tuple[str, ...] = ("none", "complementary", "kalman", "ekf")
+#: x_hat, what an estimator's step gives: the state and the gyro's bias [rad/s].
+ESTIMATE: tuple[str, ...] = (*STATE, "gyro_bias")
+#: What the loops record of the estimation each sample: x_hat, and the true gyro bias.
+ESTIMATE_RECORD: tuple[str, ...] = (*(f"{name}_hat" for name in ESTIMATE), "gyro_bias")
+
+
+def estimator_functions(estimator: str) -> tuple[str, str]:
+    """(init, step) of a generated estimator: ``twr_<name>_init``, ``twr_<name>_step``."""
+    return f"twr_{estimator}_init", f"twr_{estimator}_step"
+
 
 #: Controller sample period [s] (1 kHz), RK4 substeps per sample, voltage limit [V].
 DEFAULT_SAMPLE_PERIOD = 1e-3
@@ -154,6 +196,11 @@ LOOP_SETTINGS: tuple[Field, ...] = (
     Field("yaw_gains", "array", "TWR_N_YAW_GAINS"),
     Field("encoder_counts", "long", "counts per wheel revolution; 0: exact angles"),
     Field("delay", "int", "samples between measuring and acting, < TWR_MAX_DELAY"),
+    Field("estimator", "int", "TWR_ESTIMATOR_*; NONE: the controller reads the true state"),
+    Field("estimator_p", "array", "TWR_N_PARAMETERS the estimator's (design) parameters"),
+    Field("estimator_constants", "array", "e of the estimator (manifest default_inputs)"),
+    Field("mount", "array", "TWR_N_MOUNT [imu_height, imu_forward] of the simulated IMU [m]"),
+    Field("sensor_bias", "array", "TWR_N_SENSOR_BIAS simulated biases [gyro_y, acc_x, acc_z]"),
 )
 
 
@@ -168,6 +215,15 @@ def manifest_section(parameter_order: tuple[str, ...] = PARAMETERS) -> dict:
         "pitch_reference": list(PITCH_REFERENCE),
         "yaw_reference": list(YAW_REFERENCE),
         "loop_state": list(LOOP_STATE),
+        "measurements": list(MEASUREMENTS),
+        "mount": list(MOUNT),
+        "sensor_bias": list(SENSOR_BIAS),
+        "noise": list(NOISE),
+        "estimate": list(ESTIMATE),
+        "estimate_record": list(ESTIMATE_RECORD),
+        "estimators": {
+            name: list(estimator_functions(name)) for name in ESTIMATORS if name != "none"
+        },
         "plants": list(PLANTS),
         "controllers": {name: list(LAWS[name]) for name in CONTROLLERS},
         "loop_settings": [{"name": f.name, "kind": f.kind} for f in LOOP_SETTINGS],
@@ -177,6 +233,7 @@ def manifest_section(parameter_order: tuple[str, ...] = PARAMETERS) -> dict:
             "v_max": DEFAULT_V_MAX,
             "fall_angle": FALL_ANGLE,
             "max_delay": MAX_DELAY,
+            "initial_samples": INITIAL_SAMPLES,
         },
     }
 

@@ -171,7 +171,11 @@ def _macro(name: str) -> str:
     return re.sub(r"[^A-Za-z0-9]", "_", name).upper()
 
 
-def layout_header(parameter_order: Sequence[str], max_lumped: int) -> str:
+def layout_header(
+    parameter_order: Sequence[str],
+    max_lumped: int,
+    estimator_sizes: tuple[int, int] = (0, 0),
+) -> str:
     """``twr_layout.h``: the layout contract of ``twr_symbolic.layout`` in C.
 
     Indices and widths as ``#define``s, the plant and controller enumerations, the
@@ -184,6 +188,8 @@ def layout_header(parameter_order: Sequence[str], max_lumped: int) -> str:
         The order of p in the generated functions.
     max_lumped
         The most lumped parameters (k) any generated pair takes.
+    estimator_sizes
+        The largest state z and constants e of the generated estimators.
     """
     kinds = {"int": "int", "long": "long", "real": "casadi_real", "array": "const casadi_real *"}
 
@@ -241,14 +247,37 @@ def layout_header(parameter_order: Sequence[str], max_lumped: int) -> str:
         f"#define TWR_TWO_PI {2 * math.pi!r}",
         f"#define TWR_MAX_DELAY {layout.MAX_DELAY}",
         "",
+        "/* y = [" + ", ".join(layout.MEASUREMENTS) + "], what the estimators read */",
+        f"#define TWR_N_MEASUREMENTS {len(layout.MEASUREMENTS)}",
+        *indices("TWR_Y_", layout.MEASUREMENTS),
+        f"#define TWR_N_MOUNT {len(layout.MOUNT)}",
+        f"#define TWR_N_SENSOR_BIAS {len(layout.SENSOR_BIAS)}",
+        "/* a row of the loops' noise: [" + ", ".join(layout.NOISE) + "] */",
+        f"#define TWR_N_NOISE {len(layout.NOISE)}",
+        *indices("TWR_NOISE_", layout.NOISE),
+        f"#define TWR_INITIAL_SAMPLES {layout.INITIAL_SAMPLES}",
+        "/* x_hat = [" + ", ".join(layout.ESTIMATE) + "], an estimator step's estimate */",
+        f"#define TWR_N_ESTIMATE {len(layout.ESTIMATE)}",
+        "/* a row of the loops' estimation record: [" + ", ".join(layout.ESTIMATE_RECORD) + "] */",
+        f"#define TWR_N_ESTIMATE_RECORD {len(layout.ESTIMATE_RECORD)}",
+        f"#define TWR_MAX_ESTIMATOR_STATE {estimator_sizes[0]}",
+        f"#define TWR_MAX_ESTIMATOR_CONSTANTS {estimator_sizes[1]}",
+        "",
         enum("TWR_PLANT_", layout.PLANTS, "TWR_N_PLANTS"),
         enum("TWR_", layout.CONTROLLERS, "TWR_N_CONTROLLERS"),
+        enum("TWR_ESTIMATOR_", layout.ESTIMATORS, "TWR_N_ESTIMATORS"),
         "",
         "/* The generated pairs (k from the parameters or gains, then the plant or law",
         " * in k), in enumeration order: X(k_of_inputs, apply). */",
         *pairs("TWR_PLANT_PAIRS", [layout.plant_function(f) for f in layout.PLANTS]),
         *pairs("TWR_PITCH_LAW_PAIRS", [layout.LAWS[c][0] for c in layout.CONTROLLERS]),
         *pairs("TWR_YAW_LAW_PAIRS", [layout.LAWS[c][1] for c in layout.CONTROLLERS]),
+        "/* The generated estimators after NONE, in enumeration order: X(init, step). */",
+        "#define TWR_ESTIMATOR_PAIRS(X) "
+        + " ".join(
+            "X({}, {})".format(*layout.estimator_functions(name)) for name in layout.ESTIMATORS[1:]
+        ),
+        f"#define TWR_SENSORS {layout.SENSORS_FUNCTION}",
         "",
         "typedef struct {",
         *fields,

@@ -80,7 +80,7 @@ class Argument:
 def _convert(expr: sp.Expr, env: dict) -> ca.SX:
     if expr in env:
         return env[expr]
-    if expr.is_Number:
+    if expr.is_Number or expr.is_NumberSymbol:  # π too
         return ca.SX(float(expr))
     args = [_convert(a, env) for a in expr.args]
     if isinstance(expr, sp.Add):
@@ -411,5 +411,10 @@ def yaw_flat_transform(design: ControllerDesign) -> flatness.FlatTransform:
 
 
 def all_functions(design: ControllerDesign) -> dict[str, Exported]:
-    """Every generated function, in the order they are written out."""
-    return {**plant_functions(), **controller_functions(design)}
+    """Every generated function, in the order they are written out: the plants, the
+    controllers, then the sensors and the estimators (:mod:`.estimation`)."""
+    from .estimation import estimator_functions  # it builds on this module
+
+    plants = plant_functions()
+    exact = plants[layout.plant_function("exact")].function
+    return {**plants, **controller_functions(design), **estimator_functions(exact)}

@@ -29,6 +29,7 @@ Layout of the output directory::
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import os
@@ -47,8 +48,10 @@ import casadi as ca
 import numpy as np
 
 from .. import compiler, layout, parameters
+from ..design import estimators
 from ..errors import InputError, terminate_raises
 from ..model.mechanics import FORMS, derive
+from ..sensor_settings import SensorSettings
 from . import c, export
 from .request import DesignOptions, Request, request, stale_because
 
@@ -140,6 +143,7 @@ def regenerate(
                     derive(form)
             with stage("design"):
                 design = options.design(params)
+                estimator_constants = _estimator_constants(params)
             with stage("export (CasADi)"):
                 functions = export.all_functions(design)
                 (staging / "casadi").mkdir()
@@ -159,7 +163,7 @@ def regenerate(
                 _write_text(staging / "README.md", _readme(functions))
                 _write_text(staging / "__init__.py", f'"""{_DO_NOT_EDIT}"""\n')
                 _write_text(staging / layout.MARKER, layout.MARKER_TEXT)
-                manifest = _manifest(wanted, design, functions, staging)
+                manifest = _manifest(wanted, design, estimator_constants, functions, staging)
                 _write_text(staging / "manifest.json", _json(manifest))
             _check_replaceable(out)  # again: the target may have changed meanwhile
             _swap(staging, out)
@@ -310,7 +314,9 @@ def _layout_header(functions) -> str:
     """twr_layout.h, with the largest k of the generated lumped pairs."""
     sources = {layout.lumped_source(name) for name in functions} - {None}
     max_lumped = max(functions[name].function.nnz_out(0) for name in sources)
-    return c.layout_header(layout.PARAMETERS, max_lumped)
+    steps = [functions[layout.estimator_functions(e)[1]].function for e in layout.ESTIMATORS[1:]]
+    sizes = (max(f.nnz_in(0) for f in steps), max(f.nnz_in(4) for f in steps))
+    return c.layout_header(layout.PARAMETERS, max_lumped, sizes)
 
 
 def _defaults_header(wanted: Request, design) -> str:
@@ -351,7 +357,16 @@ def _signature(function: ca.Function) -> dict:
     }
 
 
-def _manifest(wanted: Request, design, functions, staging: Path) -> dict:
+def _estimator_constants(params) -> dict[str, np.ndarray]:
+    """e of each generated estimator for the design robot and the default sensors."""
+    return {
+        name: estimators.design_constants(name, params)
+        for name in layout.ESTIMATORS
+        if name != "none"
+    }
+
+
+def _manifest(wanted: Request, design, estimator_constants, functions, staging: Path) -> dict:
     inputs = wanted.inputs()
     gains = {
         "lqr": (design.lqr_pitch.K.ravel(), design.lqr_yaw.K.ravel()),
@@ -362,6 +377,9 @@ def _manifest(wanted: Request, design, functions, staging: Path) -> dict:
         for controller in layout.CONTROLLERS
         for law, values in zip(layout.LAWS[controller], gains[controller])
     }
+    for estimator, e in estimator_constants.items():
+        for name in layout.estimator_functions(estimator):
+            defaults[name] = {"e": _floats(e)}
     linear = design.linear
     files = {
         str(p.relative_to(staging)): hashlib.sha256(p.read_bytes()).hexdigest()
@@ -376,6 +394,11 @@ def _manifest(wanted: Request, design, functions, staging: Path) -> dict:
         **inputs,
         "input_hash": wanted.input_hash(),
         "default_inputs": defaults,
+        "sensors": {
+            **dataclasses.asdict(SensorSettings()),
+            "mount": list(SensorSettings().mount(wanted.params)),
+            "sample_period": layout.DEFAULT_SAMPLE_PERIOD,
+        },
         "linear_model": {
             key: _floats(getattr(linear, key)) for key in ("pitch_A", "pitch_B", "yaw_A", "yaw_B")
         },

@@ -95,7 +95,14 @@ class DesignOptions:
 
 
 #: The files of the package whose content shapes the artefacts (their hash is an input).
-_SHAPING = ("layout.py", "parameters.py", "model/*.py", "design/*.py", "codegen/*.py")
+_SHAPING = (
+    "layout.py",
+    "parameters.py",
+    "sensor_settings.py",
+    "model/*.py",
+    "design/*.py",
+    "codegen/*.py",
+)
 
 
 @functools.cache

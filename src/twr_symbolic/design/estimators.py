@@ -45,7 +45,10 @@ from ..model.symbols import INPUTS, STATE, SYMBOLS
 from ..parameters import NAMES, Parameters
 
 __all__ = [
+    "COMPLEMENTARY_STATE",
+    "CONSTANTS",
     "DEFAULT_CROSSOVER",
+    "DEFAULT_MODEL_NOISE",
     "DEFAULT_RATE_CUTOFF",
     "DEFAULT_VOLTAGE_NOISE",
     "ESTIMATOR_STATE",
@@ -53,7 +56,10 @@ __all__ = [
     "ComplementaryFilter",
     "ExtendedKalmanModel",
     "KalmanFilter",
+    "complementary_expressions",
     "complementary_filter",
+    "constant_slices",
+    "design_constants",
     "discrete_model",
     "extended_kalman_model",
     "initial_covariance",
@@ -61,11 +67,12 @@ __all__ = [
     "initial_estimate_expressions",
     "kalman_filter",
     "linear_measurement",
+    "pack_constants",
     "process_noise",
 ]
 
 #: z = [θ, ψ, θ̇, ψ̇, φ, φ̇, gyro_bias], the Kalman filters' state (rad, rad/s).
-ESTIMATOR_STATE_NAMES: tuple[str, ...] = (*layout.STATE, "gyro_bias")
+ESTIMATOR_STATE_NAMES: tuple[str, ...] = layout.ESTIMATE
 ESTIMATOR_STATE = sp.ImmutableMatrix([*STATE, gyro_bias])
 
 #: The complementary filter's crossover [Hz]. The accelerometer's tilt is off by the
@@ -83,6 +90,14 @@ DEFAULT_RATE_CUTOFF = 10.0
 #: The tilt's error hardly depends on it (the accelerometer sees the disturbance it
 #: makes); the wheel and yaw rates' errors grow with it.
 DEFAULT_VOLTAGE_NOISE = 0.05
+#: The Kalman filters' distrust of their model: white noise on the wheel and pitch rates'
+#: derivatives [rad/s²/√Hz], apart from the readings (the accelerometer feels the voltage
+#: disturbance above, so a filter that believes its model reads a wrong model's
+#: accelerations as tilt). A tuning value, 0 by default: on the paper robot the model
+#: trusted gives a tilt error of 0.02° and a quiet balance; raising it buys robustness to
+#: a wrong model at the price of a noisier wheel rate, which the high-gain backstepping
+#: turns into chatter (derivation/09_estimation.py measures both).
+DEFAULT_MODEL_NOISE = 0.0
 
 _R, _W = SYMBOLS["R"], SYMBOLS["W"]
 _EQUILIBRIUM = {s: 0 for s in (*STATE, *INPUTS, gyro_bias)}
@@ -96,7 +111,7 @@ def _numeric(matrix, params: Parameters, settings: SensorSettings | None = None)
     """A SymPy matrix in p (and the mount) as floats at ``params``."""
     values = {SYMBOLS[name]: value for name, value in params.as_dict().items()}
     if settings is not None:
-        values.update(settings.mount_substitutions(params))
+        values.update(sensors.mount_substitutions(settings, params))
     return np.array(sp.ImmutableMatrix(matrix).xreplace(values).evalf(17), dtype=float)
 
 
@@ -207,29 +222,44 @@ def complementary_filter(
     f_c = number_setting("crossover", crossover, 0.0, nyquist, unit="Hz", low_open=True)
     f_r = number_setting("rate_cutoff", rate_cutoff, 0.0, nyquist, unit="Hz", low_open=True)
     alpha, beta = math.exp(-2 * math.pi * f_c * h), math.exp(-2 * math.pi * f_r * h)
-
-    s = sp.ImmutableMatrix(
-        sp.symbols("cf_psi cf_gyro_bias cf_enc_l cf_enc_r cf_wheel_rate cf_yaw_rate", real=True)
+    numbers = (sp.Float(h, 17), sp.Float(alpha, 17), sp.Float(beta, 17))
+    state, update, estimate, initial = complementary_expressions(*numbers)
+    return ComplementaryFilter(
+        f_c, f_r, h, alpha, beta, state, MEASUREMENT_SYMBOLS, update, estimate, initial
     )
+
+
+#: The complementary filter's state s = [ψ̂, b̂, e_l, e_r, ω̂_w, ω̂_φ] (:class:`ComplementaryFilter`).
+COMPLEMENTARY_STATE = sp.ImmutableMatrix(
+    sp.symbols("cf_psi cf_gyro_bias cf_enc_l cf_enc_r cf_wheel_rate cf_yaw_rate", real=True)
+)
+
+
+def complementary_expressions(h, alpha, beta):
+    """(s, s⁺, x̂, s_0) of the complementary filter for h, α, β numbers or symbols.
+
+    The equations of :class:`ComplementaryFilter`, in its state s
+    (:data:`COMPLEMENTARY_STATE`), the measurement symbols and R, W: the generated filter
+    takes h, α = exp(−2π f_c h) and β = exp(−2π f_r h) as inputs.
+    """
+    s = COMPLEMENTARY_STATE
     psi_hat, bias, prev_l, prev_r, wheel_rate, yaw_rate = s
     gyro_y, acc_x, acc_z, enc_l, enc_r = MEASUREMENT_SYMBOLS
-    a, b, hs = sp.Float(alpha, 17), sp.Float(beta, 17), sp.Float(h, 17)
-
     rate = gyro_y - bias
-    tilt = a * (psi_hat + hs * rate) + (1 - a) * sensors.tilt_from_accelerometer(acc_x, acc_z)
-    relative = (enc_l + enc_r - prev_l - prev_r) / (2 * hs)
-    turning = _R / _W * (enc_r - enc_l - prev_r + prev_l) / hs
-    wheel_new = b * wheel_rate + (1 - b) * relative
-    yaw_new = b * yaw_rate + (1 - b) * turning
+    tilt = alpha * (psi_hat + h * rate) + (1 - alpha) * sensors.tilt_from_accelerometer(
+        acc_x, acc_z
+    )
+    relative = (enc_l + enc_r - prev_l - prev_r) / (2 * h)
+    turning = _R / _W * (enc_r - enc_l - prev_r + prev_l) / h
+    wheel_new = beta * wheel_rate + (1 - beta) * relative
+    yaw_new = beta * yaw_rate + (1 - beta) * turning
     update = sp.ImmutableMatrix([tilt, bias, enc_l, enc_r, wheel_new, yaw_new])
     theta_hat, phi_hat = sensors.encoder_inverse(enc_l, enc_r, tilt)
     estimate = sp.ImmutableMatrix([theta_hat, tilt, wheel_new + rate, rate, phi_hat, yaw_new])
     initial = sp.ImmutableMatrix(
         [sensors.tilt_from_accelerometer(acc_x, acc_z), gyro_y, enc_l, enc_r, 0, 0]
     )
-    return ComplementaryFilter(
-        f_c, f_r, h, alpha, beta, s, MEASUREMENT_SYMBOLS, update, estimate, initial
-    )
+    return s, update, estimate, initial
 
 
 # --- the linear model of the sensors and the noise ---------------------------------------
@@ -257,7 +287,12 @@ def linear_measurement(
 
 
 def process_noise(
-    A, B, settings: SensorSettings, sample_period: float, voltage_noise_density: float
+    A,
+    B,
+    settings: SensorSettings,
+    sample_period: float,
+    voltage_noise_density: float,
+    model_noise_density: float = 0.0,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The augmented discrete model (A_d, B_d, Q, Σ_w) of z = [x, gyro_bias] over h.
 
@@ -265,8 +300,10 @@ def process_noise(
     each sample like the command (zero-order hold), of covariance
     Σ_w = (voltage_noise_density² / h) I: the same integrated disturbance as white noise
     of intensity voltage_noise_density² [V²/Hz] for any h. The bias walks by
-    settings.gyro_bias_random_walk² h per sample. So z_k = A_d z_{k−1} + B_d (v + w) + (0,
-    w_b) and Q = B_d Σ_w B_dᵀ + diag(0, …, 0, σ_b² h).
+    settings.gyro_bias_random_walk² h per sample. The model's error adds
+    model_noise_density² h to θ̇ and ψ̇ per sample, uncorrelated with the readings. So
+    z_k = A_d z_{k−1} + B_d (v + w) + (0, 0, w_θ̇, w_ψ̇, 0, 0, w_b) and
+    Q = B_d Σ_w B_dᵀ + diag(0, 0, σ_m² h, σ_m² h, 0, 0, σ_b² h).
     """
     A, B = np.asarray(A, dtype=float), np.asarray(B, dtype=float)
     h = _sample_period(sample_period)
@@ -278,6 +315,9 @@ def process_noise(
     sigma_w = np.eye(m) * voltage_noise_density**2 / h
     Q = Bd @ sigma_w @ Bd.T
     Q[n, n] += settings.gyro_bias_random_walk**2 * h
+    for rate in ("theta_dot", "psi_dot"):
+        i = layout.STATE.index(rate)
+        Q[i, i] += model_noise_density**2 * h
     return Ad, Bd, (Q + Q.T) / 2, sigma_w
 
 
@@ -397,8 +437,16 @@ class _LinearNoise:
     R_sensors: np.ndarray
 
 
+def _noise_densities(voltage_noise_density, model_noise_density) -> tuple[float, float]:
+    q_v = number_setting(
+        "voltage_noise_density", voltage_noise_density, 0.0, unit="V/sqrt(Hz)", low_open=True
+    )
+    q_m = number_setting("model_noise_density", model_noise_density, 0.0, unit="rad/s^2/sqrt(Hz)")
+    return q_v, q_m
+
+
 def _linear_noise(
-    params: Parameters, settings: SensorSettings, h: float, q_v: float, form: str
+    params: Parameters, settings: SensorSettings, h: float, q_v: float, form: str, q_m: float
 ) -> _LinearNoise:
     """The linearized model and its noise covariances (shared by the KF and the EKF)."""
     if form not in mechanics.FORMS:
@@ -408,7 +456,7 @@ def _linear_noise(
     C_sym, D_sym, y0_sym = linear_measurement(eom)
     C, D = _numeric(C_sym, params, settings), _numeric(D_sym, params, settings)
     y0 = _numeric(y0_sym, params, settings).ravel()
-    Ad, Bd, Q, sigma_w = process_noise(linear.A, linear.B, settings, h, q_v)
+    Ad, Bd, Q, sigma_w = process_noise(linear.A, linear.B, settings, h, q_v, q_m)
     R_sensors = settings.measurement_covariance(h)
     if np.any(np.diag(R_sensors) <= 0):
         raise SettingsError("every measurement needs a noise > 0 for the Kalman filter")
@@ -422,6 +470,7 @@ def kalman_filter(
     *,
     sample_period: float = layout.DEFAULT_SAMPLE_PERIOD,
     voltage_noise_density: float = DEFAULT_VOLTAGE_NOISE,
+    model_noise_density: float = DEFAULT_MODEL_NOISE,
     form: str = "exact",
 ) -> KalmanFilter:
     """The steady-state Kalman filter on the linearization at upright.
@@ -438,6 +487,9 @@ def kalman_filter(
     voltage_noise_density
         The process noise on each motor voltage [V/√Hz] (default
         :data:`DEFAULT_VOLTAGE_NOISE`); > 0.
+    model_noise_density
+        The model's error on the wheel and pitch accelerations [rad/s²/√Hz] (default
+        :data:`DEFAULT_MODEL_NOISE`); ≥ 0.
     form
         The equations of motion linearized (``"exact"``, as the controllers are designed).
 
@@ -457,10 +509,8 @@ def kalman_filter(
     """
     settings = SensorSettings() if settings is None else settings
     h = _sample_period(sample_period)
-    q_v = number_setting(
-        "voltage_noise_density", voltage_noise_density, 0.0, unit="V/sqrt(Hz)", low_open=True
-    )
-    m = _linear_noise(params, settings, h, q_v, form)
+    q_v, q_m = _noise_densities(voltage_noise_density, model_noise_density)
+    m = _linear_noise(params, settings, h, q_v, form, q_m)
     _require_observable(m.Ad, m.C)
     r = m.R + m.C @ m.N + m.N.T @ m.C.T
     P = solve_discrete_are(m.Ad.T, m.C.T, m.Q, (r + r.T) / 2, s=m.Ad @ m.N)
@@ -525,7 +575,7 @@ def initial_covariance(
     params: Parameters,
     settings: SensorSettings | None = None,
     *,
-    n_samples: int = 200,
+    n_samples: int = layout.INITIAL_SAMPLES,
     sample_period: float = layout.DEFAULT_SAMPLE_PERIOD,
 ) -> np.ndarray:
     """P_0 (7×7) of :func:`initial_estimate` over ``n_samples`` at rest.
@@ -665,7 +715,8 @@ def extended_kalman_model(
     method: str = "rk4",
     substeps: int = 1,
     voltage_noise_density: float = DEFAULT_VOLTAGE_NOISE,
-    n_samples: int = 200,
+    model_noise_density: float = DEFAULT_MODEL_NOISE,
+    n_samples: int = layout.INITIAL_SAMPLES,
 ) -> ExtendedKalmanModel:
     """The EKF on the ``exact`` form: discrete model, measurement function, covariances.
 
@@ -677,8 +728,9 @@ def extended_kalman_model(
         The sensors (default :class:`~twr_symbolic.model.sensors.SensorSettings`).
     sample_period, method, substeps
         The integrator of :func:`discrete_model`.
-    voltage_noise_density
-        The process noise [V/√Hz], as for :func:`kalman_filter`.
+    voltage_noise_density, model_noise_density
+        The process noise [V/√Hz] and the model's [rad/s²/√Hz], as for
+        :func:`kalman_filter`.
     n_samples
         Of the initialisation at rest, for P0.
 
@@ -695,12 +747,10 @@ def extended_kalman_model(
     """
     settings = SensorSettings() if settings is None else settings
     h = _sample_period(sample_period)
-    q_v = number_setting(
-        "voltage_noise_density", voltage_noise_density, 0.0, unit="V/sqrt(Hz)", low_open=True
-    )
+    q_v, q_m = _noise_densities(voltage_noise_density, model_noise_density)
     eom = mechanics.derive("exact")
     definitions, x_next = discrete_model(eom, h, method, substeps)
-    noise = _linear_noise(params, settings, h, q_v, "exact")
+    noise = _linear_noise(params, settings, h, q_v, "exact", q_m)
     return ExtendedKalmanModel(
         sample_period=h,
         method=method,
@@ -708,9 +758,88 @@ def extended_kalman_model(
         definitions=definitions,
         transition=sp.ImmutableMatrix([*x_next, gyro_bias]),
         measurement=sensors.measurement(eom),
-        mount=settings.mount_substitutions(params),
+        mount=sensors.mount_substitutions(settings, params),
         Q=noise.Q,
         R=noise.R,
         N=noise.N,
         P0=initial_covariance(params, settings, n_samples=n_samples, sample_period=h),
     )
+
+
+# --- the constants of the generated estimators ---------------------------------------------
+
+#: The constants e of each generated estimator, in the order of the vector: (name, shape),
+#: matrices column-major (as CasADi stores them). The complementary filter: h [s] and the
+#: two frequencies [Hz]; the Kalman filter: its step's matrices; the EKF: h, the IMU's mount
+#: [m], the noise covariances and the initial covariance.
+CONSTANTS: dict[str, tuple[tuple[str, tuple[int, ...]], ...]] = {
+    "complementary": (("h", ()), ("crossover", ()), ("rate_cutoff", ())),
+    "kalman": (("F", (7, 7)), ("G", (7, 5)), ("H", (7, 2)), ("c", (7,))),
+    "ekf": (("h", ()), ("mount", (2,)), ("Q", (7, 7)), ("R", (5, 5)), ("N", (7, 5)),
+            ("P0", (7, 7))),
+}  # fmt: skip
+
+
+def constant_slices(estimator: str) -> dict[str, tuple[slice, tuple[int, ...]]]:
+    """Where each constant of ``estimator`` lies in e: name → (slice, shape)."""
+    slices, start = {}, 0
+    for name, shape in CONSTANTS[estimator]:
+        size = math.prod(shape)
+        slices[name] = (slice(start, start + size), shape)
+        start += size
+    return slices
+
+
+def pack_constants(estimator: str, values: dict) -> np.ndarray:
+    """e of ``estimator`` from its constants by name (:data:`CONSTANTS`), column-major."""
+    parts = []
+    for name, shape in CONSTANTS[estimator]:
+        value = np.asarray(values[name], dtype=float)
+        if value.shape != shape:
+            raise ValueError(f"{estimator} constant {name}: shape {value.shape}, not {shape}")
+        parts.append(value.ravel(order="F"))
+    return np.concatenate(parts)
+
+
+def design_constants(
+    estimator: str,
+    params: Parameters,
+    settings: SensorSettings | None = None,
+    *,
+    sample_period: float = layout.DEFAULT_SAMPLE_PERIOD,
+    crossover: float = DEFAULT_CROSSOVER,
+    rate_cutoff: float = DEFAULT_RATE_CUTOFF,
+    voltage_noise_density: float = DEFAULT_VOLTAGE_NOISE,
+    model_noise_density: float = DEFAULT_MODEL_NOISE,
+) -> np.ndarray:
+    """e of a generated estimator designed for the robot ``params`` and the sensors.
+
+    What regeneration records for each estimator (manifest ``default_inputs``, with the
+    default sensors); call it to design for other sensors or tunings, and give the result
+    to the loops.
+    """
+    settings = SensorSettings() if settings is None else settings
+    h = _sample_period(sample_period)
+    if estimator == "complementary":
+        cf = complementary_filter(crossover, h, rate_cutoff)
+        values = {"h": h, "crossover": cf.crossover, "rate_cutoff": cf.rate_cutoff}
+    elif estimator == "kalman":
+        kf = kalman_filter(
+            params, settings, sample_period=h, voltage_noise_density=voltage_noise_density,
+            model_noise_density=model_noise_density,
+        )  # fmt: skip
+        values = {"F": kf.F, "G": kf.G, "H": kf.H, "c": kf.c}
+    elif estimator == "ekf":
+        q_v, q_m = _noise_densities(voltage_noise_density, model_noise_density)
+        noise = _linear_noise(params, settings, h, q_v, "exact", q_m)
+        values = {
+            "h": h, "mount": settings.mount(params), "Q": noise.Q, "R": noise.R, "N": noise.N,
+            "P0": initial_covariance(
+                params, settings, n_samples=layout.INITIAL_SAMPLES, sample_period=h
+            ),
+        }  # fmt: skip
+    else:
+        raise SettingsError(
+            f"unknown estimator {estimator!r} (expected one of {', '.join(CONSTANTS)})"
+        )
+    return pack_constants(estimator, values)

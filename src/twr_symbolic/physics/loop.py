@@ -117,6 +117,11 @@ def run(
         )
     if not isinstance(settings, runtime.LoopSettings):
         raise SettingsError(f"settings must be a LoopSettings, got {settings!r}")
+    if settings.estimator != "none":
+        raise SettingsError(
+            "the MuJoCo loop gives the controllers the true state (estimator 'none'); run "
+            "an estimator on a generated plant (rigid is the closest to MuJoCo's)"
+        )
     if "v_max" in options and options.pop("v_max") != settings.v_max:
         raise SettingsError("give the voltage limit once, as settings.v_max")
     x0, yd, phid, pv, (g_pitch, g_yaw) = runtime.run_inputs(x0, yd, phid, p, gains, directory)

@@ -303,6 +303,8 @@ _ENTRIES = {
     ("v", len(layout.INPUTS)): layout.INPUTS,
     ("yd", len(layout.PITCH_REFERENCE)): layout.PITCH_REFERENCE,
     ("phid", len(layout.YAW_REFERENCE)): layout.YAW_REFERENCE,
+    ("y", len(layout.MEASUREMENTS)): layout.MEASUREMENTS,
+    ("mount", len(layout.MOUNT)): layout.MOUNT,
 }
 
 

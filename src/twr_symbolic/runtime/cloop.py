@@ -23,7 +23,14 @@ import numpy as np
 from .. import layout
 from ..errors import SettingsError
 from . import artefacts
-from .loop import LoopSettings, Trajectory, generated_plant, run_inputs
+from .loop import (
+    Estimation,
+    LoopSettings,
+    Trajectory,
+    estimated_inputs,
+    generated_plant,
+    run_inputs,
+)
 
 __all__ = ["Batch", "PreparedRun", "library", "run", "run_batch", "run_many", "runtime_sources"]
 
@@ -55,7 +62,7 @@ def _load(path: str) -> ctypes.CDLL:
     lib.twr_loop_run.restype = ctypes.c_long
     lib.twr_loop_run.argtypes = [
         ctypes.POINTER(_Settings), ctypes.c_long, _double_p, _double_p, _double_p,
-        _double_p, _double_p, _double_p, ctypes.POINTER(ctypes.c_int),
+        _double_p, _double_p, _double_p, _double_p, ctypes.POINTER(ctypes.c_int),
     ]  # fmt: skip
     return lib
 
@@ -66,8 +73,19 @@ def library(directory=None) -> ctypes.CDLL:
     return _load(str(path))
 
 
-def _c_settings(settings: LoopSettings, p, g_pitch, g_yaw) -> _Settings:
+class _Estimated(NamedTuple):
+    """The arrays an estimated C run reads (the settings point into them)."""
+
+    p: np.ndarray
+    constants: np.ndarray
+    mount: np.ndarray
+    sensor_bias: np.ndarray
+
+
+def _c_settings(settings: LoopSettings, p, g_pitch, g_yaw, estimated=None) -> _Settings:
     """The C loop's settings; the arrays must outlive it (only pointers are kept)."""
+    sensors = settings.sensors
+    none = settings.estimator == "none"
     values = {
         "plant": layout.PLANTS.index(settings.plant),
         "controller": layout.CONTROLLERS.index(settings.controller),
@@ -77,10 +95,28 @@ def _c_settings(settings: LoopSettings, p, g_pitch, g_yaw) -> _Settings:
         "p": _pointer(p),
         "pitch_gains": _pointer(g_pitch),
         "yaw_gains": _pointer(g_yaw),
-        "encoder_counts": settings.sensors.encoder_counts or 0,
-        "delay": settings.sensors.delay,
+        "encoder_counts": (sensors.encoder_counts or 0) if none else sensors.estimated_counts(),
+        "delay": sensors.delay,
+        "estimator": layout.ESTIMATORS.index(settings.estimator),
     }
+    arrays = {"estimator_p": "p", "estimator_constants": "constants"}
+    arrays |= {"mount": "mount", "sensor_bias": "sensor_bias"}
+    for name, attribute in arrays.items():
+        values[name] = None if estimated is None else _pointer(getattr(estimated, attribute))
     return _Settings(**{f.name: values[f.name] for f in layout.LOOP_SETTINGS})
+
+
+def _estimated(settings: LoopSettings, p, n: int, directory, estimation):
+    """(noise rows, the estimated arrays or None) of a C run."""
+    if settings.estimator == "none":
+        return settings.sensors.noise_rows(n, settings.sample_period, "none"), None
+    estimation, noise, mount, bias = estimated_inputs(settings, p, n, directory, estimation)
+    return noise, _Estimated(
+        *(
+            np.ascontiguousarray(a, dtype=float)
+            for a in (estimation.p, estimation.constants, mount, bias)
+        )
+    )
 
 
 def _pointer(array: np.ndarray):
@@ -94,7 +130,9 @@ class PreparedRun:
     runs the same loop again (for timing without the Python set-up).
     """
 
-    def __init__(self, x0, yd, phid, settings: LoopSettings, p, gains, *, directory=None):
+    def __init__(
+        self, x0, yd, phid, settings: LoopSettings, p, gains, *, directory=None, estimation=None
+    ):
         generated_plant(settings)
         self._x0, self.yd, self.phid, p, (g_pitch, g_yaw) = run_inputs(
             x0, yd, phid, p, gains, directory
@@ -102,21 +140,23 @@ class PreparedRun:
         n = len(self.yd)
         settings.check_delay(n)
         self.settings = settings
-        self._noise = settings.sensors.noise(n)
-        self._arrays = [p, g_pitch, g_yaw]  # the C settings point into these
+        self._noise, estimated = _estimated(settings, p, n, directory, estimation)
+        self._arrays = [p, g_pitch, g_yaw, estimated]  # the C settings point into these
         self.states = np.zeros((n + 1, _N_LOOP))
         self.voltages = np.zeros((n, len(layout.INPUTS)))
-        self._settings = _c_settings(settings, p, g_pitch, g_yaw)
+        self.estimates = None if estimated is None else np.zeros((n, len(layout.ESTIMATE_RECORD)))
+        self._settings = _c_settings(settings, p, g_pitch, g_yaw, estimated)
         self._function = library(directory).twr_loop_run
         self._fell = ctypes.c_int(0)
         self.done = 0
 
     def __call__(self) -> int:
         """Run the loop (the GIL is released meanwhile); the number of samples done."""
+        estimates = None if self.estimates is None else _pointer(self.estimates)
         self.done = self._function(
             ctypes.byref(self._settings), len(self.yd), _pointer(self._x0),
             _pointer(self.yd), _pointer(self.phid), _pointer(self._noise),
-            _pointer(self.states), _pointer(self.voltages), ctypes.byref(self._fell),
+            _pointer(self.states), _pointer(self.voltages), estimates, ctypes.byref(self._fell),
         )  # fmt: skip
         if self.done < 0:
             raise RuntimeError("the C loop rejected settings that Python accepted (a bug)")
@@ -126,13 +166,25 @@ class PreparedRun:
         """The last run's trajectory."""
         return Trajectory.from_loop(
             self.states, self.voltages, self.yd, self.phid, self.done,
-            bool(self._fell.value), self.settings.sample_period,
+            bool(self._fell.value), self.settings.sample_period, self.estimates,
         )  # fmt: skip
 
 
-def run(x0, yd, phid, settings: LoopSettings, p, gains, *, directory=None) -> Trajectory:
+def run(
+    x0,
+    yd,
+    phid,
+    settings: LoopSettings,
+    p,
+    gains,
+    *,
+    directory=None,
+    estimation: Estimation | None = None,
+) -> Trajectory:
     """:func:`twr_symbolic.runtime.loop.run`, in C. Same arguments, same result."""
-    prepared = PreparedRun(x0, yd, phid, settings, p, gains, directory=directory)
+    prepared = PreparedRun(
+        x0, yd, phid, settings, p, gains, directory=directory, estimation=estimation
+    )
     prepared()
     return prepared.trajectory()
 
@@ -179,6 +231,7 @@ def run_batch(
     gains,
     *,
     gyro_noise=None,
+    noise=None,
     threads: int | None = None,
     directory=None,
 ) -> Batch:
@@ -192,8 +245,12 @@ def run_batch(
     yd, phid
         The references of every run, (n, 5) and (n, 3).
     settings, gains
-        As for :func:`run`, but the noise of each run is ``gyro_noise`` (runs, n)
-        (``settings.sensors.gyro_noise`` > 0 without it is an error).
+        As for :func:`run`, but the noise of each run is given: ``gyro_noise``
+        (runs, n) on ψ̇ without an estimator, or ``noise`` (runs, n + 1, 4), the rows of
+        :meth:`~twr_symbolic.runtime.loop.Sensors.noise_rows` (noise > 0 in the settings
+        without either is an error). An estimator runs with the recorded
+        :func:`~twr_symbolic.runtime.loop.estimation`, the IMU mounted as on the design
+        robot.
     threads
         Contiguous chunks of runs, one ``twr_loop_batch`` call per thread (the GIL is
         released); default one per core. No trajectory is stored.
@@ -210,26 +267,45 @@ def run_batch(
     _, yd, phid, _, (g_pitch, g_yaw) = run_inputs(x0[0], yd, phid, p[0], gains, directory)
     n = len(yd)
     settings.check_delay(n)
-    if gyro_noise is None and settings.sensors.gyro_noise > 0:
-        raise SettingsError("run_batch takes the gyro noise of each run as gyro_noise (runs, n)")
+    rows = (runs, n + 1, len(layout.NOISE))
     if gyro_noise is not None:
-        gyro_noise = np.ascontiguousarray(gyro_noise, dtype=float)
-        if gyro_noise.shape != (runs, n):
+        gyro_noise = np.asarray(gyro_noise, dtype=float)
+        if gyro_noise.shape != (runs, n) or settings.estimator != "none":
             raise SettingsError(
-                f"gyro_noise must be (runs, n) = {(runs, n)}, got {gyro_noise.shape}"
+                f"gyro_noise must be (runs, n) = {(runs, n)} without an estimator, got "
+                f"{gyro_noise.shape} with estimator {settings.estimator!r}"
             )
+        noise = np.zeros(rows)
+        noise[:, 1:, 0] = gyro_noise
+    sensors = settings.sensors
+    noisy = sensors.gyro_noise > 0 or settings.estimator != "none"
+    if noise is None and noisy:
+        raise SettingsError(
+            "run_batch takes the noise of each run: gyro_noise (runs, n), or noise "
+            "(runs, n + 1, 4) from Sensors.noise_rows"
+        )
+    if noise is not None:
+        noise = np.ascontiguousarray(noise, dtype=float)
+        if noise.shape != rows:
+            raise SettingsError(f"noise must be (runs, n + 1, 4) = {rows}, got {noise.shape}")
+    design = artefacts.parameter_vector(artefacts.robot(directory), directory)
+    estimated = (
+        None
+        if settings.estimator == "none"
+        else _estimated(settings, design, 0, directory, None)[1]
+    )
     final = np.zeros((runs, _N_LOOP))
     done, fell = np.zeros(runs, dtype=ctypes.c_long), np.zeros(runs, dtype=ctypes.c_int)
-    c_settings = _c_settings(settings, p, g_pitch, g_yaw)
+    c_settings = _c_settings(settings, p, g_pitch, g_yaw, estimated)
     function = library(directory).twr_loop_batch
     threads = max(1, min(threads or os.cpu_count() or 1, runs))
     bounds = np.linspace(0, runs, threads + 1).astype(int)
 
     def chunk(start: int, stop: int) -> int:
-        noise = None if gyro_noise is None else _pointer(gyro_noise[start:])
+        rows_of = None if noise is None else _pointer(noise[start:])
         return function(
             ctypes.byref(c_settings), stop - start, n, _pointer(x0[start:]), _pointer(p[start:]),
-            _pointer(yd), _pointer(phid), noise, _pointer(final[start:]),
+            _pointer(yd), _pointer(phid), rows_of, _pointer(final[start:]),
             done[start:].ctypes.data_as(ctypes.POINTER(ctypes.c_long)),
             fell[start:].ctypes.data_as(ctypes.POINTER(ctypes.c_int)),
         )  # fmt: skip

@@ -2,13 +2,25 @@
 
 Each sample k at t_k = k h:
 
-1. the sensors turn the true state into the measured one (encoder quantization of
-   the two wheel angles, gyro noise on ψ̇, a delay of ``delay`` samples);
+1. without an estimator (``estimator="none"``) the controller reads the true state,
+   with the encoder quantization of the two wheel angles and gyro noise on ψ̇ if asked
+   for; with one, the generated sensors read the IMU and the encoders
+   (``twr_sensors``: the accelerometer from the plant's own accelerations under the
+   voltage held over the sample before), with the biases and noise of
+   ``Sensors.imu`` and the encoders quantized, and the generated estimator's step
+   turns them and that voltage into the estimate x̂ the controller reads; either way
+   the readings reach the controller ``delay`` samples late;
 2. the pitch and yaw controllers give u1, u2; v_l = (u1 − u2)/2, v_r = (u1 + u2)/2,
    each clipped to ±``v_max``;
 3. v is held (zero-order hold) while RK4 integrates the plant over [t_k, t_k + h]
    in ``substeps`` steps, with the planar position ẋ = R θ̇ cos φ, ẏ = R θ̇ sin φ;
-4. a fall, |ψ| > π/2, ends the run (status ``"fell"``, its time in ``fell_at``).
+4. a fall, |ψ| > π/2 of the true state, ends the run (status ``"fell"``, its time in
+   ``fell_at``).
+
+An estimator starts from its generated initialisation on the mean of
+``layout.INITIAL_SAMPLES`` readings with the robot held still at x0 (rates zero), and
+runs on the design robot's parameters (the manifest's) with the constants recorded for
+it, or on those given: a mismatch of the plant reaches the readings, not the estimator.
 
 Only generated functions are evaluated (:mod:`twr_symbolic.runtime.artefacts`), with
 either backend: one sample (sensors, controller, RK4 step) is a CasADi graph over them
@@ -40,6 +52,7 @@ from ..layout import (
     DEFAULT_SAMPLE_PERIOD,
     DEFAULT_SUBSTEPS,
     DEFAULT_V_MAX,
+    ESTIMATORS,
     FALL_ANGLE,
     MAX_DELAY,
     MAX_ENCODER_COUNTS,
@@ -47,6 +60,7 @@ from ..layout import (
     PHYSICS_PLANTS,
     PLANTS,
 )
+from ..sensor_settings import SensorSettings
 from . import artefacts
 
 __all__ = [
@@ -54,21 +68,29 @@ __all__ = [
     "DEFAULT_SAMPLE_PERIOD",
     "DEFAULT_SUBSTEPS",
     "DEFAULT_V_MAX",
+    "ESTIMATORS",
     "MAX_DELAY",
     "MAX_SAMPLES",
     "PLANTS",
+    "Estimation",
     "LoopSettings",
+    "SensorSettings",
     "Sensors",
     "Trajectory",
     "controller_gains",
+    "estimated_inputs",
+    "estimation",
     "run",
     "run_inputs",
+    "sensor_mount",
 ]
 
 _N_STATE, _N_LOOP = len(layout.STATE), len(layout.LOOP_STATE)
 _N_PITCH, _N_YAW = len(layout.PITCH_STATE), len(layout.YAW_STATE)
 _N_YD, _N_PHID = len(layout.PITCH_REFERENCE), len(layout.YAW_REFERENCE)
 _X = {name: i for i, name in enumerate(layout.STATE)}  # index of each state by name
+_N_Y, _N_NOISE = len(layout.MEASUREMENTS), len(layout.NOISE)
+_Y = {name: i for i, name in enumerate(layout.MEASUREMENTS)}
 
 
 @dataclass(frozen=True)
@@ -76,18 +98,28 @@ class Sensors:
     """What the controller sees instead of the true state.
 
     encoder_counts
-        Counts per wheel revolution (1 … ``MAX_ENCODER_COUNTS``); θ and φ are rebuilt
-        from the quantized wheel angles θ ∓ (W / 2R) φ. ``None``: exact.
+        Counts per wheel revolution (1 … ``MAX_ENCODER_COUNTS``). Without an estimator,
+        θ and φ are rebuilt from the quantized wheel angles θ ∓ (W / 2R) φ (``None``:
+        exact); with one, the encoders' resolution (``None``: ``imu.encoder_counts``).
     gyro_noise
-        Standard deviation of white noise on ψ̇ [rad/s], drawn from ``seed``.
+        Without an estimator: the standard deviation of white noise on ψ̇ [rad/s],
+        drawn from ``seed``. With one the noise is ``imu``'s (this must be 0).
     delay
         Samples between measuring and acting, 0 … ``MAX_DELAY`` − 1.
+    seed
+        Of every noise drawn for a run.
+    imu
+        The simulated sensors an estimator reads: their noise densities, the gyro bias's
+        random walk, the biases they carry (gyro ``gyro_initial_bias`` at t = 0,
+        accelerometer ``accel_bias`` on x and z), the encoders' resolution and the
+        IMU's mount (checked to lie in the design robot's body: :func:`sensor_mount`).
     """
 
     encoder_counts: int | None = None
     gyro_noise: float = 0.0
     delay: int = 0
     seed: int = 0
+    imu: SensorSettings = field(default_factory=SensorSettings)
 
     def __post_init__(self):
         if self.encoder_counts is not None:
@@ -95,12 +127,43 @@ class Sensors:
         number_setting("gyro_noise", self.gyro_noise, 0.0, 1e3, unit="rad/s")
         integer_setting("delay", self.delay, 0, MAX_DELAY - 1)
         integer_setting("seed", self.seed, 0, 2**64 - 1)
+        if not isinstance(self.imu, SensorSettings):
+            raise SettingsError(f"imu must be a SensorSettings, got {self.imu!r}")
 
     def noise(self, n: int) -> np.ndarray:
-        """The gyro noise of each sample (seeded; zeros without noise)."""
+        """The gyro noise on ψ̇ of each sample without an estimator (seeded; zeros without)."""
         if self.gyro_noise == 0:
             return np.zeros(n)
         return np.random.default_rng(self.seed).normal(0.0, self.gyro_noise, n)
+
+    def noise_rows(self, n: int, sample_period: float, estimator: str) -> np.ndarray:
+        """(n + 1, ``len(layout.NOISE)``): the noise of a run, as both loops read it.
+
+        Row 0 is the initialisation's (the mean of ``layout.INITIAL_SAMPLES`` readings
+        at rest), row k + 1 sample k's: white noise of the gyro and the accelerometer
+        (their densities over the band up to 1/(2h)) and the gyro bias's random-walk
+        step. Without an estimator, only the gyro column, from :meth:`noise`.
+        """
+        rows = np.zeros((n + 1, _N_NOISE))
+        if estimator == "none":
+            rows[1:, 0] = self.noise(n)
+            return rows
+        if self.gyro_noise:
+            raise SettingsError(
+                "gyro_noise is the noise on the true ψ̇ without an estimator; an estimator "
+                "reads the sensors of Sensors.imu (set gyro_noise_density there)"
+            )
+        imu, h = self.imu, sample_period
+        gyro, acc = imu.measurement_std(h)[:2]
+        std = np.array([gyro, acc, acc, imu.gyro_bias_random_walk * np.sqrt(h)])
+        draws = np.random.default_rng(self.seed).standard_normal((n + 1, _N_NOISE))
+        rows[1:] = draws[1:] * std
+        rows[0, :3] = draws[0, :3] * std[:3] / np.sqrt(layout.INITIAL_SAMPLES)
+        return rows
+
+    def estimated_counts(self) -> int:
+        """The encoders' resolution with an estimator."""
+        return self.imu.encoder_counts if self.encoder_counts is None else self.encoder_counts
 
 
 @dataclass(frozen=True)
@@ -117,6 +180,7 @@ class LoopSettings:
     substeps: int = DEFAULT_SUBSTEPS
     v_max: float = DEFAULT_V_MAX
     sensors: Sensors = field(default_factory=Sensors)
+    estimator: str = "none"
 
     def __post_init__(self):
         if self.plant not in (*PLANTS, *PHYSICS_PLANTS):
@@ -133,6 +197,12 @@ class LoopSettings:
         number_setting("v_max", self.v_max, 0.0, unit="V", low_open=True)
         if not isinstance(self.sensors, Sensors):
             raise SettingsError(f"sensors must be a Sensors, got {self.sensors!r}")
+        if self.estimator not in ESTIMATORS:
+            raise SettingsError(
+                f"unknown estimator {self.estimator!r} (expected one of {', '.join(ESTIMATORS)})"
+            )
+        if self.estimator != "none" and self.sensors.gyro_noise:
+            self.sensors.noise_rows(0, self.sample_period, self.estimator)  # its message
 
     def samples(self, duration: float, max_samples: int = MAX_SAMPLES) -> int:
         """The number of samples of a run of ``duration`` seconds, checked.
@@ -172,6 +242,9 @@ class Trajectory:
     v (n, 2) applied voltages [v_l, v_r], yd (n, 5) and phid (n, 3) the references
     at the samples; status ``"ok"``, ``"fell"`` (|ψ| > π/2, also from the start) or
     ``"diverged"`` (the state stopped being finite); fell_at the time it ended.
+    With an estimator, estimate (n, 8): at each sample the estimate x̂ the controller
+    read and the estimated gyro bias, then the true bias (``layout.ESTIMATE_RECORD``);
+    else ``None``.
     """
 
     t: np.ndarray
@@ -182,9 +255,10 @@ class Trajectory:
     phid: np.ndarray
     status: str
     fell_at: float | None
+    estimate: np.ndarray | None = None
 
     @classmethod
-    def from_loop(cls, states, voltages, yd, phid, done: int, fell: bool, h: float):
+    def from_loop(cls, states, voltages, yd, phid, done: int, fell: bool, h: float, estimates=None):
         """Cut the loop's buffers ((n+1, 8) states [x, X, Y], (n, 2) v) at ``done`` samples."""
         x = states[: done + 1, :_N_STATE]
         status = "ok" if not fell else "fell" if np.all(np.isfinite(x[-1])) else "diverged"
@@ -197,6 +271,7 @@ class Trajectory:
             phid=phid[:done],
             status=status,
             fell_at=done * h if fell else None,
+            estimate=None if estimates is None else estimates[:done],
         )
 
 
@@ -207,6 +282,68 @@ def generated_plant(settings: LoopSettings) -> None:
             f"the {settings.plant} plant is a physics engine's, not generated: run it with "
             "twr_symbolic.physics.run (or studies.scenarios.simulate)"
         )
+
+
+@dataclass(frozen=True)
+class Estimation:
+    """What an estimator runs with: the design robot's parameters and its constants.
+
+    p
+        The parameters the estimator assumes (in the artefacts' order), by default the
+        robot the artefacts were designed for.
+    constants
+        Its constants e (``twr_symbolic.design.estimators.design_constants``), by
+        default those the manifest records for that robot and the default sensors.
+    """
+
+    p: np.ndarray
+    constants: np.ndarray
+
+
+def estimation(settings: LoopSettings, directory=None, *, p=None, constants=None) -> Estimation:
+    """The :class:`Estimation` of ``settings.estimator``: the recorded one, or ``p`` and
+    ``constants`` given (checked). The Kalman filters' constants hold for the sample
+    period they were designed for: another one is an error; the complementary filter's
+    sample period is the loop's."""
+    info = artefacts._recorded(directory)
+    order = artefacts.parameter_order(directory)
+    if p is None:
+        p = artefacts.parameter_vector(artefacts.robot(directory), directory)
+    elif hasattr(p, "as_dict") or isinstance(p, Mapping):
+        p = artefacts.parameter_vector(p, directory)
+    p = _array("estimator p", p, (len(order),))
+    if settings.estimator == "none":
+        return Estimation(p, np.zeros(0))
+    step = layout.estimator_functions(settings.estimator)[1]
+    recorded_e = info.get("default_inputs", {}).get(step, {}).get("e")
+    if recorded_e is None:
+        raise SettingsError(f"{artefacts.artefacts(directory)} holds no {step}; regenerate")
+    e = np.array(recorded_e if constants is None else constants, dtype=float)
+    e = _array(f"{settings.estimator} constants", e, (len(recorded_e),))
+    if settings.estimator == "ekf":
+        designed = e[0]
+    else:
+        designed = info["sensors"]["sample_period"]
+    if settings.estimator == "complementary":
+        e = e.copy()
+        e[0] = settings.sample_period
+    elif not np.isclose(designed, settings.sample_period, rtol=1e-12, atol=0):
+        raise SettingsError(
+            f"the {settings.estimator} estimator was designed for a sample period of "
+            f"{designed:g} s, not the loop's {settings.sample_period:g} s: design its "
+            "constants for this one (twr_symbolic.design.estimators.design_constants)"
+        )
+    return Estimation(p, e)
+
+
+def sensor_mount(sensors: Sensors, directory=None) -> np.ndarray:
+    """The simulated IMU's [imu_height, imu_forward], placed on the design robot.
+
+    The IMU sits where it was mounted, ``imu_height`` (default the design's centre of
+    mass height L) above the axle, whatever the simulated plant's L: checked to lie in
+    the design robot's body.
+    """
+    return np.array(sensors.imu.mount(artefacts.robot(directory)))
 
 
 def controller_gains(controller: str, directory=None) -> tuple[np.ndarray, np.ndarray]:
@@ -315,6 +452,100 @@ def _loop_graph(
     return measure, sample.mapaccum(n)
 
 
+@functools.cache
+def _reading(encoder_counts: int, backend: str, directory) -> ca.Function:
+    """(x, xdot, p, mount, gyro_bias, acc_error) → y: the generated sensors, with errors.
+
+    The accelerometer reads the accelerations in xdot (the plant's, or zeros for a robot
+    held still); the gyro carries ``gyro_bias`` (bias and noise), the accelerometer
+    ``acc_error`` on x and z; the encoders are quantized to ``encoder_counts`` a turn.
+    """
+    sensors = artefacts.load(layout.SENSORS_FUNCTION, backend, directory)
+    order = artefacts.parameter_order(directory)
+    x, xdot = ca.MX.sym("x", _N_STATE), ca.MX.sym("xdot", _N_STATE)
+    p, mount = ca.MX.sym("p", len(order)), ca.MX.sym("mount", len(layout.MOUNT))
+    gyro_bias, acc_error = ca.MX.sym("gyro_bias"), ca.MX.sym("acc_error", 2)
+    y = sensors(x, xdot, p, mount)
+    q = 2 * np.pi / encoder_counts
+    entries = [y[i] for i in range(_N_Y)]
+    entries[_Y["gyro_y"]] += gyro_bias
+    entries[_Y["acc_x"]] += acc_error[0]
+    entries[_Y["acc_z"]] += acc_error[1]
+    for name in ("enc_l", "enc_r"):
+        entries[_Y[name]] = ca.floor(entries[_Y[name]] / q + 0.5) * q
+    inputs = [x, xdot, p, mount, gyro_bias, acc_error]
+    return ca.Function("twr_reading", inputs, [ca.vertcat(*entries)])
+
+
+@functools.cache
+def _plant(plant: str, backend: str, directory) -> ca.Function:
+    """(x, v, p) → xdot of the lumped plant pair (k from p each call)."""
+    lumped, f = (
+        artefacts.load(name, backend, directory)
+        for name in layout.lumped_names(layout.plant_function(plant))
+    )
+    x, v = ca.MX.sym("x", _N_STATE), ca.MX.sym("v", len(layout.INPUTS))
+    p = ca.MX.sym("p", len(artefacts.parameter_order(directory)))
+    return ca.Function("twr_plant", [x, v, p], [f(x, v, lumped(p))])
+
+
+@functools.cache
+def _estimated_graph(
+    plant, controller, estimator, h, substeps, v_max, encoder_counts, delay, n, backend, directory
+) -> tuple[ca.Function, ...]:
+    """(initial, the n-sample loop) of a loop with ``estimator``.
+
+    A sample maps s = [x, X, Y, v of the sample before, the true gyro bias, the
+    estimator's z, the last ``delay`` readings (oldest first)] to the next s, the
+    voltages and the record [x̂, b̂, b]; ``initial`` gives the estimator's z_0 and the
+    first reading.
+    """
+    control = _controller(controller, v_max, backend, directory)
+    step = _step(plant, h, substeps, backend, directory)
+    read, f = _reading(encoder_counts, backend, directory), _plant(plant, backend, directory)
+    init_f, step_f = (
+        artefacts.load(name, backend, directory) for name in layout.estimator_functions(estimator)
+    )
+    n_z, n_e, n_p = step_f.nnz_in(0), step_f.nnz_in(4), len(artefacts.parameter_order(directory))
+    n_u = len(layout.INPUTS)
+    s = ca.MX.sym("s", _N_LOOP + n_u + 1 + n_z + _N_Y * delay)
+    yd, phid = ca.MX.sym("yd", _N_YD), ca.MX.sym("phid", _N_PHID)
+    noise, p, p_est = ca.MX.sym("noise", _N_NOISE), ca.MX.sym("p", n_p), ca.MX.sym("p_est", n_p)
+    g_pitch, g_yaw = ca.MX.sym("g_pitch", _N_PITCH), ca.MX.sym("g_yaw", _N_YAW)
+    e, mount = ca.MX.sym("e", n_e), ca.MX.sym("mount", len(layout.MOUNT))
+    bias0, acc_bias = ca.MX.sym("gyro_bias"), ca.MX.sym("acc_bias", 2)
+    at = _N_LOOP
+    v_before, bias = s[at : at + n_u], s[at + n_u]
+    z, history = s[at + n_u + 1 : at + n_u + 1 + n_z], s[at + n_u + 1 + n_z :]
+    x = s[:_N_STATE]
+    y = read(x, f(x, v_before, p), p, mount, bias + noise[0], acc_bias + noise[1:3])
+    seen = history[:_N_Y] if delay else y
+    z_next, x_hat = step_f(z, seen, v_before, p_est, e)
+    v = control(x_hat[:_N_STATE], yd, phid, g_pitch, g_yaw)
+    now = step(s[:_N_LOOP], v, p)
+    carried = [now, v, bias + noise[3], z_next]
+    following = ca.vertcat(*carried, history[_N_Y:], y) if delay else ca.vertcat(*carried)
+    record = ca.vertcat(x_hat, bias)
+    inputs = [s, yd, phid, noise, p, g_pitch, g_yaw, p_est, e, mount, acc_bias]
+    sample = ca.Function("twr_sample", inputs, [following, v, record])
+
+    x0, noise0, noise1 = (
+        ca.MX.sym("x0", _N_STATE),
+        ca.MX.sym("n0", _N_NOISE),
+        ca.MX.sym("n1", _N_NOISE),
+    )
+    held = x0 * ca.DM([0.0 if name.endswith("_dot") else 1.0 for name in layout.STATE])
+    still = ca.DM.zeros(_N_STATE)  # held: no acceleration
+    at_rest = read(held, still, p, mount, bias0 + noise0[0], acc_bias + noise0[1:3])
+    z0 = init_f(at_rest, p_est, e)
+    released = f(x0, ca.DM.zeros(n_u), p)
+    first = read(x0, released, p, mount, bias0 + noise1[0], acc_bias + noise1[1:3])
+    initial = ca.Function(
+        "twr_initial", [x0, noise0, noise1, p, p_est, e, mount, bias0, acc_bias], [z0, first]
+    )
+    return initial, sample.mapaccum(n)
+
+
 def _array(name: str, value, shape: tuple, shown: str | None = None) -> np.ndarray:
     try:
         array = np.ascontiguousarray(value, dtype=float)
@@ -362,6 +593,7 @@ def run(
     *,
     backend: str = "casadi",
     directory=None,
+    estimation: Estimation | None = None,
 ) -> Trajectory:
     """Simulate n = len(yd) samples from x0 (6) with the references sampled at t_k.
 
@@ -381,11 +613,18 @@ def run(
         (pitch, yaw): K[4], K[2] for LQR or c[4], c[2] for backstepping.
     backend
         ``"casadi"`` or ``"c"`` for the generated functions.
+    estimation
+        The parameters and constants of ``settings.estimator`` (default
+        :func:`estimation`'s: the design robot's, as recorded).
     """
     generated_plant(settings)
     x0, yd, phid, p, (g_pitch, g_yaw) = run_inputs(x0, yd, phid, p, gains, directory)
-    n, h = len(yd), settings.sample_period
+    n = len(yd)
     settings.check_delay(n)
+    if settings.estimator != "none":
+        return _run_estimated(
+            x0, yd, phid, settings, p, (g_pitch, g_yaw), backend, directory, estimation
+        )
     noise = settings.sensors.noise(n)
     measure, loop = _loop(settings, n, backend, directory)
     s0 = np.concatenate([x0, np.zeros(_N_LOOP - _N_STATE)])  # the axle starts at X = Y = 0
@@ -394,9 +633,47 @@ def run(
     s0 = np.concatenate([s0, np.tile(y0, settings.sensors.delay)])
     s, v = loop(s0, yd.T, phid.T, noise[None, :], p, g_pitch, g_yaw)
     states = np.vstack([s0[:_N_LOOP], np.array(s).T[:, :_N_LOOP]])
-    voltages = np.array(v).T
-    # The loop runs all n samples; the run ends at the first fall (NaN counts as one),
-    # which may be the initial state itself.
+    return _trajectory(states, np.array(v).T, yd, phid, settings)
+
+
+def _trajectory(states, voltages, yd, phid, settings, estimates=None) -> Trajectory:
+    """The run cut at its first fall (NaN counts as one), which may be x0 itself."""
+    n = len(yd)
     falls = np.flatnonzero(~(np.abs(states[:, _X["psi"]]) <= FALL_ANGLE))
     done = int(falls[0]) if len(falls) else n
-    return Trajectory.from_loop(states, voltages, yd, phid, done, len(falls) > 0, h)
+    return Trajectory.from_loop(
+        states, voltages, yd, phid, done, len(falls) > 0, settings.sample_period, estimates
+    )
+
+
+def estimated_inputs(settings: LoopSettings, p, n: int, directory=None, given=None):
+    """(estimation, noise rows (n + 1, 4), mount, sensor bias (3)) of an estimated run;
+    the estimation ``given``, else the recorded one."""
+    chosen = given if isinstance(given, Estimation) else estimation(settings, directory)
+    sensors = settings.sensors
+    noise = sensors.noise_rows(n, settings.sample_period, settings.estimator)
+    mount = sensor_mount(sensors, directory)
+    imu = sensors.imu
+    bias = np.array([imu.gyro_initial_bias, imu.accel_bias, imu.accel_bias])
+    return chosen, noise, mount, bias
+
+
+def _run_estimated(x0, yd, phid, settings, p, gains, backend, directory, given):
+    n, sensors = len(yd), settings.sensors
+    chosen, noise, mount, bias = estimated_inputs(settings, p, n, directory, given)
+    initial, loop = _estimated_graph(
+        settings.plant, settings.controller, settings.estimator, float(settings.sample_period),
+        settings.substeps, float(settings.v_max), sensors.estimated_counts(), sensors.delay, n,
+        backend, directory,
+    )  # fmt: skip
+    p_est, e = chosen.p, chosen.constants
+    z0, first = initial(x0, noise[0], noise[1], p, p_est, e, mount, bias[0], bias[1:])
+    s0 = np.concatenate(
+        [
+            x0, np.zeros(_N_LOOP - _N_STATE), np.zeros(len(layout.INPUTS)), bias[:1],
+            np.array(z0).ravel(), np.tile(np.array(first).ravel(), sensors.delay),
+        ]
+    )  # fmt: skip
+    s, v, record = loop(s0, yd.T, phid.T, noise[1:].T, p, *gains, p_est, e, mount, bias[1:])
+    states = np.vstack([s0[:_N_LOOP], np.array(s).T[:, :_N_LOOP]])
+    return _trajectory(states, np.array(v).T, yd, phid, settings, np.array(record).T)

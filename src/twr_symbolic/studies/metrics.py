@@ -4,8 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 
+from .. import layout
+
 __all__ = [
+    "ESTIMATED",
     "control_energy",
+    "estimation_errors",
     "overshoot",
     "peak",
     "rms",
@@ -67,3 +71,29 @@ def rms(v: np.ndarray) -> float:
 def control_energy(v: np.ndarray, sample_period: float) -> float:
     """∫ (v_l² + v_r²) dt under the zero-order hold [V² s]."""
     return float(np.sum(np.square(v)) * sample_period)
+
+
+#: The estimates whose errors the studies report: the tilt, its rate, the wheel rate and
+#: the gyro's bias (units rad, rad/s, rad/s, rad/s).
+ESTIMATED = ("psi", "psi_dot", "theta_dot", "gyro_bias")
+
+
+def estimation_errors(trajectory, tail: float = 0.0) -> dict | None:
+    """RMS and peak of each :data:`ESTIMATED` error of a run with an estimator.
+
+    The error is the estimate x̂_k the controller read minus the true state x_k (and
+    the estimated minus the true gyro bias), over the run's samples, or over its last
+    ``tail`` fraction when ``tail`` > 0. ``None`` without an estimator.
+    """
+    record = trajectory.estimate
+    if record is None or not len(record):
+        return None
+    names = layout.ESTIMATE_RECORD
+    truth = np.column_stack([trajectory.x[: len(record)], record[:, names.index("gyro_bias")]])
+    error = record[:, : len(layout.ESTIMATE)] - truth
+    if tail > 0:
+        error = error[round((1 - tail) * len(error)) :]
+    columns = {name: layout.ESTIMATE.index(name) for name in ESTIMATED}
+    return {
+        name: {"rms": rms(error[:, i]), "peak": peak(error[:, i])} for name, i in columns.items()
+    }

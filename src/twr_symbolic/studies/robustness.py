@@ -56,6 +56,7 @@ from ..errors import SettingsError, integer_setting, number_setting
 from ..runtime import cloop
 from ..runtime import loop as runtime
 from ..runtime.loop import CONTROLLERS, PLANTS, LoopSettings, Sensors, Trajectory
+from ..sensor_settings import SensorSettings
 from . import metrics, robots, scenarios
 
 __all__ = [
@@ -96,7 +97,7 @@ class RobustnessSettings:
     mismatch
         δ: each uncertain plant parameter is scaled by 1 + δ u, u ~ U(−1, 1); 0 ≤ δ < 1.
     gyro_noise
-        Standard deviation of the white noise on ψ̇ [rad/s].
+        Standard deviation of the white noise on ψ̇ [rad/s], without an estimator.
     encoder_counts
         Counts per wheel revolution; ``None``: exact wheel angles.
     delay
@@ -109,6 +110,12 @@ class RobustnessSettings:
     gains
         controller → (pitch, yaw) gains; default: the recorded ones
         (:func:`runtime.controller_gains`).
+    estimator
+        What the controllers read (:data:`layout.ESTIMATORS`): the true state
+        (``"none"``, with ``gyro_noise``) or an estimate from the simulated sensors
+        (``imu``; ``gyro_noise`` is then not used).
+    imu
+        The simulated sensors of an estimator (default: ``SensorSettings()``).
     """
 
     runs: int = 200
@@ -121,12 +128,23 @@ class RobustnessSettings:
     scenarios: tuple[str, ...] = STUDY_SCENARIOS
     plant: str = "exact"
     gains: Mapping[str, tuple] | None = None
+    estimator: str = "none"
+    imu: SensorSettings = dataclasses.field(default_factory=SensorSettings)
 
     def __post_init__(self):
         integer_setting("runs", self.runs, 1, MAX_RUNS)
         integer_setting("seed", self.seed, 0, 2**64 - 1)
         number_setting("mismatch", self.mismatch, 0.0, 0.99)  # δ ≥ 1 could zero a mass
         self.sensors(0)  # gyro_noise, encoder_counts and delay, checked as every loop does
+        if self.estimator not in layout.ESTIMATORS:
+            raise SettingsError(
+                f"unknown estimator {self.estimator!r} "
+                f"(expected one of {', '.join(layout.ESTIMATORS)})"
+            )
+        if self.estimator != "none" and self.plant in layout.PHYSICS_PLANTS:
+            raise SettingsError(
+                f"the {self.plant} loop gives the controllers the true state: no estimator"
+            )
         _check_subset("controllers", self.controllers, CONTROLLERS)
         _check_subset("scenarios", self.scenarios, STUDY_SCENARIOS)
         if self.plant not in (*PLANTS, *layout.PHYSICS_PLANTS):
@@ -142,7 +160,8 @@ class RobustnessSettings:
 
     def sensors(self, seed: int) -> Sensors:
         """The sensor model of one sample (its noise drawn from ``seed``)."""
-        return Sensors(self.encoder_counts, float(self.gyro_noise), self.delay, seed)
+        gyro_noise = float(self.gyro_noise) if self.estimator == "none" else 0.0
+        return Sensors(self.encoder_counts, gyro_noise, self.delay, seed, self.imu)
 
 
 @dataclass(frozen=True)
@@ -259,7 +278,12 @@ def run_study(
         for c in settings.controllers
     }
     loops = {
-        (i, c): LoopSettings(plant=settings.plant, controller=c, sensors=settings.sensors(seed))
+        (i, c): LoopSettings(
+            plant=settings.plant,
+            controller=c,
+            sensors=settings.sensors(seed),
+            estimator=settings.estimator,
+        )
         for i, seed in enumerate(seeds)
         for c in settings.controllers
     }
@@ -447,11 +471,17 @@ def _designed(result: StudyResult) -> str:
 
 
 def _title(s: RobustnessSettings) -> str:
-    encoders = "exact encoders" if s.encoder_counts is None else f"{s.encoder_counts} counts/rev"
+    if s.estimator == "none":
+        encoders = (
+            "exact encoders" if s.encoder_counts is None else f"{s.encoder_counts} counts/rev"
+        )
+        sensing = f"true state, gyro σ = {s.gyro_noise:g} rad/s, {encoders}"
+    else:
+        counts = s.imu.encoder_counts if s.encoder_counts is None else s.encoder_counts
+        sensing = f"{s.estimator} estimator on the simulated IMU and {counts} counts/rev encoders"
     return (
         f"{s.runs} samples (seed {s.seed}), ±{100 * s.mismatch:g} % plant mismatch, "
-        f"gyro σ = {s.gyro_noise:g} rad/s, {encoders}, delay {s.delay} sample"
-        f"{'' if s.delay == 1 else 's'}, {s.plant} plant"
+        f"{sensing}, delay {s.delay} sample{'' if s.delay == 1 else 's'}, {s.plant} plant"
     )
 
 

@@ -120,12 +120,15 @@ class Result:
 
     def summary(self) -> dict:
         """What ``--json`` prints: the robots, ``status``, ``fell_at``, ``metrics``, the
-        final state, and ``warnings`` (a plant that is not the design's robot)."""
+        final state, ``warnings`` (a plant that is not the design's robot) and, with an
+        estimator, ``estimation``: the RMS and peak of each estimate's error."""
         tr = self.trajectory
+        estimation = metrics.estimation_errors(tr)
         return {
             "scenario": self.scenario,
             "controller": self.settings.controller,
             "plant": self.settings.plant,
+            "estimator": self.settings.estimator,
             "robots": self.robots,
             "warnings": robots.warnings(self.robots),
             "status": tr.status,
@@ -134,6 +137,7 @@ class Result:
             "final_state": tr.x[-1].tolist(),
             "final_position": tr.position[-1].tolist(),
             **({"contact": self.contact} if self.contact is not None else {}),
+            **({"estimation": estimation} if estimation is not None else {}),
         }
 
 
@@ -211,6 +215,8 @@ def simulate(
     substeps: int = runtime.DEFAULT_SUBSTEPS,
     v_max: float = runtime.DEFAULT_V_MAX,
     sensors: runtime.Sensors | None = None,
+    estimator: str = "none",
+    estimation: runtime.Estimation | None = None,
     directory=None,
     max_samples: int = runtime.MAX_SAMPLES,
 ) -> Result:
@@ -234,6 +240,11 @@ def simulate(
         were generated for.
     gains
         (pitch, yaw) gains; default: the recorded defaults of ``controller``.
+    sensors, estimator
+        What the controller reads: the true state (``"none"``, with the sensors'
+        quantization, noise and delay) or an estimator's estimate from the simulated
+        sensors (:data:`layout.ESTIMATORS`); ``estimation`` its parameters and
+        constants (default: as recorded, :func:`runtime.estimation`).
     max_samples
         The longest run accepted, in samples (default ``runtime.MAX_SAMPLES``).
     """
@@ -244,6 +255,7 @@ def simulate(
         substeps=substeps,
         v_max=v_max,
         sensors=sensors or runtime.Sensors(),
+        estimator=estimator,
     )
     _check_scenario(scenario)
     if scenario in CONTACT_SCENARIOS and plant not in layout.PHYSICS_PLANTS:
@@ -273,10 +285,13 @@ def simulate(
         contact = log.summary()
     elif engine == "python":
         trajectory = runtime.run(
-            x0, yd, phid, settings, p, gains, backend=backend, directory=directory
-        )
+            x0, yd, phid, settings, p, gains, backend=backend, directory=directory,
+            estimation=estimation,
+        )  # fmt: skip
     else:
-        trajectory = cloop.run(x0, yd, phid, settings, p, gains, directory=directory)
+        trajectory = cloop.run(
+            x0, yd, phid, settings, p, gains, directory=directory, estimation=estimation
+        )
     tracked, scale = _tracked(scenario, trajectory, psi0, directory)
     return Result(
         scenario, settings, trajectory, _metrics(trajectory, tracked, scale), tracked,

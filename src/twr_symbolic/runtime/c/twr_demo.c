@@ -99,6 +99,9 @@ int main(int argc, char **argv) {
   settings.yaw_gains = lqr ? lqr_yaw : bs_yaw;
   settings.encoder_counts = 0;
   settings.delay = 0;
+  settings.estimator = TWR_ESTIMATOR_NONE; /* the true state */
+  settings.estimator_p = settings.estimator_constants = NULL;
+  settings.mount = settings.sensor_bias = NULL;
 
   if (!(duration >= settings.sample_period && duration <= MAX_SAMPLES * settings.sample_period)) {
     fprintf(stderr, "twr_demo: duration must lie in [%g, %g] s, got %g\n",
@@ -110,7 +113,7 @@ int main(int argc, char **argv) {
   memset(yd, 0, sizeof yd);
   memset(phid, 0, sizeof phid);
   done = twr_loop_run(&settings, n, x0, &yd[0][0], &phid[0][0], NULL, &states[0][0],
-                      &voltages[0][0], &fell);
+                      &voltages[0][0], NULL, &fell);
   if (done < 0) return 2;
   printf("# twr_demo: %s on the exact plant, controllers and plant for %s (%s), psi0 %g rad\n",
          lqr ? "lqr" : "backstepping", TWR_PARAMETER_SOURCE, TWR_PARAMETER_HASH, psi0);

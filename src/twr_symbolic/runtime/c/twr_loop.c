@@ -22,6 +22,17 @@ static const lumped_pair PITCH_LAWS[TWR_N_CONTROLLERS] = {TWR_PITCH_LAW_PAIRS(PA
 static const lumped_pair YAW_LAWS[TWR_N_CONTROLLERS] = {TWR_YAW_LAW_PAIRS(PAIR)};
 #undef PAIR
 
+/* A generated estimator: z = init(y, p, e); (z, x_hat) = step(z, y, v, p, e). */
+typedef struct {
+  twr_function init, step;
+  const casadi_int *(*step_sparsity)(casadi_int);
+} estimator_pair;
+
+#define ESTIMATOR(init, step) {init, step, step##_sparsity_in},
+/* Indexed by TWR_ESTIMATOR_* - 1 (NONE has none). */
+static const estimator_pair ESTIMATORS[TWR_N_ESTIMATORS - 1] = {TWR_ESTIMATOR_PAIRS(ESTIMATOR)};
+#undef ESTIMATOR
+
 /* A pair with the k of this run. */
 typedef struct {
   const lumped_pair *pair;
@@ -94,6 +105,61 @@ static void measure(const twr_loop_settings *st, const casadi_real *x, casadi_re
   y[TWR_X_PSI_DOT] += noise;
 }
 
+/* xdot of the plant at x under v (no position rates). */
+static int plant_rate(const plant_model *model, const casadi_real *x, const casadi_real *v,
+                      casadi_real *xdot) {
+  const casadi_real *arg[3];
+  casadi_real *res[1];
+  arg[0] = x;
+  arg[1] = v;
+  arg[2] = model->plant.k;
+  res[0] = xdot;
+  return model->plant.pair->apply(arg, res, NULL, NULL, 0);
+}
+
+/* The generated sensors at x with accelerations xdot, plus the gyro's error (bias and
+ * noise) and the accelerometer's on x and z; the encoders quantized. */
+static int read_sensors(const twr_loop_settings *st, const casadi_real *x,
+                        const casadi_real *xdot, casadi_real gyro_error,
+                        const casadi_real *acc_error, casadi_real *y) {
+  const casadi_real *arg[4];
+  casadi_real *res[1];
+  int status, i;
+  arg[0] = x;
+  arg[1] = xdot;
+  arg[2] = st->p;
+  arg[3] = st->mount;
+  res[0] = y;
+  status = TWR_SENSORS(arg, res, NULL, NULL, 0);
+  y[TWR_Y_GYRO_Y] += gyro_error;
+  y[TWR_Y_ACC_X] += acc_error[0];
+  y[TWR_Y_ACC_Z] += acc_error[1];
+  if (st->encoder_counts > 0) {
+    casadi_real q = TWR_TWO_PI / (casadi_real)st->encoder_counts;
+    for (i = TWR_Y_ENC_L; i <= TWR_Y_ENC_R; ++i) y[i] = floor(y[i] / q + 0.5) * q;
+  }
+  return status;
+}
+
+/* One estimator step: z <- z_next, x_hat; nonzero if the generated function fails. */
+static int estimate(const twr_loop_settings *st, const estimator_pair *pair, casadi_real *z,
+                    const casadi_real *y, const casadi_real *v, casadi_real *x_hat) {
+  casadi_real next[TWR_MAX_ESTIMATOR_STATE];
+  const casadi_real *arg[] = {NULL, NULL, NULL, NULL, NULL};
+  casadi_real *res[] = {NULL, NULL};
+  int status;
+  arg[0] = z;
+  arg[1] = y;
+  arg[2] = v;
+  arg[3] = st->estimator_p;
+  arg[4] = st->estimator_constants;
+  res[0] = next;
+  res[1] = x_hat;
+  status = pair->step(arg, res, NULL, NULL, 0);
+  memcpy(z, next, (size_t)pair->step_sparsity(0)[0] * sizeof(casadi_real));
+  return status;
+}
+
 static casadi_real clip(casadi_real v, casadi_real limit) {
   return v > limit ? limit : (v < -limit ? -limit : v);
 }
@@ -121,12 +187,18 @@ static int control(const twr_loop_settings *st, const lumped *pitch, const lumpe
 }
 
 /* The loop; state k is states[k * state_stride], the voltages of sample k
- * voltages[k * voltage_stride] (stride 0: one row, overwritten, for batch runs). */
+ * voltages[k * voltage_stride] (stride 0: one row, overwritten, for batch runs), the
+ * estimation record of sample k estimates[k * TWR_N_ESTIMATE_RECORD] (if not NULL). */
 static long loop(const twr_loop_settings *st, long n, const casadi_real *x0,
-                 const casadi_real *yd, const casadi_real *phid,
-                 const casadi_real *gyro_noise, casadi_real *states, long state_stride,
-                 casadi_real *voltages, long voltage_stride, int *fell) {
+                 const casadi_real *yd, const casadi_real *phid, const casadi_real *noise,
+                 casadi_real *states, long state_stride, casadi_real *voltages,
+                 long voltage_stride, casadi_real *estimates, int *fell) {
+  static const casadi_real quiet[TWR_N_NOISE] = {0};
   casadi_real measured[TWR_MAX_DELAY][TWR_N_STATE];
+  casadi_real readings[TWR_MAX_DELAY][TWR_N_MEASUREMENTS];
+  casadi_real z[TWR_MAX_ESTIMATOR_STATE], x_hat[TWR_N_ESTIMATE], v_before[TWR_N_INPUTS] = {0};
+  casadi_real xdot[TWR_N_STATE], gyro_bias = 0;
+  const estimator_pair *estimator = NULL;
   plant_model model;
   lumped pitch, yaw;
   casadi_real dt;
@@ -135,8 +207,15 @@ static long loop(const twr_loop_settings *st, long n, const casadi_real *x0,
   *fell = 0;
   if (st->plant < 0 || st->plant >= TWR_N_PLANTS || st->controller < 0 ||
       st->controller >= TWR_N_CONTROLLERS || st->substeps < 1 || st->delay < 0 ||
-      st->delay >= TWR_MAX_DELAY || st->encoder_counts < 0)
+      st->delay >= TWR_MAX_DELAY || st->encoder_counts < 0 || st->estimator < 0 ||
+      st->estimator >= TWR_N_ESTIMATORS)
     return TWR_INVALID_SETTINGS;
+  if (st->estimator != TWR_ESTIMATOR_NONE) {
+    estimator = &ESTIMATORS[st->estimator - 1];
+    if (!st->estimator_p || !st->estimator_constants || !st->mount || !st->sensor_bias ||
+        estimator->step_sparsity(0)[0] > TWR_MAX_ESTIMATOR_STATE)
+      return TWR_INVALID_SETTINGS;
+  }
   if (!prepare(&PLANTS[st->plant], st->p, &model.plant) ||
       !prepare(&PITCH_LAWS[st->controller], st->pitch_gains, &pitch) ||
       !prepare(&YAW_LAWS[st->controller], st->yaw_gains, &yaw))
@@ -149,14 +228,54 @@ static long loop(const twr_loop_settings *st, long n, const casadi_real *x0,
     *fell = 1;
     return 0;
   }
+  if (estimator) { /* from the mean of readings with the robot held still at x0 */
+    const casadi_real *n0 = noise ? noise : quiet;
+    casadi_real held[TWR_N_STATE], still[TWR_N_STATE] = {0}, acc[2], y[TWR_N_MEASUREMENTS];
+    const casadi_real *arg[3];
+    casadi_real *res[1];
+    memcpy(held, x0, sizeof held);
+    held[TWR_X_THETA_DOT] = held[TWR_X_PSI_DOT] = held[TWR_X_PHI_DOT] = 0;
+    gyro_bias = st->sensor_bias[0];
+    acc[0] = st->sensor_bias[1] + n0[TWR_NOISE_ACC_X];
+    acc[1] = st->sensor_bias[2] + n0[TWR_NOISE_ACC_Z];
+    if (read_sensors(st, held, still, gyro_bias + n0[TWR_NOISE_GYRO_Y], acc, y))
+      return TWR_FUNCTION_FAILED;
+    arg[0] = y;
+    arg[1] = st->estimator_p;
+    arg[2] = st->estimator_constants;
+    res[0] = z;
+    if (estimator->init(arg, res, NULL, NULL, 0)) return TWR_FUNCTION_FAILED;
+  }
   for (k = 0; k < n; ++k) {
     casadi_real *now = states + k * state_stride, *s = now + state_stride;
     casadi_real *v = voltages + k * voltage_stride;
+    const casadi_real *nk = noise ? noise + TWR_N_NOISE * (k + 1) : quiet;
     long seen = k - st->delay < 0 ? 0 : k - st->delay;
-    measure(st, now, gyro_noise ? gyro_noise[k] : 0, measured[k % TWR_MAX_DELAY]);
-    if (control(st, &pitch, &yaw, measured[seen % TWR_MAX_DELAY],
-                yd + TWR_N_PITCH_REFERENCE * k, phid + TWR_N_YAW_REFERENCE * k, v))
-      return TWR_FUNCTION_FAILED;
+    int status;
+    if (estimator) {
+      casadi_real acc[2];
+      acc[0] = st->sensor_bias[1] + nk[TWR_NOISE_ACC_X];
+      acc[1] = st->sensor_bias[2] + nk[TWR_NOISE_ACC_Z];
+      if (plant_rate(&model, now, v_before, xdot) ||
+          read_sensors(st, now, xdot, gyro_bias + nk[TWR_NOISE_GYRO_Y], acc,
+                       readings[k % TWR_MAX_DELAY]) ||
+          estimate(st, estimator, z, readings[seen % TWR_MAX_DELAY], v_before, x_hat))
+        return TWR_FUNCTION_FAILED;
+      if (estimates) {
+        casadi_real *record = estimates + TWR_N_ESTIMATE_RECORD * k;
+        memcpy(record, x_hat, TWR_N_ESTIMATE * sizeof(casadi_real));
+        record[TWR_N_ESTIMATE] = gyro_bias;
+      }
+      gyro_bias += nk[TWR_NOISE_GYRO_BIAS_WALK];
+      status = control(st, &pitch, &yaw, x_hat, yd + TWR_N_PITCH_REFERENCE * k,
+                       phid + TWR_N_YAW_REFERENCE * k, v);
+      memcpy(v_before, v, sizeof v_before);
+    } else {
+      measure(st, now, nk[TWR_NOISE_GYRO_Y], measured[k % TWR_MAX_DELAY]);
+      status = control(st, &pitch, &yaw, measured[seen % TWR_MAX_DELAY],
+                       yd + TWR_N_PITCH_REFERENCE * k, phid + TWR_N_YAW_REFERENCE * k, v);
+    }
+    if (status) return TWR_FUNCTION_FAILED;
     if (s != now) memcpy(s, now, TWR_N_LOOP_STATE * sizeof(casadi_real));
     for (i = 0; i < st->substeps; ++i)
       if (rk4_step(&model, dt, v, s)) return TWR_FUNCTION_FAILED;
@@ -169,16 +288,16 @@ static long loop(const twr_loop_settings *st, long n, const casadi_real *x0,
 }
 
 long twr_loop_run(const twr_loop_settings *st, long n, const casadi_real *x0,
-                  const casadi_real *yd, const casadi_real *phid,
-                  const casadi_real *gyro_noise, casadi_real *states,
-                  casadi_real *voltages, int *fell) {
-  return loop(st, n, x0, yd, phid, gyro_noise, states, TWR_N_LOOP_STATE, voltages,
-              TWR_N_INPUTS, fell);
+                  const casadi_real *yd, const casadi_real *phid, const casadi_real *noise,
+                  casadi_real *states, casadi_real *voltages, casadi_real *estimates,
+                  int *fell) {
+  return loop(st, n, x0, yd, phid, noise, states, TWR_N_LOOP_STATE, voltages, TWR_N_INPUTS,
+              estimates, fell);
 }
 
 int twr_loop_batch(const twr_loop_settings *st, long runs, long n, const casadi_real *x0,
                    const casadi_real *p, const casadi_real *yd, const casadi_real *phid,
-                   const casadi_real *gyro_noise, casadi_real *final_states, long *done,
+                   const casadi_real *noise, casadi_real *final_states, long *done,
                    int *fell) {
   twr_loop_settings one = *st;
   casadi_real v[TWR_N_INPUTS];
@@ -186,8 +305,8 @@ int twr_loop_batch(const twr_loop_settings *st, long runs, long n, const casadi_
   for (r = 0; r < runs; ++r) {
     one.p = p + TWR_N_PARAMETERS * r;
     done[r] = loop(&one, n, x0 + TWR_N_STATE * r, yd, phid,
-                   gyro_noise ? gyro_noise + n * r : NULL,
-                   final_states + TWR_N_LOOP_STATE * r, 0, v, 0, fell + r);
+                   noise ? noise + TWR_N_NOISE * (n + 1) * r : NULL,
+                   final_states + TWR_N_LOOP_STATE * r, 0, v, 0, NULL, fell + r);
     if (done[r] < 0) return (int)done[r];
   }
   return 0;
