@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import shutil
 
 import numpy as np
@@ -133,6 +134,12 @@ def test_a_folder_without_artefacts_is_refused_unless_a_robot_is_named(kind, tmp
         (["--plot", "/proc/no/such/folder"], "/proc/no/such/folder"),
         (["--plot", "figures/run.png"], "figures/run.png: a folder is expected"),
         (["--plant-params", "nope.toml"], "nope.toml"),
+        (["--accel-bias", "0.1"], "--accel-bias: the simulated IMU is read by an estimator"),
+        (["--estimator", "kalman", "--gyro-noise", "0.1"], "--gyro-noise-density"),
+        (["--estimator", "ekf", "--encoder-counts", "0"], "counts ≥ 1"),
+        (["--estimator", "kalman", "--imu-height", "1"], "imu_height must be in [0, H]"),
+        (["--estimator", "kalman", "--gyro-noise-density", "-1"], "gyro_noise_density"),
+        (["--estimator", "kalman", "--delay", "20", "--duration", "0.01"], "delay"),
     ],
 )
 def test_bad_simulation_input_is_one_line_and_status_2(argv, message, capsys):
@@ -140,6 +147,17 @@ def test_bad_simulation_input_is_one_line_and_status_2(argv, message, capsys):
     out, err = capsys.readouterr()
     assert out == "" and err.count("\n") == 1 and err.startswith("twr-symbolic: error: ")
     assert message in err
+
+
+@pytest.mark.parametrize("engine", ["c", "python"])
+def test_simulate_on_an_estimate_reports_its_error(engine, capsys):
+    out = _json(["simulate", "--estimator", "kalman", "--engine", engine], capsys)
+    assert out["estimator"] == "kalman" and out["status"] == "ok"
+    errors = out["estimation"]
+    assert set(errors) == {"psi", "psi_dot", "theta_dot", "gyro_bias"}
+    assert 0 < errors["psi"]["rms"] < math.radians(0.2) and errors["psi"]["peak"] > 0
+    worse = _json(["simulate", "--estimator", "kalman", "--accel-bias", "0.49"], capsys)
+    assert worse["estimation"]["psi"]["rms"] > 10 * errors["psi"]["rms"]  # 50 mg: ~1°
 
 
 def test_an_explicit_bound_allows_a_longer_run(capsys):

@@ -9,6 +9,7 @@ contact log says when a tyre starts to slide or to leave the floor).
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 import subprocess
@@ -436,6 +437,55 @@ def test_the_sensors_are_the_runtimes():
     np.testing.assert_array_equal(mj.v[:3], exact.v[:3])  # the first measurement, held
     assert np.abs(mj.x[:, 1] - exact.x[:, 1]).max() < 5e-5  # measured 3.2e-6
     assert np.abs(mj.v - exact.v).max() < 2e-2  # measured 1.2e-4
+
+
+def test_mujocos_sensors_read_what_the_generated_sensor_model_says():
+    """MuJoCo's gyro, accelerometer and hinge angles at an IMU site against twr_sensors at
+    MuJoCo's states and accelerations: the gyro and the encoders to 1e-5 (measured 7e-7,
+    3e-6); the accelerometer to 0.1 m/s² (measured 0.07): the soft contact moves the axle
+    up and down, which the rolling model has not."""
+    from twr_symbolic import generated
+
+    mount = [0.1, 0.01]
+    plant = MujocoPlant(PAPER, imu_height=mount[0], imu_forward=mount[1])
+    read, p = generated.load("twr_sensors"), PAPER.as_vector()
+    rng = np.random.default_rng(0)
+    worst = np.zeros(5)
+    for _ in range(4):
+        plant.set_state([0, rng.uniform(-0.3, 0.3), 0, rng.uniform(-1, 1), 0, rng.uniform(-1, 1)])
+        v = rng.uniform(-2, 2, 2)
+        for _ in range(60):
+            x = plant.step(v)
+            theta_ddot, psi_ddot, phi_ddot = plant.accelerations(None, v)
+            xdot = [x[2], x[3], theta_ddot, psi_ddot, x[5], phi_ddot]
+            ours = np.array(read(x, xdot, p, mount)).ravel()
+            worst = np.maximum(worst, np.abs(plant.readings() - ours))
+        assert plant.contact_log().clean().all()
+    assert worst[[0, 3, 4]].max() < 1e-5
+    assert worst[1:3].max() < 0.1
+    assert worst[1:3].max() > 1e-4  # the contact's compliance is there to be seen
+    with pytest.raises(errors.SettingsError, match=r"IMU at height 0\.5 m"):
+        mjcf.mjcf(PAPER, imu_height=0.5)
+
+
+@pytest.mark.parametrize("estimator", ["kalman", "ekf"])
+def test_the_estimators_on_mujocos_sensors(estimator):
+    """Backstepping on the estimate from MuJoCo's own sensors balances as on the rigid
+    plant's generated sensors (measured |Δψ| 2.7e-6 rad for the Kalman filter)."""
+    n = 2000
+    settings = runtime.LoopSettings(
+        controller="backstepping", estimator=estimator, sensors=runtime.Sensors(seed=4, delay=1)
+    )
+    gains = runtime.controller_gains("backstepping")
+    x0, yd, phid = [0, 0.1, 0, 0, 0, 0], np.zeros((n, 5)), np.zeros((n, 3))
+    mj, log = physics.run(x0, yd, phid, settings, PAPER, gains)
+    rigid = runtime.run(x0, yd, phid, dataclasses.replace(settings, plant="rigid"), PAPER, gains)
+    assert mj.status == rigid.status == "ok"
+    assert log.summary()["sliding_samples"] == 0
+    error = mj.estimate[:, 1] - mj.x[:-1, 1]
+    assert np.sqrt(np.mean(error**2)) < 2e-3  # 0.1°
+    assert np.abs(mj.x[:, 1] - rigid.x[:, 1]).max() < 2e-2
+    assert abs(mj.x[-1, 1]) < 1e-2  # measured 5.9e-3 (EKF)
 
 
 def test_a_fall_ends_the_run():

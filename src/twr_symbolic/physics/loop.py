@@ -5,7 +5,9 @@ between the samples instead of RK4 over a generated plant:
 
 1. the sensors turn the true state into the measured one (encoder quantization of the
    wheel angles, seeded gyro noise on ψ̇, a delay of ``delay`` samples), with the
-   runtime's own sensor model;
+   runtime's own sensor model; or, with an estimator, MuJoCo's own gyro, accelerometer
+   and hinge angles at the IMU site, with the simulated sensors' biases and noise, go
+   through the generated estimator;
 2. the generated laws give u1, u2, mixed into v_l, v_r and clipped to ±v_max (the
    runtime's controller function);
 3. MuJoCo holds v for the sample period (zero-order hold) in steps of its timestep;
@@ -18,6 +20,7 @@ preallocated buffer (~1 µs): nearly all the time is MuJoCo's.
 from __future__ import annotations
 
 import functools
+from collections import deque
 
 import casadi as ca
 import numpy as np
@@ -75,6 +78,7 @@ def run(
     *,
     directory=None,
     backend: str = "casadi",
+    estimation: runtime.Estimation | None = None,
     **options,
 ) -> tuple[runtime.Trajectory, ContactLog]:
     """Simulate n = len(yd) samples of the generated controllers against MuJoCo.
@@ -100,6 +104,8 @@ def run(
         The generated folder of the controllers (default: the one found).
     backend
         ``"casadi"`` or ``"c"`` for the generated laws.
+    estimation
+        With ``settings.estimator``: its parameters and constants (default: as recorded).
     **options
         The MJCF options (:func:`twr_symbolic.physics.mjcf.mjcf`): ``slope``,
         ``step_height``, ``step_at``, ``friction``, ``timestep``, ``body_contact``;
@@ -117,16 +123,16 @@ def run(
         )
     if not isinstance(settings, runtime.LoopSettings):
         raise SettingsError(f"settings must be a LoopSettings, got {settings!r}")
-    if settings.estimator != "none":
-        raise SettingsError(
-            "the MuJoCo loop gives the controllers the true state (estimator 'none'); run "
-            "an estimator on a generated plant (rigid is the closest to MuJoCo's)"
-        )
     if "v_max" in options and options.pop("v_max") != settings.v_max:
         raise SettingsError("give the voltage limit once, as settings.v_max")
     x0, yd, phid, pv, (g_pitch, g_yaw) = runtime.run_inputs(x0, yd, phid, p, gains, directory)
     n, h = len(yd), settings.sample_period
     settings.check_delay(n)
+    if settings.estimator != "none":
+        return _run_estimated(
+            x0, yd, phid, settings, p, pv, (g_pitch, g_yaw), directory, backend, estimation,
+            options,
+        )  # fmt: skip
     sensors = settings.sensors
     noise = sensors.noise(n)
     plant = MujocoPlant(p, sample_period=h, v_max=settings.v_max, **options)
@@ -171,3 +177,67 @@ def run(
     trajectory = runtime.Trajectory.from_loop(states, voltages, yd, phid, done, fell, h)
     log = plant.contact_log().cut(done)
     return trajectory, log
+
+
+def _run_estimated(x0, yd, phid, settings, p, pv, gains, directory, backend, given, options):
+    """The loop on an estimate: MuJoCo's own gyro, accelerometer and hinge angles (at the
+    IMU site the settings mount, under the voltages held), with the simulated sensors'
+    biases, noise and quantization, into the generated estimator; one sample at a time."""
+    n, h, sensors = len(yd), settings.sample_period, settings.sensors
+    chosen, noise, mount, bias = runtime.estimated_inputs(settings, pv, n, directory, given)
+    plant = MujocoPlant(
+        p, sample_period=h, v_max=settings.v_max, imu_height=float(mount[0]),
+        imu_forward=float(mount[1]), **options,
+    )  # fmt: skip
+    init, step = (
+        artefacts.load(name, backend, directory)
+        for name in layout.estimator_functions(settings.estimator)
+    )
+    control = runtime._controller(settings.controller, float(settings.v_max), backend, directory)
+    counts = sensors.estimated_counts()
+    quantum = 2 * np.pi / counts
+    encoders = [layout.MEASUREMENTS.index(name) for name in ("enc_l", "enc_r")]
+    p_est, e = chosen.p, chosen.constants
+
+    def errors(reading, gyro_bias, row):
+        """The simulated sensors' bias and noise on a clean reading, encoders quantized."""
+        y = reading.copy()
+        y[0] += gyro_bias + row[0]
+        y[1:3] += bias[1:] + row[1:3]
+        y[encoders] = np.floor(y[encoders] / quantum + 0.5) * quantum
+        return y
+
+    # The initialisation: the mean of readings with the robot held still at x0 (the
+    # generated sensors at rest: gravity only).
+    held = np.where([name.endswith("_dot") for name in layout.STATE], 0.0, x0)
+    at_rest = runtime._reading(counts, backend, directory)(
+        held, np.zeros(_N_STATE), pv, mount, bias[0] + noise[0, 0], bias[1:] + noise[0, 1:3]
+    )
+    z = np.array(init(at_rest, p_est, e)).ravel()
+
+    states = np.full((n + 1, _N_LOOP), np.nan)
+    voltages = np.zeros((n, len(layout.INPUTS)))
+    records = np.zeros((n, len(layout.ESTIMATE_RECORD)))
+    plant.set_state(x0)
+    states[0, :_N_STATE], states[0, _N_STATE:] = x0, plant.position()
+    readings: deque[np.ndarray] = deque(maxlen=sensors.delay + 1)  # the last delay + 1
+    v_before, gyro_bias = np.zeros(len(layout.INPUTS)), bias[0]
+    done, fell = n, not abs(x0[_PSI]) <= layout.FALL_ANGLE
+    if fell:
+        done = 0
+    for i in range(n if not fell else 0):
+        readings.append(errors(plant.readings(), gyro_bias, noise[i + 1]))
+        seen = readings[0]  # the reading of sample max(i − delay, 0)
+        z_next, x_hat = step(z, seen, v_before, p_est, e)
+        z, x_hat = np.array(z_next).ravel(), np.array(x_hat).ravel()
+        records[i, : len(x_hat)], records[i, -1] = x_hat, gyro_bias
+        gyro_bias += noise[i + 1, 3]
+        v = np.array(control(x_hat[:_N_STATE], yd[i], phid[i], *gains)).ravel()
+        voltages[i], v_before = v, v
+        x = plant.step(v)
+        states[i + 1, :_N_STATE], states[i + 1, _N_STATE:] = x, plant.position()
+        if not abs(x[_PSI]) <= layout.FALL_ANGLE:  # NaN counts as a fall
+            done, fell = i + 1, True
+            break
+    trajectory = runtime.Trajectory.from_loop(states, voltages, yd, phid, done, fell, h, records)
+    return trajectory, plant.contact_log().cut(done)

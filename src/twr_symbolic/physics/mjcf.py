@@ -116,6 +116,8 @@ class Options:
     timestep: float = DEFAULT_TIMESTEP
     v_max: float = layout.DEFAULT_V_MAX
     body_contact: bool = True
+    imu_height: float | None = None
+    imu_forward: float = 0.0
 
     def __post_init__(self):
         number_setting("slope", self.slope, -0.5, 0.5, unit="rad")
@@ -126,6 +128,9 @@ class Options:
         number_setting("v_max", self.v_max, 0.0, 1e3, unit="V", low_open=True)
         if not isinstance(self.body_contact, bool):
             raise SettingsError(f"body_contact must be True or False, got {self.body_contact!r}")
+        if self.imu_height is not None:
+            number_setting("imu_height", self.imu_height, 0.0, 10.0, unit="m")
+        number_setting("imu_forward", self.imu_forward, -10.0, 10.0, unit="m")
         if self.slope and self.step_height:
             raise SettingsError("a step on a slope is not modelled: give slope or step_height")
 
@@ -233,6 +238,8 @@ def mjcf(
     timestep: float = DEFAULT_TIMESTEP,
     v_max: float = layout.DEFAULT_V_MAX,
     body_contact: bool = True,
+    imu_height: float | None = None,
+    imu_forward: float = 0.0,
 ) -> str:
     """The MJCF model of a robot, as XML text.
 
@@ -259,6 +266,10 @@ def mjcf(
     body_contact
         Whether the chassis' box collides with the floor (a fall ends on the floor);
         without it the body can hang below the axle.
+    imu_height, imu_forward
+        The IMU site's place on the chassis [m]: up its z axis from the axle (default L,
+        the centre of mass) and along its x axis (default 0); its gyro and
+        accelerometer read there. Inside the body: [0, H] and [−D/2, D/2].
 
     Returns
     -------
@@ -274,7 +285,16 @@ def mjcf(
         An option out of its range.
     """
     p = as_parameters(params)
-    o = Options(slope, step_height, step_at, friction, timestep, v_max, body_contact)
+    o = Options(
+        slope, step_height, step_at, friction, timestep, v_max, body_contact,
+        imu_height, imu_forward,
+    )  # fmt: skip
+    imu = (o.imu_forward, 0.0, p.L if o.imu_height is None else o.imu_height)
+    if not (0 <= imu[2] <= p.H and abs(imu[0]) <= p.D / 2):
+        raise SettingsError(
+            f"the IMU at height {imu[2]:g} m, forward {imu[0]:g} m is outside the body of "
+            f"{p.label} (height in [0, {p.H:g}] m, forward within ±{p.D / 2:g} m)"
+        )
     alpha, beta = motor_constants(p)
     inertia = inertias(p)
     chassis, wheel = inertia["chassis"], inertia["wheel"]
@@ -354,7 +374,7 @@ def mjcf(
       <inertial pos="{_f(0, 0, p.L)}" mass="{_f(p.M)}" diaginertia="{_f(*chassis)}"/>
       <geom name="body" type="box" size="{_f(p.D / 2, 0.4 * p.W, p.H / 2)}"
             pos="{_f(0, 0, p.H / 2)}" {solid} rgba="0.2 0.4 0.8 1"/>
-      <site name="imu" pos="{_f(0, 0, p.L)}"/>
+      <site name="imu" pos="{_f(*imu)}"/>
       <!-- Wheels: hinge angle = theta_j - psi; armature n^2 J_m (the rotor), damping
            beta = n K_t K_b / R_m + f_m = {beta:.6g} N m s/rad (back-EMF, friction). -->{wheels}
     </body>
@@ -377,11 +397,13 @@ def mjcf(
 
   <!-- The contact log (per tyre: found, force in the contact frame, distance (< 0: the
        penetration) and slip velocity in the contact frame)
-       and what a robot measures: the encoders (hinge angles) and a gyro. -->
+       and what a robot measures: the encoders (hinge angles), a gyro and an
+       accelerometer (the specific force) at the IMU's site. -->
   <sensor>{contact_sensors}
     <jointpos name="encoder_l" joint="hinge_l"/>
     <jointpos name="encoder_r" joint="hinge_r"/>
     <gyro name="gyro" site="imu"/>
+    <accelerometer name="accelerometer" site="imu"/>
   </sensor>
 </mujoco>
 """

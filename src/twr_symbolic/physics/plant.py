@@ -177,7 +177,7 @@ class MujocoPlant:
     **options
         The model's options, :func:`twr_symbolic.physics.mjcf.mjcf`'s keywords
         (``slope``, ``step_height``, ``step_at``, ``friction``, ``timestep``,
-        ``v_max``, ``body_contact``).
+        ``v_max``, ``body_contact``, ``imu_height``, ``imu_forward``).
 
     Attributes
     ----------
@@ -214,6 +214,10 @@ class MujocoPlant:
         sensor = name(m, mujoco.mjtObj.mjOBJ_SENSOR, "contact_l")
         self._slots = int(m.sensor_dim[sensor]) // _FIELDS
         self._width = 2 * self._slots * _FIELDS  # both tyres' contact sensors, first
+        self._sensor_at = [
+            int(m.sensor_adr[name(m, mujoco.mjtObj.mjOBJ_SENSOR, sensor)])
+            for sensor in ("gyro", "accelerometer", "encoder_l", "encoder_r")
+        ]
         self._warnings = [
             mujoco.mjtWarning.mjWARN_BADQACC,
             mujoco.mjtWarning.mjWARN_BADQVEL,
@@ -437,6 +441,24 @@ class MujocoPlant:
             friction=self.options.friction,
             sample_period=self.sample_period,
         )
+
+    # --- what the robot measures -----------------------------------------------------
+
+    def readings(self) -> np.ndarray:
+        """MuJoCo's own sensors now: y = [gyro_y, acc_x, acc_z, enc_l, enc_r].
+
+        The gyro's pitch rate [rad/s] and the accelerometer's specific force along the
+        chassis' x and z [m/s²] at the IMU site, under the voltages held, and the hinge
+        angles θ_j − ψ [rad]: what ``twr_sensors`` models, from MuJoCo's contact
+        dynamics, without bias or noise. The plant's state is left as it is.
+        """
+        mj, m, d = self._mj, self.model, self._scratch
+        mj.mj_resetData(m, d)
+        d.qpos[:], d.qvel[:], d.ctrl[:] = self.data.qpos, self.data.qvel, self.data.ctrl
+        d.qacc_warmstart[:] = self.data.qacc_warmstart
+        mj.mj_forward(m, d)
+        gyro, acc, left, right = (d.sensordata[a : a + 3] for a in self._sensor_at)
+        return np.array([gyro[1], acc[0], acc[2], left[0], right[0]])
 
     # --- accelerations ----------------------------------------------------------------
 

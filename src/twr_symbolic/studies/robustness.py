@@ -141,10 +141,7 @@ class RobustnessSettings:
                 f"unknown estimator {self.estimator!r} "
                 f"(expected one of {', '.join(layout.ESTIMATORS)})"
             )
-        if self.estimator != "none" and self.plant in layout.PHYSICS_PLANTS:
-            raise SettingsError(
-                f"the {self.plant} loop gives the controllers the true state: no estimator"
-            )
+
         _check_subset("controllers", self.controllers, CONTROLLERS)
         _check_subset("scenarios", self.scenarios, STUDY_SCENARIOS)
         if self.plant not in (*PLANTS, *layout.PHYSICS_PLANTS):

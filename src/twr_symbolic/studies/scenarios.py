@@ -280,7 +280,7 @@ def simulate(
     if plant in layout.PHYSICS_PLANTS:
         trajectory, log = _physics_run(
             x0, yd, phid, settings, params, gains, directory,
-            CONTACT_SCENARIOS.get(scenario, {}), backend,
+            CONTACT_SCENARIOS.get(scenario, {}), backend, estimation,
         )  # fmt: skip
         contact = log.summary()
     elif engine == "python":
@@ -299,7 +299,10 @@ def simulate(
     )  # fmt: skip
 
 
-def _physics_run(x0, yd, phid, settings, params, gains, directory, floor=None, backend="casadi"):
+def _physics_run(
+    x0, yd, phid, settings, params, gains, directory, floor=None, backend="casadi",
+    estimation=None,
+):  # fmt: skip
     """A run on a physics engine's plant (``twr_symbolic.physics``, MuJoCo): its
     (trajectory, contact log). ``params``: the robot simulated, by name or as
     ``Parameters`` (``None``: the design's); ``floor``: the model's floor options."""
@@ -311,7 +314,10 @@ def _physics_run(x0, yd, phid, settings, params, gains, directory, floor=None, b
     elif not isinstance(params, parameters.Parameters):
         params = parameters.from_mapping(params, source="the plant's parameters")
     floor = floor or {}
-    return run(x0, yd, phid, settings, params, gains, directory=directory, backend=backend, **floor)
+    return run(
+        x0, yd, phid, settings, params, gains, directory=directory, backend=backend,
+        estimation=estimation, **floor,
+    )  # fmt: skip
 
 
 def design_parameters(directory=None) -> dict[str, float]:
