@@ -136,3 +136,24 @@ def require(module: str, install: str):
         if os.environ.get("TWR_SYMBOLIC_CI"):
             pytest.fail(message, pytrace=False)
         pytest.skip(message, allow_module_level=True)
+
+
+#: The Debian packages of the cross toolchain and the emulator (``.ci/run`` installs them).
+ARM_INSTALL = (
+    "apt-get install gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm "
+    "(Debian/Ubuntu; .ci/run installs them)"
+)
+
+
+def require_program(program: str, install: str) -> str:
+    """The path of a program a test needs: skipped on a user's machine, saying how to
+    install it; a failure in CI (``TWR_SYMBOLIC_CI`` set)."""
+    import shutil
+
+    path = shutil.which(program)
+    if path is None:
+        message = f"{program} is not installed: {install}"
+        if os.environ.get("TWR_SYMBOLIC_CI"):
+            pytest.fail(message, pytrace=False)
+        pytest.skip(message)
+    return path

@@ -250,6 +250,32 @@ def test_the_c_and_python_loops_agree_with_estimation(estimator, controller):
     np.testing.assert_allclose(c.v, python.v, rtol=0, atol=1e-7)
 
 
+@pytest.mark.parametrize("engine", ["python", "c"])
+def test_a_delayed_reading_reaches_the_estimator_with_its_own_voltage(engine):
+    """With a delay d the estimate is of x_{k−d}: on noiseless sensors as close to it as
+    without a delay (a reading paired with the newest voltage instead: θ̇ off by 2e-2)."""
+    d, yd = 5, sine(3000)[0]
+    settings = runtime.LoopSettings(
+        controller="lqr", estimator="ekf", sensors=runtime.Sensors(imu=QUIET, delay=d)
+    )
+    run = (runtime.run if engine == "python" else cloop.run)(
+        np.zeros(6), yd, np.zeros((3000, 3)), settings, runtime.artefacts.robot(),
+        runtime.controller_gains("lqr"),
+    )  # fmt: skip
+    error = run.estimate[1000:, :6] - run.x[1000 - d : len(run.x) - 1 - d]
+    assert np.abs(error[:, 2]).max() < 1e-3
+    assert np.abs(error[:, :2]).max() < 1e-4
+
+
+def test_kalman_constants_carry_their_sample_period():
+    p = runtime.artefacts.robot()
+    e = E.design_constants("kalman", p, sample_period=2e-3)
+    settings = runtime.LoopSettings(estimator="kalman", sample_period=2e-3)
+    np.testing.assert_array_equal(runtime.estimation(settings, constants=e).constants, e)
+    with pytest.raises(SettingsError, match=r"designed for a sample period of 0\.002 s"):
+        runtime.estimation(runtime.LoopSettings(estimator="kalman"), constants=e)
+
+
 def test_the_estimator_runs_on_the_design_robot_and_the_sensors_on_the_plant():
     """A track 10 % wider than designed reaches the readings: the heading the encoders
     give through the design's W / R is 10 % too large."""

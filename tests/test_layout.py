@@ -37,7 +37,8 @@ def test_the_c_header_is_the_layout():
     assert int(defines["TWR_N_PARAMETERS"]) == len(order)
     assert all(int(defines[f"TWR_P_{name}"]) == i for i, name in enumerate(order))
     assert int(defines["TWR_N_LOOP_STATE"]) == len(layout.LOOP_STATE)
-    assert float(defines["TWR_FALL_ANGLE"]) == layout.FALL_ANGLE
+    real = re.fullmatch(r"\(\(casadi_real\)(\S+)\)", defines["TWR_FALL_ANGLE"])
+    assert real is not None and float(real.group(1)) == layout.FALL_ANGLE
     assert int(defines["TWR_MAX_DELAY"]) == layout.MAX_DELAY
     assert defines["TWR_LOOP_STATE_NAMES"] == '"' + ",".join(layout.LOOP_STATE) + '"'
     plants = re.search(r"enum \{ (TWR_PLANT_\w+ = \d+(?:, TWR_PLANT_\w+ = \d+)*)", header)

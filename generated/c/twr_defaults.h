@@ -11,10 +11,10 @@
 #define TWR_PARAMETER_SOURCE "paper"
 #define TWR_PARAMETER_HASH "sha256:b71b5de0ffd6bc4ec88f7dbe791bb5f9a165f11b0030f80b6a7ec5fffb690171"
 /* g m R J_w M W D H L J_psi J_phi J_m R_m K_b K_t n f_m f_w J_roll J_wd */
-#define TWR_PARAMETERS {9.81, 0.03, 0.04, 2.4e-05, 0.6, 0.14, 0.04, 0.144, 0.072, 0.0010367999999999998, 0.0010600000000000002, 1e-05, 6.69, 0.468, 0.317, 1.0, 0.0022, 0.0, 0.0010600000000000002, 0.0}
-#define TWR_LQR_PITCH_K {-1.0, -66.5421376759, -2.73192752422, -6.62834226287}
-#define TWR_LQR_YAW_K {1.0, 0.268190230261}
-#define TWR_BACKSTEPPING_PITCH_C {15.0, 15.0, 15.0, 15.0}
-#define TWR_BACKSTEPPING_YAW_C {20.0, 20.0}
+#define TWR_PARAMETERS {((casadi_real)9.81), ((casadi_real)0.03), ((casadi_real)0.04), ((casadi_real)2.4e-05), ((casadi_real)0.6), ((casadi_real)0.14), ((casadi_real)0.04), ((casadi_real)0.144), ((casadi_real)0.072), ((casadi_real)0.0010367999999999998), ((casadi_real)0.0010600000000000002), ((casadi_real)1e-05), ((casadi_real)6.69), ((casadi_real)0.468), ((casadi_real)0.317), ((casadi_real)1.0), ((casadi_real)0.0022), ((casadi_real)0.0), ((casadi_real)0.0010600000000000002), ((casadi_real)0.0)}
+#define TWR_LQR_PITCH_K {-((casadi_real)1.0), -((casadi_real)66.5421376759), -((casadi_real)2.73192752422), -((casadi_real)6.62834226287)}
+#define TWR_LQR_YAW_K {((casadi_real)1.0), ((casadi_real)0.268190230261)}
+#define TWR_BACKSTEPPING_PITCH_C {((casadi_real)15.0), ((casadi_real)15.0), ((casadi_real)15.0), ((casadi_real)15.0)}
+#define TWR_BACKSTEPPING_YAW_C {((casadi_real)20.0), ((casadi_real)20.0)}
 
 #endif /* TWR_DEFAULTS_H */

@@ -20,6 +20,25 @@ extern "C" {
  * work-array sizes (0 here, so iw and w may be NULL); nothing is allocated.
  * Single precision: compile with -Dcasadi_real=float. */
 
+/* Math in the precision of casadi_real: TWR_MATH(sin) is sinf when compiled with
+ * -Dcasadi_real=float, sin otherwise; every constant is cast to casadi_real. */
+#ifndef TWR_MATH
+#ifndef casadi_real
+#define casadi_real double
+#endif
+#define TWR_REAL_KIND_float 1
+#define TWR_REAL_KIND_double 2
+#define TWR_REAL_KIND_(type) TWR_REAL_KIND_##type
+#define TWR_REAL_KIND(type) TWR_REAL_KIND_(type)
+#if TWR_REAL_KIND(casadi_real) == 1
+#define TWR_SINGLE_PRECISION 1
+#define TWR_MATH(name) name##f
+#else
+#define TWR_SINGLE_PRECISION 0
+#define TWR_MATH(name) name
+#endif
+#endif
+
 #ifndef casadi_real
 #define casadi_real double
 #endif
@@ -731,9 +750,9 @@ int twr_complementary_step_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, ca
 #define twr_complementary_step_SZ_IW 0
 #define twr_complementary_step_SZ_W 0
 
-/* twr_kalman_init:(y[5],p[20],e[105])->(z[7]): z0 of the steady-state Kalman filter, z =
+/* twr_kalman_init:(y[5],p[20],e[106])->(z[7]): z0 of the steady-state Kalman filter, z =
  * [theta, psi, theta_dot, psi_dot, phi, phi_dot, gyro_bias] from the mean y of readings at
- * rest; e = [F[7, 7], G[7, 5], H[7, 2], c[7]] (matrices column-major) */
+ * rest; e = [h, F[7, 7], G[7, 5], H[7, 2], c[7]] (matrices column-major) */
 int twr_kalman_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int twr_kalman_init_checkout(void);
 void twr_kalman_init_release(int mem);
@@ -753,10 +772,10 @@ int twr_kalman_init_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_in
 #define twr_kalman_init_SZ_IW 0
 #define twr_kalman_init_SZ_W 0
 
-/* twr_kalman_step:(z[7],y[5],v[2],p[20],e[105])->(z_next[7],x_hat[7]): One sample of the
+/* twr_kalman_step:(z[7],y[5],v[2],p[20],e[106])->(z_next[7],x_hat[7]): One sample of the
  * steady-state Kalman filter, z = [theta, psi, theta_dot, psi_dot, phi, phi_dot,
- * gyro_bias]: (z, y_k, v_(k-1)) -> (z_next, x_hat = [x, gyro_bias] estimated); e = [F[7,
- * 7], G[7, 5], H[7, 2], c[7]] (matrices column-major) */
+ * gyro_bias]: (z, y_k, v_(k-1)) -> (z_next, x_hat = [x, gyro_bias] estimated); e = [h,
+ * F[7, 7], G[7, 5], H[7, 2], c[7]] (matrices column-major) */
 int twr_kalman_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int twr_kalman_step_checkout(void);
 void twr_kalman_step_release(int mem);

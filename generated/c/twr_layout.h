@@ -54,11 +54,12 @@
 #define TWR_P_J_wd 19
 #define TWR_MAX_LUMPED 12
 
-#define TWR_DEFAULT_SAMPLE_PERIOD 0.001
+/* real constants in the precision of casadi_real */
+#define TWR_DEFAULT_SAMPLE_PERIOD ((casadi_real)0.001)
 #define TWR_DEFAULT_SUBSTEPS 2
-#define TWR_DEFAULT_V_MAX 8.0
-#define TWR_FALL_ANGLE 1.5707963267948966
-#define TWR_TWO_PI 6.283185307179586
+#define TWR_DEFAULT_V_MAX ((casadi_real)8.0)
+#define TWR_FALL_ANGLE ((casadi_real)1.5707963267948966)
+#define TWR_TWO_PI ((casadi_real)6.283185307179586)
 #define TWR_MAX_DELAY 64
 
 /* y = [gyro_y, acc_x, acc_z, enc_l, enc_r], what the estimators read */

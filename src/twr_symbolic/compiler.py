@@ -16,13 +16,24 @@ import subprocess
 from collections.abc import Sequence
 from pathlib import Path
 
-__all__ = ["C_NAME", "STRICT_FLAGS", "CompileError", "compile_c", "compile_flags", "compiler"]
+__all__ = [
+    "C_NAME",
+    "SINGLE_PRECISION_FLAGS",
+    "STRICT_FLAGS",
+    "CompileError",
+    "compile_c",
+    "compile_flags",
+    "compiler",
+]
 
 #: Base name of the generated C file and header (``generated/c/twr_generated.{c,h}``).
 C_NAME = "twr_generated"
 
 #: Flags every build of the generated C uses.
 STRICT_FLAGS: tuple[str, ...] = ("-std=c99", "-pedantic", "-Wall", "-Wextra", "-Werror")
+#: What a single-precision build adds: no float may promote to double, nor a double
+#: narrow to float unseen (the generated C and the runtime build with them).
+SINGLE_PRECISION_FLAGS: tuple[str, ...] = ("-Wdouble-promotion", "-Wfloat-conversion")
 
 
 class CompileError(RuntimeError):

@@ -22,6 +22,7 @@ import casadi as ca
 
 from .. import layout
 from ..compiler import C_NAME
+from . import single_precision
 
 __all__ = [
     "BANNER",
@@ -69,8 +70,8 @@ def c_sources(functions: Mapping[str, tuple[ca.Function, str]]) -> dict[str, str
         source = Path(tmp, C_NAME + ".c").read_text()
         header = Path(tmp, C_NAME + ".h").read_text()
     return {
-        C_NAME + ".c": BANNER + _silence_unused(source),
-        C_NAME + ".h": BANNER + _document(header, functions),
+        C_NAME + ".c": BANNER + single_precision.clean_source(_silence_unused(source)),
+        C_NAME + ".h": BANNER + single_precision.clean_header(_document(header, functions)),
     }
 
 
@@ -130,7 +131,8 @@ def defaults_header(
     """
 
     def initializer(values) -> str:
-        return "{" + ", ".join(repr(float(v)) for v in values) + "}"
+        # ((casadi_real)v): exact in double, rounded once to float in a float build
+        return "{" + ", ".join(single_precision.constant(v) for v in values) + "}"
 
     lines = [
         BANNER.rstrip("\n"),
@@ -192,6 +194,7 @@ def layout_header(
         The largest state z and constants e of the generated estimators.
     """
     kinds = {"int": "int", "long": "long", "real": "casadi_real", "array": "const casadi_real *"}
+    real = single_precision.constant
 
     def indices(prefix: str, names, upper: bool = True) -> list[str]:
         macros = [prefix + (_macro(n) if upper else n) for n in names]
@@ -240,11 +243,12 @@ def layout_header(
         *indices("TWR_P_", parameter_order, upper=False),
         f"#define TWR_MAX_LUMPED {max_lumped}",
         "",
-        f"#define TWR_DEFAULT_SAMPLE_PERIOD {layout.DEFAULT_SAMPLE_PERIOD!r}",
+        "/* real constants in the precision of casadi_real */",
+        f"#define TWR_DEFAULT_SAMPLE_PERIOD {real(layout.DEFAULT_SAMPLE_PERIOD)}",
         f"#define TWR_DEFAULT_SUBSTEPS {layout.DEFAULT_SUBSTEPS}",
-        f"#define TWR_DEFAULT_V_MAX {layout.DEFAULT_V_MAX!r}",
-        f"#define TWR_FALL_ANGLE {layout.FALL_ANGLE!r}",
-        f"#define TWR_TWO_PI {2 * math.pi!r}",
+        f"#define TWR_DEFAULT_V_MAX {real(layout.DEFAULT_V_MAX)}",
+        f"#define TWR_FALL_ANGLE {real(layout.FALL_ANGLE)}",
+        f"#define TWR_TWO_PI {real(2 * math.pi)}",
         f"#define TWR_MAX_DELAY {layout.MAX_DELAY}",
         "",
         "/* y = [" + ", ".join(layout.MEASUREMENTS) + "], what the estimators read */",

@@ -770,11 +770,12 @@ def extended_kalman_model(
 
 #: The constants e of each generated estimator, in the order of the vector: (name, shape),
 #: matrices column-major (as CasADi stores them). The complementary filter: h [s] and the
-#: two frequencies [Hz]; the Kalman filter: its step's matrices; the EKF: h, the IMU's mount
-#: [m], the noise covariances and the initial covariance.
+#: two frequencies [Hz]; the Kalman filter: the h it was designed for and its step's
+#: matrices; the EKF: h, the IMU's mount [m], the noise covariances and the initial
+#: covariance.
 CONSTANTS: dict[str, tuple[tuple[str, tuple[int, ...]], ...]] = {
     "complementary": (("h", ()), ("crossover", ()), ("rate_cutoff", ())),
-    "kalman": (("F", (7, 7)), ("G", (7, 5)), ("H", (7, 2)), ("c", (7,))),
+    "kalman": (("h", ()), ("F", (7, 7)), ("G", (7, 5)), ("H", (7, 2)), ("c", (7,))),
     "ekf": (("h", ()), ("mount", (2,)), ("Q", (7, 7)), ("R", (5, 5)), ("N", (7, 5)),
             ("P0", (7, 7))),
 }  # fmt: skip
@@ -828,7 +829,7 @@ def design_constants(
             params, settings, sample_period=h, voltage_noise_density=voltage_noise_density,
             model_noise_density=model_noise_density,
         )  # fmt: skip
-        values = {"F": kf.F, "G": kf.G, "H": kf.H, "c": kf.c}
+        values = {"h": h, "F": kf.F, "G": kf.G, "H": kf.H, "c": kf.c}
     elif estimator == "ekf":
         q_v, q_m = _noise_densities(voltage_noise_density, model_noise_density)
         noise = _linear_noise(params, settings, h, q_v, "exact", q_m)

@@ -220,15 +220,16 @@ def _run_estimated(x0, yd, phid, settings, p, pv, gains, directory, backend, giv
     records = np.zeros((n, len(layout.ESTIMATE_RECORD)))
     plant.set_state(x0)
     states[0, :_N_STATE], states[0, _N_STATE:] = x0, plant.position()
-    readings: deque[np.ndarray] = deque(maxlen=sensors.delay + 1)  # the last delay + 1
+    # The last delay + 1 readings, each with the voltage held while it was taken.
+    readings: deque[tuple[np.ndarray, np.ndarray]] = deque(maxlen=sensors.delay + 1)
     v_before, gyro_bias = np.zeros(len(layout.INPUTS)), bias[0]
     done, fell = n, not abs(x0[_PSI]) <= layout.FALL_ANGLE
     if fell:
         done = 0
     for i in range(n if not fell else 0):
-        readings.append(errors(plant.readings(), gyro_bias, noise[i + 1]))
-        seen = readings[0]  # the reading of sample max(i − delay, 0)
-        z_next, x_hat = step(z, seen, v_before, p_est, e)
+        readings.append((errors(plant.readings(), gyro_bias, noise[i + 1]), v_before))
+        seen, seen_v = readings[0]  # the reading of sample max(i − delay, 0)
+        z_next, x_hat = step(z, seen, seen_v, p_est, e)
         z, x_hat = np.array(z_next).ravel(), np.array(x_hat).ravel()
         records[i, : len(x_hat)], records[i, -1] = x_hat, gyro_bias
         gyro_bias += noise[i + 1, 3]

@@ -303,8 +303,8 @@ class Estimation:
 def estimation(settings: LoopSettings, directory=None, *, p=None, constants=None) -> Estimation:
     """The :class:`Estimation` of ``settings.estimator``: the recorded one, or ``p`` and
     ``constants`` given (checked). The Kalman filters' constants hold for the sample
-    period they were designed for: another one is an error; the complementary filter's
-    sample period is the loop's."""
+    period they were designed for (their first constant): another one is an error; the
+    complementary filter's sample period is the loop's."""
     info = artefacts._recorded(directory)
     order = artefacts.parameter_order(directory)
     if p is None:
@@ -320,17 +320,13 @@ def estimation(settings: LoopSettings, directory=None, *, p=None, constants=None
         raise SettingsError(f"{artefacts.artefacts(directory)} holds no {step}; regenerate")
     e = np.array(recorded_e if constants is None else constants, dtype=float)
     e = _array(f"{settings.estimator} constants", e, (len(recorded_e),))
-    if settings.estimator == "ekf":
-        designed = e[0]
-    else:
-        designed = info["sensors"]["sample_period"]
-    if settings.estimator == "complementary":
+    if settings.estimator == "complementary":  # its h is the loop's
         e = e.copy()
         e[0] = settings.sample_period
-    elif not np.isclose(designed, settings.sample_period, rtol=1e-12, atol=0):
+    elif not np.isclose(e[0], settings.sample_period, rtol=1e-12, atol=0):
         raise SettingsError(
             f"the {settings.estimator} estimator was designed for a sample period of "
-            f"{designed:g} s, not the loop's {settings.sample_period:g} s: design its "
+            f"{e[0]:g} s, not the loop's {settings.sample_period:g} s: design its "
             "constants for this one (twr_symbolic.design.estimators.design_constants)"
         )
     return Estimation(p, e)
@@ -496,9 +492,11 @@ def _estimated_graph(
     """(initial, the n-sample loop) of a loop with ``estimator``.
 
     A sample maps s = [x, X, Y, v of the sample before, the true gyro bias, the
-    estimator's z, the last ``delay`` readings (oldest first)] to the next s, the
-    voltages and the record [x̂, b̂, b]; ``initial`` gives the estimator's z_0 and the
-    first reading.
+    estimator's z, the last ``delay`` readings each with the voltage held while it was
+    taken (oldest first)] to the next s, the voltages and the record [x̂, b̂, b];
+    ``initial`` gives the estimator's z_0 and the first reading. A delayed reading goes
+    to the estimator with its own voltage: the estimate is of the state ``delay``
+    samples ago, as the true-state loop's measurement is.
     """
     control = _controller(controller, v_max, backend, directory)
     step = _step(plant, h, substeps, backend, directory)
@@ -508,7 +506,8 @@ def _estimated_graph(
     )
     n_z, n_e, n_p = step_f.nnz_in(0), step_f.nnz_in(4), len(artefacts.parameter_order(directory))
     n_u = len(layout.INPUTS)
-    s = ca.MX.sym("s", _N_LOOP + n_u + 1 + n_z + _N_Y * delay)
+    width = _N_Y + n_u  # a delayed reading and its voltage
+    s = ca.MX.sym("s", _N_LOOP + n_u + 1 + n_z + width * delay)
     yd, phid = ca.MX.sym("yd", _N_YD), ca.MX.sym("phid", _N_PHID)
     noise, p, p_est = ca.MX.sym("noise", _N_NOISE), ca.MX.sym("p", n_p), ca.MX.sym("p_est", n_p)
     g_pitch, g_yaw = ca.MX.sym("g_pitch", _N_PITCH), ca.MX.sym("g_yaw", _N_YAW)
@@ -519,12 +518,15 @@ def _estimated_graph(
     z, history = s[at + n_u + 1 : at + n_u + 1 + n_z], s[at + n_u + 1 + n_z :]
     x = s[:_N_STATE]
     y = read(x, f(x, v_before, p), p, mount, bias + noise[0], acc_bias + noise[1:3])
-    seen = history[:_N_Y] if delay else y
-    z_next, x_hat = step_f(z, seen, v_before, p_est, e)
+    seen, seen_v = (history[:_N_Y], history[_N_Y:width]) if delay else (y, v_before)
+    z_next, x_hat = step_f(z, seen, seen_v, p_est, e)
     v = control(x_hat[:_N_STATE], yd, phid, g_pitch, g_yaw)
     now = step(s[:_N_LOOP], v, p)
     carried = [now, v, bias + noise[3], z_next]
-    following = ca.vertcat(*carried, history[_N_Y:], y) if delay else ca.vertcat(*carried)
+    if delay:
+        following = ca.vertcat(*carried, history[width:], y, v_before)
+    else:
+        following = ca.vertcat(*carried)
     record = ca.vertcat(x_hat, bias)
     inputs = [s, yd, phid, noise, p, g_pitch, g_yaw, p_est, e, mount, acc_bias]
     sample = ca.Function("twr_sample", inputs, [following, v, record])
@@ -671,7 +673,9 @@ def _run_estimated(x0, yd, phid, settings, p, gains, backend, directory, given):
     s0 = np.concatenate(
         [
             x0, np.zeros(_N_LOOP - _N_STATE), np.zeros(len(layout.INPUTS)), bias[:1],
-            np.array(z0).ravel(), np.tile(np.array(first).ravel(), sensors.delay),
+            np.array(z0).ravel(),
+            np.tile(np.concatenate([np.array(first).ravel(), np.zeros(len(layout.INPUTS))]),
+                    sensors.delay),
         ]
     )  # fmt: skip
     s, v, record = loop(s0, yd.T, phid.T, noise[1:].T, p, *gains, p_est, e, mount, bias[1:])

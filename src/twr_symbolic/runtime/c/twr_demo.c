@@ -32,8 +32,8 @@ static void usage(FILE *out) {
           "  law       lqr or backstepping (default backstepping)\n"
           "Balances the generated exact plant of %s (%.19s) and writes t, the loop state\n"
           "and the voltages as CSV; exit status 0 upright, 1 fell, 2 bad arguments.\n",
-          TWR_FALL_ANGLE, MAX_SAMPLES * TWR_DEFAULT_SAMPLE_PERIOD, TWR_PARAMETER_SOURCE,
-          TWR_PARAMETER_HASH);
+          (double)TWR_FALL_ANGLE, MAX_SAMPLES * (double)TWR_DEFAULT_SAMPLE_PERIOD,
+          TWR_PARAMETER_SOURCE, TWR_PARAMETER_HASH);
 }
 
 /* argv[i] as a finite number, or a message and 0. */
@@ -85,8 +85,8 @@ int main(int argc, char **argv) {
     }
   }
   if (!(fabs(psi0) < TWR_FALL_ANGLE)) {
-    fprintf(stderr, "twr_demo: psi0 must lie in (-%g, %g) rad, got %g\n", TWR_FALL_ANGLE,
-            TWR_FALL_ANGLE, psi0);
+    fprintf(stderr, "twr_demo: psi0 must lie in (-%g, %g) rad, got %g\n", (double)TWR_FALL_ANGLE,
+            (double)TWR_FALL_ANGLE, psi0);
     return 2;
   }
   settings.plant = TWR_PLANT_EXACT;

@@ -1,5 +1,6 @@
 /* The plain-C closed loop; see twr_loop.h. Every order, width and default is the
- * generated layout's (twr_layout.h). */
+ * generated layout's (twr_layout.h). Built with -Dcasadi_real=float it stays in single
+ * precision: the math through TWR_MATH (sinf, ...), every constant a casadi_real. */
 #include "twr_loop.h"
 
 #include <math.h>
@@ -69,8 +70,8 @@ static int rate(const plant_model *model, const casadi_real *s, const casadi_rea
   arg[2] = model->plant.k;
   res[0] = ds;
   status = model->plant.pair->apply(arg, res, NULL, NULL, 0);
-  ds[TWR_N_STATE] = speed * cos(heading);
-  ds[TWR_N_STATE + 1] = speed * sin(heading);
+  ds[TWR_N_STATE] = speed * TWR_MATH(cos)(heading);
+  ds[TWR_N_STATE + 1] = speed * TWR_MATH(sin)(heading);
   return status;
 }
 
@@ -91,14 +92,19 @@ static int rk4_step(const plant_model *model, casadi_real dt, const casadi_real 
   return status;
 }
 
+/* The nearest multiple of q (an encoder's reading of `angle`, q = one count). */
+static casadi_real round_to(casadi_real angle, casadi_real q) {
+  return TWR_MATH(floor)(angle / q + (casadi_real)0.5) * q;
+}
+
 static void measure(const twr_loop_settings *st, const casadi_real *x, casadi_real noise,
                     casadi_real *y) {
   memcpy(y, x, TWR_N_STATE * sizeof(casadi_real));
   if (st->encoder_counts > 0) {
     casadi_real q = TWR_TWO_PI / (casadi_real)st->encoder_counts;
     casadi_real half_track = st->p[TWR_P_W] / (2 * st->p[TWR_P_R]);
-    casadi_real left = floor((y[TWR_X_THETA] - half_track * y[TWR_X_PHI]) / q + 0.5) * q;
-    casadi_real right = floor((y[TWR_X_THETA] + half_track * y[TWR_X_PHI]) / q + 0.5) * q;
+    casadi_real left = round_to(y[TWR_X_THETA] - half_track * y[TWR_X_PHI], q);
+    casadi_real right = round_to(y[TWR_X_THETA] + half_track * y[TWR_X_PHI], q);
     y[TWR_X_THETA] = (left + right) / 2;
     y[TWR_X_PHI] = (right - left) / (2 * half_track);
   }
@@ -136,7 +142,7 @@ static int read_sensors(const twr_loop_settings *st, const casadi_real *x,
   y[TWR_Y_ACC_Z] += acc_error[1];
   if (st->encoder_counts > 0) {
     casadi_real q = TWR_TWO_PI / (casadi_real)st->encoder_counts;
-    for (i = TWR_Y_ENC_L; i <= TWR_Y_ENC_R; ++i) y[i] = floor(y[i] / q + 0.5) * q;
+    for (i = TWR_Y_ENC_L; i <= TWR_Y_ENC_R; ++i) y[i] = round_to(y[i], q);
   }
   return status;
 }
@@ -196,6 +202,7 @@ static long loop(const twr_loop_settings *st, long n, const casadi_real *x0,
   static const casadi_real quiet[TWR_N_NOISE] = {0};
   casadi_real measured[TWR_MAX_DELAY][TWR_N_STATE];
   casadi_real readings[TWR_MAX_DELAY][TWR_N_MEASUREMENTS];
+  casadi_real applied[TWR_MAX_DELAY][TWR_N_INPUTS]; /* the voltage while each was read */
   casadi_real z[TWR_MAX_ESTIMATOR_STATE], x_hat[TWR_N_ESTIMATE], v_before[TWR_N_INPUTS] = {0};
   casadi_real xdot[TWR_N_STATE], gyro_bias = 0;
   const estimator_pair *estimator = NULL;
@@ -224,7 +231,7 @@ static long loop(const twr_loop_settings *st, long n, const casadi_real *x0,
   dt = st->sample_period / st->substeps;
   memcpy(states, x0, TWR_N_STATE * sizeof(casadi_real));
   for (i = TWR_N_STATE; i < TWR_N_LOOP_STATE; ++i) states[i] = 0; /* the axle at X = Y = 0 */
-  if (!(fabs(states[TWR_X_PSI]) <= TWR_FALL_ANGLE)) { /* already fallen: a fall at t = 0 */
+  if (!(TWR_MATH(fabs)(states[TWR_X_PSI]) <= TWR_FALL_ANGLE)) { /* fallen already: at t = 0 */
     *fell = 1;
     return 0;
   }
@@ -256,10 +263,12 @@ static long loop(const twr_loop_settings *st, long n, const casadi_real *x0,
       casadi_real acc[2];
       acc[0] = st->sensor_bias[1] + nk[TWR_NOISE_ACC_X];
       acc[1] = st->sensor_bias[2] + nk[TWR_NOISE_ACC_Z];
+      memcpy(applied[k % TWR_MAX_DELAY], v_before, sizeof v_before);
       if (plant_rate(&model, now, v_before, xdot) ||
           read_sensors(st, now, xdot, gyro_bias + nk[TWR_NOISE_GYRO_Y], acc,
                        readings[k % TWR_MAX_DELAY]) ||
-          estimate(st, estimator, z, readings[seen % TWR_MAX_DELAY], v_before, x_hat))
+          estimate(st, estimator, z, readings[seen % TWR_MAX_DELAY],
+                   applied[seen % TWR_MAX_DELAY], x_hat))
         return TWR_FUNCTION_FAILED;
       if (estimates) {
         casadi_real *record = estimates + TWR_N_ESTIMATE_RECORD * k;
@@ -279,7 +288,7 @@ static long loop(const twr_loop_settings *st, long n, const casadi_real *x0,
     if (s != now) memcpy(s, now, TWR_N_LOOP_STATE * sizeof(casadi_real));
     for (i = 0; i < st->substeps; ++i)
       if (rk4_step(&model, dt, v, s)) return TWR_FUNCTION_FAILED;
-    if (!(fabs(s[TWR_X_PSI]) <= TWR_FALL_ANGLE)) {
+    if (!(TWR_MATH(fabs)(s[TWR_X_PSI]) <= TWR_FALL_ANGLE)) {
       *fell = 1;
       return k + 1;
     }
