@@ -13,8 +13,8 @@ GENERATED ?= generated
 BUILD := build
 ROBOT := $(if $(PARAMS),--params $(PARAMS))
 
-.PHONY: setup model demo docs-figures c-demo report regenerate-model bench test test-fast \
-	lint format notebooks clean
+.PHONY: setup model demo docs-figures c-demo firmware report regenerate-model bench test \
+	test-fast lint format notebooks clean
 
 setup: $(STAMP)
 
@@ -61,6 +61,11 @@ c-demo: model
 	@echo "wrote $(BUILD)/c-demo/trajectory.csv ($$(wc -l < $(BUILD)/c-demo/trajectory.csv) lines)"
 
 # Benchmarks; results in docs/benchmarks.md.
+# The controller library in single precision for a Cortex-M4F (arm-none-eabi-gcc) and the
+# host: static libraries and headers under build/firmware, with each function's size.
+firmware: model
+	$(PY) -m twr_symbolic.firmware --generated $(GENERATED) --out $(BUILD)/firmware
+
 bench: $(STAMP)
 	$(PY) bench/run_benchmarks.py
 

@@ -23,7 +23,12 @@ from twr_symbolic.compiler import SINGLE_PRECISION_FLAGS, STRICT_FLAGS
 from twr_symbolic.runtime.cloop import runtime_sources
 
 C_DIR = generated.artefacts() / "c"
-SOURCES = (C_DIR / "twr_generated.c", runtime_sources() / "twr_loop.c")
+SOURCES = tuple(
+    [
+        C_DIR / "twr_generated.c",
+        *(runtime_sources() / f"twr_{name}.c" for name in ("loop", "controller")),
+    ]
+)
 FLAGS = [*STRICT_FLAGS, *SINGLE_PRECISION_FLAGS, "-O2", f"-I{C_DIR}", f"-I{runtime_sources()}"]
 CORTEX_M4F = ["-mcpu=cortex-m4", "-mthumb", "-mfpu=fpv4-sp-d16", "-mfloat-abi=hard"]
 #: What a single-precision object must not call: the soft-double routines of the Arm

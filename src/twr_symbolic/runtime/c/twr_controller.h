@@ -1,0 +1,94 @@
+/* The controller library of twr-symbolic: what a robot's firmware calls once per sample.
+ *
+ * It reads what the robot measures (the two motor encoders in counts, the IMU's pitch
+ * rate and specific force), estimates the state with a generated estimator, runs the
+ * generated pitch and yaw laws on the estimate and returns the two motor voltages and
+ * a status. Fixed memory chosen by the caller (a twr_controller record), no
+ * allocation, no mutable globals, re-entrant, no stdio.
+ *
+ * Units and signs (the layout of twr_layout.h): gyro_y is the body's pitch rate about
+ * the axle (positive tilting forward) [rad/s]; acc_x, acc_z the specific force along
+ * the body's forward and up axes [m/s^2] (upright at rest: 0, +g); enc_l, enc_r each
+ * wheel's angle relative to the body in counts, encoder_counts per revolution,
+ * positive rolling forward. The voltages are [v_l, v_r] in volts, within +-v_max: a
+ * PWM duty of v / V_battery on an H-bridge, its sign the direction.
+ *
+ * At 1 kHz from a timer interrupt: twr_controller_init once at start-up,
+ * twr_controller_start with the mean of the readings over a short time at rest (the
+ * gyro's bias and the tilt), then twr_controller_step at every tick, reading the
+ * sensors just before (the voltages of the previous step still applied). */
+#ifndef TWR_CONTROLLER_H
+#define TWR_CONTROLLER_H
+
+#include "twr_generated.h"
+#include "twr_layout.h"
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+/* What twr_controller_step returns. */
+enum {
+  TWR_OK = 0,              /* voltages within the limit */
+  TWR_SATURATED = 1,       /* a voltage was clipped to +-v_max */
+  TWR_FALLEN = 2,          /* the estimated tilt is past the fall angle: motors off */
+  TWR_BAD_MEASUREMENT = 3, /* a reading is not finite or out of range: motors off */
+  TWR_NOT_STARTED = 4,     /* twr_controller_start has not succeeded: motors off */
+  TWR_BAD_CONFIG = -1,     /* twr_controller_init: the configuration is refused */
+  TWR_FAILED = -2          /* a generated function failed */
+};
+
+/* One sample's readings. */
+typedef struct {
+  long enc_l, enc_r;                /* counts, relative to the body */
+  casadi_real gyro_y, acc_x, acc_z; /* rad/s, m/s^2, m/s^2 */
+} twr_measurement;
+
+/* The design: copied into the record by twr_controller_init (the arrays too). */
+typedef struct {
+  int controller;                        /* TWR_LQR (gains K) or TWR_BACKSTEPPING (gains c) */
+  int estimator;                         /* TWR_ESTIMATOR_COMPLEMENTARY, _KALMAN or _EKF */
+  const casadi_real *p;                  /* TWR_N_PARAMETERS design parameters */
+  const casadi_real *pitch_gains;        /* TWR_N_PITCH_GAINS */
+  const casadi_real *yaw_gains;          /* TWR_N_YAW_GAINS */
+  const casadi_real *estimator_constants; /* e of the estimator (the manifest's) */
+  long encoder_counts;                   /* counts per wheel revolution, >= 1 */
+  casadi_real v_max;                     /* [V] > 0 */
+} twr_controller_config;
+
+/* The controller's memory; its fields are the library's. */
+typedef struct {
+  int controller, estimator, started;
+  casadi_real p[TWR_N_PARAMETERS];
+  casadi_real e[TWR_MAX_ESTIMATOR_CONSTANTS];
+  casadi_real k_pitch[TWR_MAX_LUMPED], k_yaw[TWR_MAX_LUMPED];
+  casadi_real z[TWR_MAX_ESTIMATOR_STATE];
+  casadi_real x_hat[TWR_N_ESTIMATE];
+  casadi_real v_before[TWR_N_INPUTS];
+  casadi_real quantum, v_max;
+} twr_controller;
+
+/* Checks and copies the configuration, computes the laws' coefficients once.
+ * Returns TWR_OK, TWR_BAD_CONFIG or TWR_FAILED. */
+int twr_controller_init(twr_controller *c, const twr_controller_config *config);
+
+/* Initialises the estimator from the mean of readings taken at rest (the encoders'
+ * mean may be fractional counts). Returns TWR_OK, TWR_BAD_MEASUREMENT or TWR_FAILED. */
+int twr_controller_start(twr_controller *c, const casadi_real *gyro_y_acc_x_acc_z,
+                         casadi_real enc_l, casadi_real enc_r);
+
+/* One sample: the readings, the pitch references yd[TWR_N_PITCH_REFERENCE] and yaw
+ * references phid[TWR_N_YAW_REFERENCE] -> v[TWR_N_INPUTS] and a status (TWR_OK,
+ * TWR_SATURATED, or with v = 0: TWR_FALLEN, TWR_BAD_MEASUREMENT, TWR_NOT_STARTED,
+ * TWR_FAILED). */
+int twr_controller_step(twr_controller *c, const twr_measurement *m, const casadi_real *yd,
+                        const casadi_real *phid, casadi_real *v);
+
+/* The last estimate [x_hat, gyro bias] (TWR_N_ESTIMATE values). */
+const casadi_real *twr_controller_estimate(const twr_controller *c);
+
+#ifdef __cplusplus
+}
+#endif
+
+#endif /* TWR_CONTROLLER_H */

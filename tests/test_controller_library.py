@@ -1,0 +1,177 @@
+"""The controller library (``runtime/c/twr_controller.c``): the firmware's one call per sample.
+
+Driven with the readings the C loop's simulated sensors gave (rebuilt here from its
+trajectory, its recorded true gyro bias and its noise), the library's voltages are the
+loop's, bit for bit; and every fault gives motors off with its status.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import math
+
+import numpy as np
+import pytest
+
+from twr_symbolic import generated, layout, runtime
+from twr_symbolic.runtime import artefacts, cloop
+from twr_symbolic.runtime.cloop import runtime_sources
+
+H = layout.DEFAULT_SAMPLE_PERIOD
+STATUS = {"ok": 0, "saturated": 1, "fallen": 2, "bad_measurement": 3, "not_started": 4}
+_real_p = ctypes.POINTER(ctypes.c_double)
+
+
+class Measurement(ctypes.Structure):
+    _fields_ = [("enc_l", ctypes.c_long), ("enc_r", ctypes.c_long), ("gyro_y", ctypes.c_double),
+                ("acc_x", ctypes.c_double), ("acc_z", ctypes.c_double)]  # fmt: skip
+
+
+class Config(ctypes.Structure):
+    _fields_ = [("controller", ctypes.c_int), ("estimator", ctypes.c_int), ("p", _real_p),
+                ("pitch_gains", _real_p), ("yaw_gains", _real_p),
+                ("estimator_constants", _real_p), ("encoder_counts", ctypes.c_long),
+                ("v_max", ctypes.c_double)]  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def library():
+    path = artefacts.shared_library(None, (runtime_sources() / "twr_controller.c",))
+    lib = ctypes.CDLL(str(path))
+    lib.twr_controller_init.argtypes = [ctypes.c_void_p, ctypes.POINTER(Config)]
+    lib.twr_controller_start.argtypes = [ctypes.c_void_p, _real_p, ctypes.c_double,
+                                         ctypes.c_double]  # fmt: skip
+    lib.twr_controller_step.argtypes = [ctypes.c_void_p, ctypes.POINTER(Measurement), _real_p,
+                                        _real_p, _real_p]  # fmt: skip
+    return lib
+
+
+def pointer(array: np.ndarray):
+    return array.ctypes.data_as(_real_p)
+
+
+class Controller:
+    """A twr_controller record (a generous buffer) and the arrays its configuration names."""
+
+    def __init__(self, library, estimator="kalman", controller="backstepping", changed=None):
+        self.lib = library
+        self.record = ctypes.create_string_buffer(1 << 16)
+        manifest = generated.manifest()
+        step = layout.estimator_functions(estimator)[1]
+        self.arrays = {
+            "p": generated.parameter_vector(generated.robot()),
+            "pitch_gains": np.array(runtime.controller_gains(controller)[0]),
+            "yaw_gains": np.array(runtime.controller_gains(controller)[1]),
+            "estimator_constants": np.array(manifest["default_inputs"][step]["e"]),
+        }
+        fields = {
+            "controller": layout.CONTROLLERS.index(controller),
+            "estimator": layout.ESTIMATORS.index(estimator),
+            "encoder_counts": 360,
+            "v_max": layout.DEFAULT_V_MAX,
+            **{name: pointer(array) for name, array in self.arrays.items()},
+        }
+        fields.update(changed or {})
+        self.config = Config(**fields)
+        self.status = library.twr_controller_init(self.record, ctypes.byref(self.config))
+
+    def start(self, imu, enc_l, enc_r) -> int:
+        imu = np.ascontiguousarray(imu, dtype=float)
+        return self.lib.twr_controller_start(self.record, pointer(imu), enc_l, enc_r)
+
+    def step(self, counts, imu, yd=None, phid=None) -> tuple[int, np.ndarray]:
+        m = Measurement(int(counts[0]), int(counts[1]), *map(float, imu))
+        yd = np.zeros(5) if yd is None else np.ascontiguousarray(yd, dtype=float)
+        phid = np.zeros(3) if phid is None else np.ascontiguousarray(phid, dtype=float)
+        v = np.full(2, np.nan)
+        status = self.lib.twr_controller_step(
+            self.record, ctypes.byref(m), pointer(yd), pointer(phid), pointer(v)
+        )
+        return status, v
+
+
+def loop_readings(run, settings, n):
+    """The C loop's readings, rebuilt as it made them: the generated sensors at x_k under
+    v_(k−1), its true gyro bias (recorded), its noise rows, the encoders in counts."""
+    p = generated.parameter_vector(generated.robot())
+    sensors_f = generated.load(layout.SENSORS_FUNCTION, "c")
+    k_of, plant = (generated.load(name, "c") for name in layout.lumped_names("twr_plant_exact"))
+    k = np.array(k_of(p)).ravel()
+    noise = settings.sensors.noise_rows(n, H, settings.estimator)
+    mount = runtime.sensor_mount(settings.sensors)
+    imu = settings.sensors.imu
+    acc_bias = imu.accel_bias
+    q = 2 * math.pi / 360
+    held = np.where([s.endswith("_dot") for s in layout.STATE], 0.0, run.x[0])
+    y0 = np.array(sensors_f(held, np.zeros(6), p, mount)).ravel()
+    start = (
+        [y0[0] + (imu.gyro_initial_bias + noise[0, 0]), y0[1] + (acc_bias + noise[0, 1]),
+         y0[2] + (acc_bias + noise[0, 2])],
+        np.floor(y0[3] / q + 0.5), np.floor(y0[4] / q + 0.5),
+    )  # fmt: skip
+    rows, v_before = [], np.zeros(2)
+    for i in range(n):
+        x = run.x[i]
+        y = np.array(sensors_f(x, np.array(plant(x, v_before, k)).ravel(), p, mount)).ravel()
+        bias = run.estimate[i, -1]
+        imu_reading = [y[0] + (bias + noise[i + 1, 0]), y[1] + (acc_bias + noise[i + 1, 1]),
+                       y[2] + (acc_bias + noise[i + 1, 2])]  # fmt: skip
+        rows.append((np.floor(y[3:] / q + 0.5), imu_reading))
+        v_before = run.v[i]
+    return start, rows
+
+
+@pytest.mark.parametrize("estimator", ["kalman", "ekf", "complementary"])
+def test_the_library_gives_the_c_loops_voltages_bit_for_bit(library, estimator):
+    n = 1500
+    controller = "lqr" if estimator == "complementary" else "backstepping"
+    settings = runtime.LoopSettings(
+        controller=controller, estimator=estimator, sensors=runtime.Sensors(seed=5)
+    )
+    x0 = np.array([0.0, 0.1, 0.0, 0.0, 0.0, 0.0])
+    run = cloop.run(x0, np.zeros((n, 5)), np.zeros((n, 3)), settings,
+                    generated.robot(), runtime.controller_gains(controller))  # fmt: skip
+    assert run.status == "ok"
+    start, rows = loop_readings(run, settings, n)
+    c = Controller(library, estimator, controller)
+    assert c.status == 0
+    assert c.start(*start) == 0
+    statuses = []
+    for i, (counts, imu) in enumerate(rows):
+        status, v = c.step(counts, imu)
+        statuses.append(status)
+        np.testing.assert_array_equal(v, run.v[i], err_msg=f"sample {i}")
+    assert set(statuses) <= {STATUS["ok"], STATUS["saturated"]}
+
+
+def test_faults_turn_the_motors_off_with_their_status(library):
+    c = Controller(library)
+    upright = [0.0, 0.0, 9.81]
+    assert c.step((0, 0), upright)[0] == STATUS["not_started"]
+    assert c.start(upright, 0.0, 0.0) == 0
+    status, v = c.step((0, 0), upright)
+    assert status == STATUS["ok"] and np.abs(v).max() < 0.1  # upright at rest: nearly nothing
+    for bad in ([math.nan, 0.0, 9.81], [0.0, math.inf, 9.81], [0.0, 0.0, 1e3], [50.0, 0.0, 9.81]):
+        status, v = c.step((0, 0), bad)
+        assert status == STATUS["bad_measurement"] and v.tolist() == [0.0, 0.0]
+        assert c.step((0, 0), upright)[0] == STATUS["not_started"]  # restart after a fault
+        assert c.start(upright, 0.0, 0.0) == 0
+    # A robot lying on its side: the estimate passes the fall angle, the motors stop.
+    on_its_side = [0.0, -9.81, -0.5]  # [gyro_y, acc_x, acc_z]: a tilt of 1.62 rad
+    assert c.start(on_its_side, 0.0, 0.0) == 0
+    status, v = c.step((0, 0), on_its_side)
+    assert status == STATUS["fallen"] and v.tolist() == [0.0, 0.0]
+    # A large tilt saturates the voltages.
+    tilted = [0.0, -9.81 * math.sin(0.6), 9.81 * math.cos(0.6)]
+    assert c.start(tilted, 0.0, 0.0) == 0
+    status, v = c.step((0, 0), tilted)
+    assert status == STATUS["saturated"] and np.abs(v).max() == layout.DEFAULT_V_MAX
+
+
+@pytest.mark.parametrize(
+    "changed",
+    [{"controller": 7}, {"estimator": 0}, {"encoder_counts": 0}, {"v_max": -1.0},
+     {"v_max": math.nan}, {"p": None}],
+)  # fmt: skip
+def test_a_bad_configuration_is_refused(library, changed):
+    assert Controller(library, changed=changed).status == -1
