@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import subprocess
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -101,3 +102,89 @@ def test_a_missing_cross_compiler_is_named(monkeypatch, tmp_path):
     monkeypatch.setenv("PATH", str(tmp_path))
     with pytest.raises(firmware.InputError, match="arm-none-eabi-gcc is not installed: apt-get"):
         firmware.build(tmp_path / "out", generated.artefacts() / "c", runtime_sources())
+
+
+# --- the emulated Cortex-M4F -------------------------------------------------------------
+
+C_TESTS = Path(__file__).resolve().parent / "c"
+QEMU = [
+    "-machine", "mps2-an386", "-cpu", "cortex-m4", "-nographic", "-monitor", "none",
+    "-serial", "none", "-chardev", "stdio,id=con,signal=off",
+    "-semihosting-config", "enable=on,target=native,chardev=con",
+]  # fmt: skip
+FLOAT = ["-std=c99", "-O2", "-Dcasadi_real=float", "-ffp-contract=off"]
+
+
+def _array(values) -> str:
+    return "{" + ", ".join(f"(casadi_real){float(v).hex()}" for v in values) + "}"
+
+
+def _replay_data(n: int) -> str:
+    """The design and n samples of a closed-loop run's readings (Kalman filter,
+    backstepping, released upright but moving), as C initializers; exact (hexadecimal)
+    literals. Upright at rest the initial tilt, atan2(−0, g) = 0, is exact in every C
+    library (newlib's and glibc's atan2f may differ by an ulp elsewhere)."""
+    from test_controller_library import loop_readings
+
+    from twr_symbolic import layout, runtime
+    from twr_symbolic.runtime import cloop
+
+    settings = runtime.LoopSettings(
+        controller="backstepping", estimator="kalman", sensors=runtime.Sensors(seed=9)
+    )
+    x0 = [0.0, 0.0, 2.0, 0.5, 0.0, 1.0]  # rolling, pitching and turning
+    run = cloop.run(x0, np.zeros((n, 5)), np.zeros((n, 3)), settings,
+                    generated.robot(), runtime.controller_gains("backstepping"))  # fmt: skip
+    assert run.status == "ok"
+    (imu0, enc_l, enc_r), rows = loop_readings(run, settings, n)
+    pitch, yaw = runtime.controller_gains("backstepping")
+    e = generated.manifest()["default_inputs"]["twr_kalman_step"]["e"]
+    counts = ", ".join(f"{{{int(a)}, {int(b)}}}" for (a, b), _ in rows)
+    imu = ", ".join(_array(reading) for _, reading in rows)
+    return "\n".join([
+        f"#define REPLAY_N {n}",
+        f"#define REPLAY_CONTROLLER {layout.CONTROLLERS.index('backstepping')}",
+        f"#define REPLAY_ESTIMATOR {layout.ESTIMATORS.index('kalman')}",
+        "#define REPLAY_ENCODER_COUNTS 360",
+        f"#define REPLAY_P {_array(generated.parameter_vector(generated.robot()))}",
+        f"#define REPLAY_PITCH_GAINS {_array(pitch)}",
+        f"#define REPLAY_YAW_GAINS {_array(yaw)}",
+        f"#define REPLAY_E {_array(e)}",
+        f"#define REPLAY_AT_REST {_array(imu0)}",
+        f"#define REPLAY_AT_REST_ENC_L {float(enc_l).hex()}",
+        f"#define REPLAY_AT_REST_ENC_R {float(enc_r).hex()}",
+        f"#define REPLAY_COUNTS {{{counts}}}",
+        f"#define REPLAY_IMU {{{imu}}}",
+        "",
+    ])  # fmt: skip
+
+
+@pytest.mark.slow
+def test_the_controller_library_on_an_emulated_cortex_m4f_is_the_hosts_float_build(tmp_path):
+    """1 000 samples of recorded readings through the library: the image for QEMU's
+    mps2-an386 (Cortex-M4F, hard float) prints the host's float build's voltages bit
+    for bit."""
+    cc = require_program("arm-none-eabi-gcc", ARM_INSTALL)
+    qemu = require_program("qemu-system-arm", ARM_INSTALL)
+    (tmp_path / "replay_data.h").write_text(_replay_data(1000))
+    c_dir, runtime_c = generated.artefacts() / "c", runtime_sources()
+    include = [f"-I{tmp_path}", f"-I{c_dir}", f"-I{runtime_c}", f"-I{C_TESTS / 'mps2'}"]
+    sources = [str(C_TESTS / "replay.c"), str(runtime_c / "twr_controller.c"),
+               str(c_dir / "twr_generated.c")]  # fmt: skip
+    host = tmp_path / "replay_host"
+    subprocess.run(["gcc", *FLOAT, *include, *sources, "-lm", "-o", str(host)], check=True)
+    image = tmp_path / "replay.elf"
+    subprocess.run(
+        [cc, *firmware.TARGETS[0].flags, *FLOAT, *include, "-nostartfiles",
+         "-T", str(C_TESTS / "mps2" / "mps2_an386.ld"), "-Wl,--gc-sections",
+         "-ffunction-sections", "-fdata-sections",
+         str(C_TESTS / "mps2" / "startup.c"), str(C_TESTS / "mps2" / "semihost.c"), *sources,
+         "-lm", "-o", str(image)],
+        check=True,
+    )  # fmt: skip
+    on_host = subprocess.run([str(host)], capture_output=True, text=True, check=True).stdout
+    on_target = subprocess.run([qemu, *QEMU, "-kernel", str(image)], capture_output=True,
+                               text=True, timeout=120, check=True).stdout  # fmt: skip
+    lines = on_host.splitlines()
+    assert len(lines) == 1000 and all(line[0] in "01" for line in lines)
+    assert on_target == on_host

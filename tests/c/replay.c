@@ -1,0 +1,74 @@
+/* Replays recorded readings through the controller library and prints, per sample, the
+ * status and the bits of the two voltages: the same program for the host and for the
+ * emulated Cortex-M4F (QEMU mps2-an386, output by semihosting), so that the two float
+ * builds can be compared bit for bit. replay_data.h (written by the test) holds the
+ * design and the readings. */
+#include <stdint.h>
+#include <string.h>
+
+#include "replay_data.h"
+#include "twr_controller.h"
+
+#if defined(__arm__)
+#include "semihost.h"
+static void put(const char *s) { sh_write0(s); }
+#else
+#include <stdio.h>
+static void put(const char *s) { fputs(s, stdout); }
+#endif
+
+static void put_bits(casadi_real value) {
+  static const char digits[] = "0123456789abcdef";
+  unsigned char bytes[sizeof value];
+  char text[2 * sizeof value + 2];
+  size_t i;
+  memcpy(bytes, &value, sizeof value);
+  for (i = 0; i < sizeof value; ++i) { /* most significant byte first (little endian) */
+    text[2 * i] = digits[bytes[sizeof value - 1 - i] >> 4];
+    text[2 * i + 1] = digits[bytes[sizeof value - 1 - i] & 15];
+  }
+  text[2 * sizeof value] = ' ';
+  text[2 * sizeof value + 1] = '\0';
+  put(text);
+}
+
+int main(void) {
+  static const casadi_real p[TWR_N_PARAMETERS] = REPLAY_P;
+  static const casadi_real pitch[TWR_N_PITCH_GAINS] = REPLAY_PITCH_GAINS;
+  static const casadi_real yaw[TWR_N_YAW_GAINS] = REPLAY_YAW_GAINS;
+  static const casadi_real e[] = REPLAY_E;
+  static const casadi_real at_rest[3] = REPLAY_AT_REST;
+  static const long counts[REPLAY_N][2] = REPLAY_COUNTS;
+  static const casadi_real imu[REPLAY_N][3] = REPLAY_IMU;
+  static const casadi_real yd[TWR_N_PITCH_REFERENCE] = {0}, phid[TWR_N_YAW_REFERENCE] = {0};
+  twr_controller c;
+  twr_controller_config config;
+  casadi_real v[TWR_N_INPUTS];
+  long k;
+  config.controller = REPLAY_CONTROLLER;
+  config.estimator = REPLAY_ESTIMATOR;
+  config.p = p;
+  config.pitch_gains = pitch;
+  config.yaw_gains = yaw;
+  config.estimator_constants = e;
+  config.encoder_counts = REPLAY_ENCODER_COUNTS;
+  config.v_max = TWR_DEFAULT_V_MAX;
+  if (twr_controller_init(&c, &config) != TWR_OK) return 3;
+  if (twr_controller_start(&c, at_rest, REPLAY_AT_REST_ENC_L, REPLAY_AT_REST_ENC_R) != TWR_OK)
+    return 4;
+  for (k = 0; k < REPLAY_N; ++k) {
+    twr_measurement m;
+    int status;
+    m.enc_l = counts[k][0];
+    m.enc_r = counts[k][1];
+    m.gyro_y = imu[k][0];
+    m.acc_x = imu[k][1];
+    m.acc_z = imu[k][2];
+    status = twr_controller_step(&c, &m, yd, phid, v);
+    put(status == TWR_OK ? "0 " : status == TWR_SATURATED ? "1 " : "x ");
+    put_bits(v[0]);
+    put_bits(v[1]);
+    put("\n");
+  }
+  return 0;
+}
