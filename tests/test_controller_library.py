@@ -12,6 +12,7 @@ import math
 
 import numpy as np
 import pytest
+from helpers import loop_readings
 
 from twr_symbolic import generated, layout, runtime
 from twr_symbolic.runtime import artefacts, cloop
@@ -88,37 +89,6 @@ class Controller:
             self.record, ctypes.byref(m), pointer(yd), pointer(phid), pointer(v)
         )
         return status, v
-
-
-def loop_readings(run, settings, n):
-    """The C loop's readings, rebuilt as it made them: the generated sensors at x_k under
-    v_(k−1), its true gyro bias (recorded), its noise rows, the encoders in counts."""
-    p = generated.parameter_vector(generated.robot())
-    sensors_f = generated.load(layout.SENSORS_FUNCTION, "c")
-    k_of, plant = (generated.load(name, "c") for name in layout.lumped_names("twr_plant_exact"))
-    k = np.array(k_of(p)).ravel()
-    noise = settings.sensors.noise_rows(n, H, settings.estimator)
-    mount = runtime.sensor_mount(settings.sensors)
-    imu = settings.sensors.imu
-    acc_bias = imu.accel_bias
-    q = 2 * math.pi / 360
-    held = np.where([s.endswith("_dot") for s in layout.STATE], 0.0, run.x[0])
-    y0 = np.array(sensors_f(held, np.zeros(6), p, mount)).ravel()
-    start = (
-        [y0[0] + (imu.gyro_initial_bias + noise[0, 0]), y0[1] + (acc_bias + noise[0, 1]),
-         y0[2] + (acc_bias + noise[0, 2])],
-        np.floor(y0[3] / q + 0.5), np.floor(y0[4] / q + 0.5),
-    )  # fmt: skip
-    rows, v_before = [], np.zeros(2)
-    for i in range(n):
-        x = run.x[i]
-        y = np.array(sensors_f(x, np.array(plant(x, v_before, k)).ravel(), p, mount)).ravel()
-        bias = run.estimate[i, -1]
-        imu_reading = [y[0] + (bias + noise[i + 1, 0]), y[1] + (acc_bias + noise[i + 1, 1]),
-                       y[2] + (acc_bias + noise[i + 1, 2])]  # fmt: skip
-        rows.append((np.floor(y[3:] / q + 0.5), imu_reading))
-        v_before = run.v[i]
-    return start, rows
 
 
 @pytest.mark.parametrize("estimator", ["kalman", "ekf", "complementary"])

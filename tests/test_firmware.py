@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import ARM_INSTALL, require_program
+from helpers import ARM_INSTALL, loop_readings, require_program
 
 from twr_symbolic import firmware, generated
 from twr_symbolic.runtime.cloop import runtime_sources
@@ -124,8 +124,6 @@ def _replay_data(n: int) -> str:
     backstepping, released upright but moving), as C initializers; exact (hexadecimal)
     literals. Upright at rest the initial tilt, atan2(−0, g) = 0, is exact in every C
     library (newlib's and glibc's atan2f may differ by an ulp elsewhere)."""
-    from test_controller_library import loop_readings
-
     from twr_symbolic import layout, runtime
     from twr_symbolic.runtime import cloop
 

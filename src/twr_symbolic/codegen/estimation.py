@@ -128,8 +128,7 @@ def _complementary() -> dict[str, Exported]:
 def _kalman() -> dict[str, Exported]:
     _, c = _constants("kalman")
     z = sp.Matrix(estimators.ESTIMATOR_STATE)
-    y, v = sp.Matrix(sensors.MEASUREMENT_SYMBOLS), sp.Matrix(INPUTS)
-    z_next = c["F"] * z + c["G"] * y + c["H"] * v + c["c"]
+    z_next = estimators.kalman_step_expression(c["F"], c["G"], c["H"], c["c"])
     what = "steady-state Kalman filter, z = [" + ", ".join(estimators.ESTIMATOR_STATE_NAMES) + "]"
     initial = estimators.initial_estimate_expressions()
     return _sympy_pair("kalman", z, z_next, z_next, initial, what)

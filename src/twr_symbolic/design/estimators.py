@@ -66,6 +66,7 @@ __all__ = [
     "initial_estimate",
     "initial_estimate_expressions",
     "kalman_filter",
+    "kalman_step_expression",
     "linear_measurement",
     "pack_constants",
     "process_noise",
@@ -412,16 +413,20 @@ class KalmanFilter:
         return self.F @ z + self.G @ y + self.H @ v + self.c
 
     def expression(self) -> sp.ImmutableMatrix:
-        """ẑ_k as SymPy, 7×1 in :data:`ESTIMATOR_STATE` (ẑ_{k−1}), the measurement symbols
-        (y_k) and ``model.symbols.INPUTS`` (v_{k−1}); numbers as 17-digit floats."""
+        """ẑ_k as SymPy (:func:`kalman_step_expression`) with its numbers as 17-digit floats."""
 
         def m(a):
             rows = np.atleast_2d(a).tolist()
             return sp.ImmutableMatrix(rows).applyfunc(lambda e: sp.Float(e, 17))
 
-        z, y, v = sp.Matrix(ESTIMATOR_STATE), sp.Matrix(MEASUREMENT_SYMBOLS), sp.Matrix(INPUTS)
-        c = m(self.c.reshape(-1, 1))
-        return sp.ImmutableMatrix(m(self.F) * z + m(self.G) * y + m(self.H) * v + c)
+        return kalman_step_expression(m(self.F), m(self.G), m(self.H), m(self.c.reshape(-1, 1)))
+
+
+def kalman_step_expression(F, G, H, c) -> sp.ImmutableMatrix:
+    """ẑ_k = F ẑ_{k−1} + G y_k + H v_{k−1} + c, 7×1 in :data:`ESTIMATOR_STATE`, the
+    measurement symbols and ``model.symbols.INPUTS``; F, G, H, c numbers or symbols."""
+    z, y, v = sp.Matrix(ESTIMATOR_STATE), sp.Matrix(MEASUREMENT_SYMBOLS), sp.Matrix(INPUTS)
+    return sp.ImmutableMatrix(sp.Matrix(F) * z + sp.Matrix(G) * y + sp.Matrix(H) * v + sp.Matrix(c))
 
 
 @dataclass(frozen=True)

@@ -195,17 +195,8 @@ def _run_estimated(x0, yd, phid, settings, p, pv, gains, directory, backend, giv
     )
     control = runtime._controller(settings.controller, float(settings.v_max), backend, directory)
     counts = sensors.estimated_counts()
-    quantum = 2 * np.pi / counts
-    encoders = [layout.MEASUREMENTS.index(name) for name in ("enc_l", "enc_r")]
+    errors = runtime._sensor_errors(counts)  # the generated loops' sensor errors
     p_est, e = chosen.p, chosen.constants
-
-    def errors(reading, gyro_bias, row):
-        """The simulated sensors' bias and noise on a clean reading, encoders quantized."""
-        y = reading.copy()
-        y[0] += gyro_bias + row[0]
-        y[1:3] += bias[1:] + row[1:3]
-        y[encoders] = np.floor(y[encoders] / quantum + 0.5) * quantum
-        return y
 
     # The initialisation: the mean of readings with the robot held still at x0 (the
     # generated sensors at rest: gravity only).
@@ -227,7 +218,9 @@ def _run_estimated(x0, yd, phid, settings, p, pv, gains, directory, backend, giv
     if fell:
         done = 0
     for i in range(n if not fell else 0):
-        readings.append((errors(plant.readings(), gyro_bias, noise[i + 1]), v_before))
+        row = noise[i + 1]
+        reading = errors(plant.readings(), gyro_bias + row[0], bias[1:] + row[1:3])
+        readings.append((np.array(reading).ravel(), v_before))
         seen, seen_v = readings[0]  # the reading of sample max(i − delay, 0)
         z_next, x_hat = step(z, seen, seen_v, p_est, e)
         z, x_hat = np.array(z_next).ravel(), np.array(x_hat).ravel()

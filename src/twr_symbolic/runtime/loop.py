@@ -449,19 +449,12 @@ def _loop_graph(
 
 
 @functools.cache
-def _reading(encoder_counts: int, backend: str, directory) -> ca.Function:
-    """(x, xdot, p, mount, gyro_bias, acc_error) → y: the generated sensors, with errors.
-
-    The accelerometer reads the accelerations in xdot (the plant's, or zeros for a robot
-    held still); the gyro carries ``gyro_bias`` (bias and noise), the accelerometer
-    ``acc_error`` on x and z; the encoders are quantized to ``encoder_counts`` a turn.
-    """
-    sensors = artefacts.load(layout.SENSORS_FUNCTION, backend, directory)
-    order = artefacts.parameter_order(directory)
-    x, xdot = ca.MX.sym("x", _N_STATE), ca.MX.sym("xdot", _N_STATE)
-    p, mount = ca.MX.sym("p", len(order)), ca.MX.sym("mount", len(layout.MOUNT))
+def _sensor_errors(encoder_counts: int) -> ca.Function:
+    """(y, gyro_bias, acc_error) → y as the simulated sensors give it: the gyro with its
+    bias (and noise) ``gyro_bias``, the accelerometer with ``acc_error`` on x and z, the
+    encoders quantized to ``encoder_counts`` a turn (every loop's sensors, MuJoCo's too)."""
+    y = ca.MX.sym("y", _N_Y)
     gyro_bias, acc_error = ca.MX.sym("gyro_bias"), ca.MX.sym("acc_error", 2)
-    y = sensors(x, xdot, p, mount)
     q = 2 * np.pi / encoder_counts
     entries = [y[i] for i in range(_N_Y)]
     entries[_Y["gyro_y"]] += gyro_bias
@@ -469,8 +462,23 @@ def _reading(encoder_counts: int, backend: str, directory) -> ca.Function:
     entries[_Y["acc_z"]] += acc_error[1]
     for name in ("enc_l", "enc_r"):
         entries[_Y[name]] = ca.floor(entries[_Y[name]] / q + 0.5) * q
-    inputs = [x, xdot, p, mount, gyro_bias, acc_error]
-    return ca.Function("twr_reading", inputs, [ca.vertcat(*entries)])
+    return ca.Function("twr_sensor_errors", [y, gyro_bias, acc_error], [ca.vertcat(*entries)])
+
+
+@functools.cache
+def _reading(encoder_counts: int, backend: str, directory) -> ca.Function:
+    """(x, xdot, p, mount, gyro_bias, acc_error) → y: the generated sensors, with errors.
+
+    The accelerometer reads the accelerations in xdot (the plant's, or zeros for a robot
+    held still); the errors are :func:`_sensor_errors`'.
+    """
+    sensors = artefacts.load(layout.SENSORS_FUNCTION, backend, directory)
+    order = artefacts.parameter_order(directory)
+    x, xdot = ca.MX.sym("x", _N_STATE), ca.MX.sym("xdot", _N_STATE)
+    p, mount = ca.MX.sym("p", len(order)), ca.MX.sym("mount", len(layout.MOUNT))
+    gyro_bias, acc_error = ca.MX.sym("gyro_bias"), ca.MX.sym("acc_error", 2)
+    y = _sensor_errors(encoder_counts)(sensors(x, xdot, p, mount), gyro_bias, acc_error)
+    return ca.Function("twr_reading", [x, xdot, p, mount, gyro_bias, acc_error], [y])
 
 
 @functools.cache

@@ -118,8 +118,11 @@ def _draw(fig, results: Mapping[str, scenarios.Result], title: str) -> None:
         path.legend(loc="best", fontsize="small")
     for ax in (signal, error, volts):
         ax.legend(loc="best", fontsize="small")
-    plant = first.settings.plant
-    fig.suptitle(f"{title} ({plant} plant)\n{robots.describe(first.robots)}", fontsize="medium")
+    plant, estimator = first.settings.plant, first.settings.estimator
+    reads = "" if estimator == "none" else f", on the {estimator} estimate"
+    fig.suptitle(
+        f"{title} ({plant} plant{reads})\n{robots.describe(first.robots)}", fontsize="medium"
+    )
 
 
 def run_figure(result: scenarios.Result):
