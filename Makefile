@@ -52,11 +52,13 @@ docs-figures: demo
 regenerate-model: $(STAMP)
 	$(TWR) regenerate $(ROBOT) --generated $(GENERATED)
 
-# The plain-C closed loop (no Python needed): build, run, write a CSV trajectory.
+# The controller library on the simulated robot, in plain C (no Python needed): build,
+# run, write a CSV trajectory.
 c-demo: model
 	mkdir -p $(BUILD)/c-demo
 	$(CC) $(CFLAGS_STRICT) -I$(GENERATED)/c -I$(RUNTIME_C) $(GENERATED)/c/twr_generated.c \
-	  $(RUNTIME_C)/twr_loop.c $(RUNTIME_C)/twr_demo.c -lm -o $(BUILD)/c-demo/twr_demo
+	  $(addprefix $(RUNTIME_C)/,twr_controller.c twr_loop.c twr_sim.c twr_demo.c) -lm \
+	  -o $(BUILD)/c-demo/twr_demo
 	$(BUILD)/c-demo/twr_demo 0.1 3 > $(BUILD)/c-demo/trajectory.csv
 	@echo "wrote $(BUILD)/c-demo/trajectory.csv ($$(wc -l < $(BUILD)/c-demo/trajectory.csv) lines)"
 

@@ -14,11 +14,18 @@ import bench_backstepping
 import bench_closed_loop
 import bench_codegen
 import bench_estimation
+import bench_firmware
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
-BENCHMARKS = (bench_codegen, bench_closed_loop, bench_estimation, bench_backstepping)
+BENCHMARKS = (
+    bench_codegen,
+    bench_closed_loop,
+    bench_estimation,
+    bench_backstepping,
+    bench_firmware,
+)
 
 
 def measure(quick: bool) -> dict:

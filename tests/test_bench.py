@@ -112,3 +112,27 @@ def test_every_estimator_is_benchmarked_on_a_full_run(quick):
     for name in layout.ESTIMATORS[1:]:
         step = layout.estimator_functions(name)[1]
         assert data["instructions"][name] == functions[step]["instructions"] > 0
+
+
+@pytest.mark.slow
+def test_the_firmware_counts_are_exact_and_add_up(quick):
+    """The markers' own cost is their two instructions (bench_begin's return and the
+    call of bench_end); the library's act costs more than the laws it calls, a step with
+    an estimator more than act, and every sample of a branch-free law the same."""
+    from bench_firmware import LEVELS
+    from helpers import ARM_INSTALL, require_program
+
+    require_program("arm-none-eabi-gcc", ARM_INSTALL)
+    require_program("qemu-system-arm", ARM_INSTALL)
+    data = quick["bench_firmware"]
+    counts = data["counts"][LEVELS[0]]
+    assert counts["overhead"] == 2
+    regions = {name: r["instructions"] for name, r in counts["regions"].items()}
+    for controller in ("lqr", "backstepping"):
+        low, high = regions[f"{controller} laws lumped"]
+        assert low == high > 0
+        assert regions[f"{controller} step none"][0] > high
+        act = regions[f"{controller} step none"][1]
+        for estimator in ("complementary", "kalman", "ekf"):
+            assert regions[f"{controller} step {estimator}"][0] > act
+    assert "B of flash" in data["report"]

@@ -15,6 +15,7 @@ from scipy.linalg import expm
 from twr_symbolic import cli, generated, parameters, runtime
 from twr_symbolic.design import controllers as design
 from twr_symbolic.runtime import cloop
+from twr_symbolic.sensor_settings import SensorSettings
 from twr_symbolic.studies import demo, metrics, scenarios
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -220,7 +221,9 @@ def test_simulate_cli_rejects_bad_input(argv, culprit, capsys):
 
 @pytest.mark.slow
 def test_c_demo_builds_runs_and_matches_the_python_loop(tmp_path, tall_generated):
-    """``make c-demo`` on another robot's folder: the CSV names it and matches Python."""
+    """``make c-demo`` on another robot's folder: the controller library with its Kalman
+    filter on the simulated robot; the CSV names the robot and matches the Python loop
+    with the same (ideal) sensors, and on the exact state the true-state loop."""
     folder = tmp_path / "generated"
     shutil.copytree(tall_generated, folder)
     subprocess.run(
@@ -230,16 +233,30 @@ def test_c_demo_builds_runs_and_matches_the_python_loop(tmp_path, tall_generated
     csv = tmp_path / "c-demo" / "trajectory.csv"
     robot = generated.robot(folder)
     assert csv.read_text().splitlines()[0] == (
-        f"# twr_demo: backstepping on the exact plant, controllers and plant for tall.toml "
-        f"({robot.digest()}), psi0 0.1 rad"
+        f"# twr_demo: backstepping on the kalman estimate, exact plant, controllers and plant "
+        f"for tall.toml ({robot.digest()}), psi0 0.1 rad"
     )
     rows = np.genfromtxt(csv, delimiter=",", names=True, skip_header=1)
-    assert len(rows) == 3001
-    python = scenarios.simulate(
-        "balance", "backstepping", "exact", psi0=0.1, duration=3.0, directory=folder
+    assert len(rows) == 3001 and set(rows["status"][:-1]) <= {0, 1}
+    ideal = SensorSettings(
+        gyro_noise_density=0.0, gyro_bias_random_walk=0.0, gyro_initial_bias=0.0,
+        accel_noise_density=0.0, accel_bias=0.0,
+    )  # fmt: skip
+    settings = runtime.LoopSettings(
+        controller="backstepping", estimator="kalman", sensors=runtime.Sensors(imu=ideal)
     )
+    x0, n = [0, 0.1, 0, 0, 0, 0], 3000
+    gains = runtime.controller_gains("backstepping", folder)
+    python = cloop.run(x0, np.zeros((n, 5)), np.zeros((n, 3)), settings, robot, gains,
+                       directory=folder)  # fmt: skip
+    np.testing.assert_allclose(rows["psi"], python.x[:, 1], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(rows["v_l"][:-1], python.v[:, 0], rtol=0, atol=1e-9)
+    exact = subprocess.run([tmp_path / "c-demo" / "twr_demo", "0.1", "3", "lqr", "none"],
+                           capture_output=True, text=True, check=True).stdout  # fmt: skip
+    rows = np.genfromtxt(exact.splitlines(), delimiter=",", names=True, skip_header=1)
+    python = scenarios.simulate("balance", "lqr", "exact", psi0=0.1, duration=3.0,
+                                directory=folder)  # fmt: skip
     np.testing.assert_allclose(rows["psi"], python.trajectory.x[:, 1], rtol=0, atol=1e-9)
-    np.testing.assert_allclose(rows["v_l"][:-1], python.trajectory.v[:, 0], rtol=0, atol=1e-9)
 
     demo_program = tmp_path / "c-demo" / "twr_demo"
     shown = subprocess.run([demo_program, "--help"], capture_output=True, text=True)
@@ -252,7 +269,9 @@ def test_c_demo_builds_runs_and_matches_the_python_loop(tmp_path, tall_generated
         ("0.1", "1e9"): "duration must lie in [0.001, 20] s, got 1e+09",
         ("0.1", "3", "pid"): "the law is lqr or backstepping, got 'pid' (see --help)",
         ("--psi0", "0.1"): "unknown option '--psi0' (see --help)",
-        ("0.1", "3", "lqr", "x"): "at most 3 arguments, got 4 (see --help)",
+        ("0.1", "3", "lqr", "x"): "the estimator is kalman, complementary, ekf or none, got 'x' "
+        "(see --help)",
+        ("0.1", "3", "lqr", "none", "x"): "at most 4 arguments, got 5 (see --help)",
     }
     for args, message in refused.items():
         run = subprocess.run([demo_program, *args], capture_output=True, text=True)

@@ -44,6 +44,7 @@ def library():
                                          ctypes.c_double]  # fmt: skip
     lib.twr_controller_step.argtypes = [ctypes.c_void_p, ctypes.POINTER(Measurement), _real_p,
                                         _real_p, _real_p]  # fmt: skip
+    lib.twr_controller_act.argtypes = [ctypes.c_void_p, _real_p, _real_p, _real_p, _real_p]
     return lib
 
 
@@ -58,13 +59,14 @@ class Controller:
         self.lib = library
         self.record = ctypes.create_string_buffer(1 << 16)
         manifest = generated.manifest()
-        step = layout.estimator_functions(estimator)[1]
         self.arrays = {
             "p": generated.parameter_vector(generated.robot()),
             "pitch_gains": np.array(runtime.controller_gains(controller)[0]),
             "yaw_gains": np.array(runtime.controller_gains(controller)[1]),
-            "estimator_constants": np.array(manifest["default_inputs"][step]["e"]),
         }
+        if estimator != "none":
+            step = layout.estimator_functions(estimator)[1]
+            self.arrays["estimator_constants"] = np.array(manifest["default_inputs"][step]["e"])
         fields = {
             "controller": layout.CONTROLLERS.index(controller),
             "estimator": layout.ESTIMATORS.index(estimator),
@@ -87,6 +89,14 @@ class Controller:
         v = np.full(2, np.nan)
         status = self.lib.twr_controller_step(
             self.record, ctypes.byref(m), pointer(yd), pointer(phid), pointer(v)
+        )
+        return status, v
+
+    def act(self, x, yd, phid) -> tuple[int, np.ndarray]:
+        x, yd, phid = (np.ascontiguousarray(a, dtype=float) for a in (x, yd, phid))
+        v = np.full(2, np.nan)
+        status = self.lib.twr_controller_act(
+            self.record, pointer(x), pointer(yd), pointer(phid), pointer(v)
         )
         return status, v
 
@@ -140,8 +150,32 @@ def test_faults_turn_the_motors_off_with_their_status(library):
 
 @pytest.mark.parametrize(
     "changed",
-    [{"controller": 7}, {"estimator": 0}, {"encoder_counts": 0}, {"v_max": -1.0},
-     {"v_max": math.nan}, {"p": None}],
+    [{"controller": 7}, {"estimator": 9}, {"encoder_counts": 0}, {"v_max": -1.0},
+     {"v_max": math.nan}, {"p": None}, {"estimator_constants": None}],
 )  # fmt: skip
 def test_a_bad_configuration_is_refused(library, changed):
     assert Controller(library, changed=changed).status == -1
+
+
+def test_without_an_estimator_the_laws_act_on_a_given_state_as_in_the_c_loop(library):
+    """Estimator none: twr_controller_act on the C loop's own (exact) states gives its
+    voltages bit for bit, along a moving reference; start refuses to run."""
+    n = 800
+    t = np.arange(n) * H
+    yd = np.zeros((n, 5))
+    yd[:, 0], yd[:, 1] = 0.2 * np.sin(2 * t), 0.4 * np.cos(2 * t)
+    phid = np.zeros((n, 3))
+    phid[:, 0], phid[:, 1] = 0.3 * t, 0.3
+    settings = runtime.LoopSettings(controller="backstepping")
+    run = cloop.run([0, 0.12, 0, 0, 0, 0], yd, phid, settings, generated.robot(),
+                    runtime.controller_gains("backstepping"))  # fmt: skip
+    c = Controller(library, estimator="none")
+    assert c.status == 0
+    assert c.start([0.0, 0.0, 9.81], 0.0, 0.0) == -1
+    assert c.step((0, 0), [0.0, 0.0, 9.81])[0] == STATUS["not_started"]
+    for k in range(n):
+        status, v = c.act(run.x[k, :6], yd[k], phid[k])
+        assert status in (STATUS["ok"], STATUS["saturated"])
+        np.testing.assert_array_equal(v, run.v[k], err_msg=f"sample {k}")
+    status, v = c.act([0, 1.7, 0, 0, 0, 0], yd[0], phid[0])
+    assert status == STATUS["fallen"] and v.tolist() == [0.0, 0.0]

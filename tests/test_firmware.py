@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+import struct
 import subprocess
 from pathlib import Path
 
@@ -37,6 +39,9 @@ int main(void) {
   config.estimator_constants = e;
   config.encoder_counts = 360;
   config.v_max = TWR_DEFAULT_V_MAX;
+  config.estimator = TWR_ESTIMATOR_EKF; /* not linked: refused */
+  if (twr_controller_init(&c, &config) != TWR_BAD_CONFIG) return 5;
+  config.estimator = TWR_ESTIMATOR_KALMAN;
   if (twr_controller_init(&c, &config) != TWR_OK) return 3;
   if (twr_controller_start(&c, at_rest, 0, 0) != TWR_OK) return 4;
   m.enc_l = m.enc_r = 0;
@@ -61,25 +66,50 @@ def built(tmp_path_factory):
 
 @pytest.mark.slow
 def test_make_firmware_builds_both_targets_and_reports_sizes(built):
+    """Both libraries and the headers; on the Cortex-M4F the controller with its Kalman
+    filter fits the goals: a product image in 8 KB of flash, a step in 512 B of stack;
+    and the worst-case stack is the step's own frame plus its deepest callee's."""
     out, report = built
     for target in ("cortex-m4f", "host"):
         assert (out / target / "libtwr_controller.a").stat().st_size > 0
         assert f"{target}: {out / target / 'libtwr_controller.a'}" in report
     for header in ("twr_controller.h", "twr_generated.h", "twr_layout.h", "twr_defaults.h"):
         assert (out / "include" / header).is_file()
-    rows = dict(
-        (line.split("|")[1].strip(" `"), line.split("|")[2:4])
-        for line in report.splitlines()
-        if line.startswith("| `twr_controller_step`")
+    arm = report.split("host:")[0]
+    rows = {
+        line.split("|")[1].strip(" `"): [int(cell) for cell in line.split("|")[2:5]]
+        for line in arm.splitlines()
+        if line.startswith("| `")
+    }
+    code, frame, worst = rows["twr_controller_step"]
+    assert code > 0 and frame > 0 and worst <= 512
+    assert worst == frame + max(rows["twr_controller_act"][2], rows["twr_kalman_step"][2])
+    assert "twr_ekf_step" not in rows and "twr_complementary_step" not in rows
+    flash = int(re.search(r"C library: (\d+) B of flash", arm).group(1))
+    assert 2000 < flash <= 8192
+    nm = subprocess.run(["arm-none-eabi-nm", str(out / "cortex-m4f" / "twr_firmware_example.elf")],
+                        capture_output=True, text=True, check=True).stdout  # fmt: skip
+    assert "twr_kalman_step" in nm and "twr_ekf" not in nm and "twr_plant" not in nm
+
+
+def test_the_firmware_names_the_estimators_it_can_link(tmp_path, capsys):
+    assert firmware.link_flags(["kalman"]) == ["-DTWR_LINK_COMPLEMENTARY=0", "-DTWR_LINK_EKF=0"]
+    with pytest.raises(firmware.InputError, match="got pid"):
+        firmware.link_flags(["kalman", "pid"])
+    assert firmware.main(["--out", str(tmp_path / "out"), "--estimators", "kalman,pid"]) == 2
+    err = capsys.readouterr().err
+    assert err == (
+        "twr-symbolic firmware: error: the firmware links one or more of complementary, "
+        "kalman, ekf; got pid\n"
     )
-    code, frame = (int(cell) for cell in rows["twr_controller_step"])
-    assert code > 0 and 0 < frame <= 512
+    assert not (tmp_path / "out").exists()  # nothing half-written
 
 
 @pytest.mark.slow
 def test_a_program_links_the_host_library_as_it_is(built, tmp_path):
     """A firmware-like main in single precision against the library and its headers: an
-    upright robot at rest, tilted 0.1 rad by its accelerometer, gets the estimate 0.1."""
+    upright robot at rest, tilted 0.1 rad by its accelerometer, gets the estimate 0.1;
+    the EKF, which the library does not link, is refused."""
     out, _ = built
     e = generated.manifest()["default_inputs"]["twr_kalman_step"]["e"]
     main = tmp_path / "main.c"
@@ -102,6 +132,7 @@ def test_a_missing_cross_compiler_is_named(monkeypatch, tmp_path):
     monkeypatch.setenv("PATH", str(tmp_path))
     with pytest.raises(firmware.InputError, match="arm-none-eabi-gcc is not installed: apt-get"):
         firmware.build(tmp_path / "out", generated.artefacts() / "c", runtime_sources())
+    assert not (tmp_path / "out").exists()
 
 
 # --- the emulated Cortex-M4F -------------------------------------------------------------
@@ -112,7 +143,6 @@ QEMU = [
     "-serial", "none", "-chardev", "stdio,id=con,signal=off",
     "-semihosting-config", "enable=on,target=native,chardev=con",
 ]  # fmt: skip
-FLOAT = ["-std=c99", "-O2", "-Dcasadi_real=float", "-ffp-contract=off"]
 
 
 def _array(values) -> str:
@@ -157,32 +187,130 @@ def _replay_data(n: int) -> str:
     ])  # fmt: skip
 
 
-@pytest.mark.slow
-def test_the_controller_library_on_an_emulated_cortex_m4f_is_the_hosts_float_build(tmp_path):
-    """1 000 samples of recorded readings through the library: the image for QEMU's
-    mps2-an386 (Cortex-M4F, hard float) prints the host's float build's voltages bit
-    for bit."""
-    cc = require_program("arm-none-eabi-gcc", ARM_INSTALL)
-    qemu = require_program("qemu-system-arm", ARM_INSTALL)
-    (tmp_path / "replay_data.h").write_text(_replay_data(1000))
+def _programs(tmp_path, program: str, extra_sources=(), real="float", flags=()):
+    """``program`` (in tests/c, with ``<stem>_data.h`` in tmp_path) built for the host in
+    ``real`` and, in float, as an image for the emulated target: (host, image or None)."""
     c_dir, runtime_c = generated.artefacts() / "c", runtime_sources()
-    include = [f"-I{tmp_path}", f"-I{c_dir}", f"-I{runtime_c}", f"-I{C_TESTS / 'mps2'}"]
-    sources = [str(C_TESTS / "replay.c"), str(runtime_c / "twr_controller.c"),
-               str(c_dir / "twr_generated.c")]  # fmt: skip
-    host = tmp_path / "replay_host"
-    subprocess.run(["gcc", *FLOAT, *include, *sources, "-lm", "-o", str(host)], check=True)
-    image = tmp_path / "replay.elf"
+    include = [f"-I{tmp_path}", f"-I{c_dir}", f"-I{runtime_c}", f"-I{C_TESTS}",
+               f"-I{C_TESTS / 'mps2'}"]  # fmt: skip
+    sources = [str(C_TESTS / program), str(runtime_c / "twr_controller.c"),
+               str(c_dir / "twr_generated.c"), *map(str, extra_sources)]  # fmt: skip
+    common = ["-std=c99", "-O2", f"-Dcasadi_real={real}", "-ffp-contract=off", *flags, *include]
+    host = tmp_path / f"{Path(program).stem}_{real}"
+    subprocess.run(["gcc", *common, *sources, "-lm", "-o", str(host)], check=True)
+    if real != "float":
+        return host, None
+    cc = require_program("arm-none-eabi-gcc", ARM_INSTALL)
+    image = tmp_path / f"{Path(program).stem}.elf"
     subprocess.run(
-        [cc, *firmware.TARGETS[0].flags, *FLOAT, *include, "-nostartfiles",
+        [cc, *firmware.TARGETS[0].flags, *common, "-nostartfiles",
          "-T", str(C_TESTS / "mps2" / "mps2_an386.ld"), "-Wl,--gc-sections",
          "-ffunction-sections", "-fdata-sections",
          str(C_TESTS / "mps2" / "startup.c"), str(C_TESTS / "mps2" / "semihost.c"), *sources,
          "-lm", "-o", str(image)],
         check=True,
     )  # fmt: skip
-    on_host = subprocess.run([str(host)], capture_output=True, text=True, check=True).stdout
-    on_target = subprocess.run([qemu, *QEMU, "-kernel", str(image)], capture_output=True,
-                               text=True, timeout=120, check=True).stdout  # fmt: skip
+    return host, image
+
+
+def _output(program, emulated=False) -> str:
+    if not emulated:
+        return subprocess.run([str(program)], capture_output=True, text=True,
+                              check=True).stdout  # fmt: skip
+    qemu = require_program("qemu-system-arm", ARM_INSTALL)
+    return subprocess.run([qemu, *QEMU, "-kernel", str(program)], capture_output=True,
+                          text=True, timeout=300, check=True).stdout  # fmt: skip
+
+
+@pytest.mark.slow
+def test_the_controller_library_on_an_emulated_cortex_m4f_is_the_hosts_float_build(tmp_path):
+    """1 000 samples of recorded readings through the library: the image for QEMU's
+    mps2-an386 (Cortex-M4F, hard float) prints the host's float build's voltages bit
+    for bit."""
+    require_program("qemu-system-arm", ARM_INSTALL)
+    (tmp_path / "replay_data.h").write_text(_replay_data(1000))
+    host, image = _programs(tmp_path, "replay.c")
+    on_host, on_target = _output(host), _output(image, emulated=True)
     lines = on_host.splitlines()
     assert len(lines) == 1000 and all(line[0] in "01" for line in lines)
     assert on_target == on_host
+
+
+def _closed_loop_data(n: int, x0, encoder_counts: int) -> str:
+    """A backstepping robot on the Kalman filter with the default (noisy, biased)
+    sensors: the design, the robot and the noise rows, as exact C initializers."""
+    from twr_symbolic import layout, runtime
+    from twr_symbolic.runtime import loop
+
+    settings = runtime.LoopSettings(
+        controller="backstepping", estimator="kalman", sensors=runtime.Sensors(seed=3)
+    )
+    p = generated.parameter_vector(generated.robot())
+    chosen, noise, mount, bias = loop.estimated_inputs(settings, p, n)
+    pitch, yaw = runtime.controller_gains("backstepping")
+    rows = ", ".join(_array(row) for row in noise)
+    return "\n".join([
+        f"#define LOOP_N {n}",
+        f"#define LOOP_CONTROLLER {layout.CONTROLLERS.index('backstepping')}",
+        f"#define LOOP_ESTIMATOR {layout.ESTIMATORS.index('kalman')}",
+        f"#define LOOP_ENCODER_COUNTS {encoder_counts}",
+        f"#define LOOP_SAMPLE_PERIOD ((casadi_real){settings.sample_period.hex()})",
+        f"#define LOOP_SUBSTEPS {settings.substeps}",
+        f"#define LOOP_V_MAX ((casadi_real){float(settings.v_max).hex()})",
+        f"#define LOOP_P {_array(p)}",
+        f"#define LOOP_PITCH_GAINS {_array(pitch)}",
+        f"#define LOOP_YAW_GAINS {_array(yaw)}",
+        f"#define LOOP_E {_array(chosen.constants)}",
+        f"#define LOOP_MOUNT {_array(mount)}",
+        f"#define LOOP_SENSOR_BIAS {_array(bias)}",
+        f"#define LOOP_X0 {_array(x0)}",
+        f"#define LOOP_NOISE {{{rows}}}",
+        "",
+    ])  # fmt: skip
+
+
+def _values(line: str, size: int) -> np.ndarray:
+    code = ">f" if size == 8 else ">d"
+    return np.array([struct.unpack(code, bytes.fromhex(word))[0] for word in line.split()])
+
+
+def _closed_loops(tmp_path, encoder_counts: int):
+    """The closed loop's output lines in float on the host and on the emulated target,
+    and its rows (every 10th sample: state, voltages) in float and in double."""
+    x0 = [0.0, 0.25, 0.0, 0.0, 0.0, 0.0]
+    (tmp_path / "closed_loop_data.h").write_text(_closed_loop_data(3000, x0, encoder_counts))
+    portable = ["-DTWR_MATH(name)=twr_##name##f", "-include", "portable_math.h"]
+    extra = [runtime_sources() / "twr_loop.c", runtime_sources() / "twr_sim.c"]
+    host, image = _programs(tmp_path, "closed_loop.c", [*extra, C_TESTS / "portable_math.c"],
+                            flags=portable)  # fmt: skip
+    double, _ = _programs(tmp_path, "closed_loop.c", extra, real="double")
+    on_host, on_target = _output(host), _output(image, emulated=True)
+    single = np.array([_values(line, 8) for line in on_host.splitlines()[:-1]])
+    exact = np.array([_values(line, 16) for line in _output(double).splitlines()[:-1]])
+    assert abs(exact[0, 1] - 0.25) < 1e-15 and abs(exact[-1, 1]) < 0.01  # it balanced
+    return on_host, on_target, single, exact
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("encoder_counts", [360, 1 << 22])
+def test_the_whole_closed_loop_on_an_emulated_cortex_m4f_is_the_hosts_float_build(
+    tmp_path, encoder_counts
+):
+    """3 s of the controller library (Kalman filter, backstepping) on the simulated
+    robot (exact plant, RK4, noisy biased sensors) in float, from a 0.25 rad tilt: the
+    emulated Cortex-M4F prints the host's bits (every 10th sample's state and voltages,
+    and the last state), with the plant's sines from portable_math.c (the C libraries'
+    sinf differ by an ulp). Against the double loop: with fine encoders (2^22 counts)
+    float stays within 1e-5 rad of tilt; with 360 counts a rounding that flips one
+    count (17 mrad of wheel angle) moves the run by more, still within 0.6 deg."""
+    require_program("qemu-system-arm", ARM_INSTALL)
+    on_host, on_target, single, exact = _closed_loops(tmp_path, encoder_counts)
+    assert len(on_host.splitlines()) == 301
+    assert on_target == on_host
+    deviation = np.abs(single - exact).max(axis=0)
+    # [theta, psi, theta_dot, psi_dot, phi, phi_dot, X, Y, v_l, v_r]
+    if encoder_counts == 360:
+        tolerance = [0.05, 0.01, 0.5, 0.2, 1e-6, 1e-6, 2e-3, 1e-6, 0.3, 0.3]
+    else:
+        tolerance = [2e-4, 1e-5, 5e-4, 2e-4, 1e-6, 1e-6, 1e-5, 1e-6, 5e-4, 5e-4]
+    assert np.all(deviation <= tolerance), deviation

@@ -26,7 +26,10 @@ C_DIR = generated.artefacts() / "c"
 SOURCES = tuple(
     [
         C_DIR / "twr_generated.c",
-        *(runtime_sources() / f"twr_{name}.c" for name in ("loop", "controller")),
+        *(
+            runtime_sources() / f"twr_{name}.c"
+            for name in ("loop", "controller", "sim", "firmware_example")
+        ),
     ]
 )
 FLAGS = [*STRICT_FLAGS, *SINGLE_PRECISION_FLAGS, "-O2", f"-I{C_DIR}", f"-I{runtime_sources()}"]

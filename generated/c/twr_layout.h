@@ -88,14 +88,28 @@
 enum { TWR_PLANT_LINEAR = 0, TWR_PLANT_PAPER = 1, TWR_PLANT_EXACT = 2, TWR_PLANT_RIGID = 3, TWR_N_PLANTS = 4 };
 enum { TWR_LQR = 0, TWR_BACKSTEPPING = 1, TWR_N_CONTROLLERS = 2 };
 enum { TWR_ESTIMATOR_NONE = 0, TWR_ESTIMATOR_COMPLEMENTARY = 1, TWR_ESTIMATOR_KALMAN = 2, TWR_ESTIMATOR_EKF = 3, TWR_N_ESTIMATORS = 4 };
+/* their names, in enumeration order */
+#define TWR_CONTROLLER_NAMES {"lqr", "backstepping"}
+#define TWR_ESTIMATOR_NAMES {"none", "complementary", "kalman", "ekf"}
 
 /* The generated pairs (k from the parameters or gains, then the plant or law
  * in k), in enumeration order: X(k_of_inputs, apply). */
 #define TWR_PLANT_PAIRS(X) X(twr_lumped_parameters_linear, twr_plant_linear_lumped) X(twr_lumped_parameters_paper, twr_plant_paper_lumped) X(twr_lumped_parameters_exact, twr_plant_exact_lumped) X(twr_lumped_parameters_rigid, twr_plant_rigid_lumped)
 #define TWR_PITCH_LAW_PAIRS(X) X(twr_lumped_gains_state_feedback_pitch, twr_state_feedback_pitch_lumped) X(twr_lumped_gains_backstepping_pitch, twr_backstepping_pitch_lumped)
 #define TWR_YAW_LAW_PAIRS(X) X(twr_lumped_gains_state_feedback_yaw, twr_state_feedback_yaw_lumped) X(twr_lumped_gains_backstepping_yaw, twr_backstepping_yaw_lumped)
-/* The generated estimators after NONE, in enumeration order: X(init, step). */
-#define TWR_ESTIMATOR_PAIRS(X) X(twr_complementary_init, twr_complementary_step) X(twr_kalman_init, twr_kalman_step) X(twr_ekf_init, twr_ekf_step)
+/* The generated estimators after NONE, in enumeration order: X(NAME, init, step). */
+#define TWR_ESTIMATOR_PAIRS(X) X(COMPLEMENTARY, twr_complementary_init, twr_complementary_step) X(KALMAN, twr_kalman_init, twr_kalman_step) X(EKF, twr_ekf_init, twr_ekf_step)
+/* Which estimators an image links: build with -DTWR_LINK_<NAME>=0 to leave one out
+ * (the controller library then refuses it as a configuration). */
+#ifndef TWR_LINK_COMPLEMENTARY
+#define TWR_LINK_COMPLEMENTARY 1
+#endif
+#ifndef TWR_LINK_KALMAN
+#define TWR_LINK_KALMAN 1
+#endif
+#ifndef TWR_LINK_EKF
+#define TWR_LINK_EKF 1
+#endif
 #define TWR_SENSORS twr_sensors
 
 typedef struct {

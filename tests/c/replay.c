@@ -3,34 +3,9 @@
  * emulated Cortex-M4F (QEMU mps2-an386, output by semihosting), so that the two float
  * builds can be compared bit for bit. replay_data.h (written by the test) holds the
  * design and the readings. */
-#include <stdint.h>
-#include <string.h>
-
+#include "bits.h"
 #include "replay_data.h"
 #include "twr_controller.h"
-
-#if defined(__arm__)
-#include "semihost.h"
-static void put(const char *s) { sh_write0(s); }
-#else
-#include <stdio.h>
-static void put(const char *s) { fputs(s, stdout); }
-#endif
-
-static void put_bits(casadi_real value) {
-  static const char digits[] = "0123456789abcdef";
-  unsigned char bytes[sizeof value];
-  char text[2 * sizeof value + 2];
-  size_t i;
-  memcpy(bytes, &value, sizeof value);
-  for (i = 0; i < sizeof value; ++i) { /* most significant byte first (little endian) */
-    text[2 * i] = digits[bytes[sizeof value - 1 - i] >> 4];
-    text[2 * i + 1] = digits[bytes[sizeof value - 1 - i] & 15];
-  }
-  text[2 * sizeof value] = ' ';
-  text[2 * sizeof value + 1] = '\0';
-  put(text);
-}
 
 int main(void) {
   static const casadi_real p[TWR_N_PARAMETERS] = REPLAY_P;

@@ -270,16 +270,26 @@ def layout_header(
         enum("TWR_PLANT_", layout.PLANTS, "TWR_N_PLANTS"),
         enum("TWR_", layout.CONTROLLERS, "TWR_N_CONTROLLERS"),
         enum("TWR_ESTIMATOR_", layout.ESTIMATORS, "TWR_N_ESTIMATORS"),
+        "/* their names, in enumeration order */",
+        f"#define TWR_CONTROLLER_NAMES {{{', '.join(map(c_string, layout.CONTROLLERS))}}}",
+        f"#define TWR_ESTIMATOR_NAMES {{{', '.join(map(c_string, layout.ESTIMATORS))}}}",
         "",
         "/* The generated pairs (k from the parameters or gains, then the plant or law",
         " * in k), in enumeration order: X(k_of_inputs, apply). */",
         *pairs("TWR_PLANT_PAIRS", [layout.plant_function(f) for f in layout.PLANTS]),
         *pairs("TWR_PITCH_LAW_PAIRS", [layout.LAWS[c][0] for c in layout.CONTROLLERS]),
         *pairs("TWR_YAW_LAW_PAIRS", [layout.LAWS[c][1] for c in layout.CONTROLLERS]),
-        "/* The generated estimators after NONE, in enumeration order: X(init, step). */",
+        "/* The generated estimators after NONE, in enumeration order: X(NAME, init, step). */",
         "#define TWR_ESTIMATOR_PAIRS(X) "
         + " ".join(
-            "X({}, {})".format(*layout.estimator_functions(name)) for name in layout.ESTIMATORS[1:]
+            "X({}, {}, {})".format(_macro(name), *layout.estimator_functions(name))
+            for name in layout.ESTIMATORS[1:]
+        ),
+        "/* Which estimators an image links: build with -DTWR_LINK_<NAME>=0 to leave one out",
+        " * (the controller library then refuses it as a configuration). */",
+        *(
+            f"#ifndef TWR_LINK_{_macro(name)}\n#define TWR_LINK_{_macro(name)} 1\n#endif"
+            for name in layout.ESTIMATORS[1:]
         ),
         f"#define TWR_SENSORS {layout.SENSORS_FUNCTION}",
         "",

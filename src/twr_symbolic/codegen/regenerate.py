@@ -153,7 +153,10 @@ def regenerate(
                 for filename, text in c.c_sources(functions).items():
                     _write_text(staging / "c" / filename, text)
                 _write_text(staging / "c" / c.LAYOUT_HEADER, _layout_header(functions))
-                _write_text(staging / "c" / "twr_defaults.h", _defaults_header(wanted, design))
+                _write_text(
+                    staging / "c" / "twr_defaults.h",
+                    _defaults_header(wanted, design, estimator_constants),
+                )
             if compile_check:
                 with stage("C compile check"), tempfile.TemporaryDirectory() as build:
                     compiler.compile_c(
@@ -319,7 +322,7 @@ def _layout_header(functions) -> str:
     return c.layout_header(layout.PARAMETERS, max_lumped, sizes)
 
 
-def _defaults_header(wanted: Request, design) -> str:
+def _defaults_header(wanted: Request, design, estimator_constants) -> str:
     return c.defaults_header(
         wanted.params.as_dict(),
         {
@@ -327,6 +330,8 @@ def _defaults_header(wanted: Request, design) -> str:
             "LQR_YAW_K": _floats(design.lqr_yaw.K.ravel()),
             "BACKSTEPPING_PITCH_C": _floats(design.pitch_gains),
             "BACKSTEPPING_YAW_C": _floats(design.yaw_gains),
+            **{f"{name.upper()}_E": _floats(e) for name, e in estimator_constants.items()},
+            "SENSOR_MOUNT": _floats(SensorSettings().mount(wanted.params)),
         },
         (wanted.label, wanted.params.digest()),
     )

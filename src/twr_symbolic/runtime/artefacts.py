@@ -540,7 +540,8 @@ def shared_library(
 def _c_files(c_dir: Path, sources: tuple[Path, ...], folder_stamp) -> list[Path]:
     """The sources and headers a library is built from; listed again when the folder
     changes (its stamp is part of the key)."""
-    files = sorted({*sources, *c_dir.glob("*.h"), *(s.with_suffix(".h") for s in sources)})
+    headers = {h for folder in {c_dir, *(s.parent for s in sources)} for h in folder.glob("*.h")}
+    files = sorted({*sources, *headers})
     return [path for path in files if path.is_file()]
 
 

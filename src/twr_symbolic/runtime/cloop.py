@@ -46,7 +46,8 @@ class _Settings(ctypes.Structure):
 
 
 def runtime_sources() -> Path:
-    """The folder of the hand-written C runtime (twr_loop.c, twr_loop.h, twr_demo.c)."""
+    """The folder of the hand-written C runtime (the loop, the controller library, the
+    demo and the firmware example)."""
     return Path(str(importlib.resources.files("twr_symbolic.runtime") / "c"))
 
 

@@ -5,37 +5,23 @@
 #include <math.h>
 #include <string.h>
 
-typedef int (*twr_function)(const casadi_real **arg, casadi_real **res, casadi_int *iw,
-                            casadi_real *w, int mem);
+#include "twr_tables.h"
 
-typedef struct {
-  twr_function of_inputs, apply;
-  const casadi_int *(*k_sparsity)(casadi_int);
-} law_pair;
-
-typedef struct {
-  twr_function init, step;
-  const casadi_int *(*state_sparsity)(casadi_int);
-  const casadi_int *(*constants_sparsity)(casadi_int);
-} estimator_pair;
-
-#define PAIR(of_inputs, apply) {of_inputs, apply, of_inputs##_sparsity_out},
-static const law_pair PITCH_LAWS[TWR_N_CONTROLLERS] = {TWR_PITCH_LAW_PAIRS(PAIR)};
-static const law_pair YAW_LAWS[TWR_N_CONTROLLERS] = {TWR_YAW_LAW_PAIRS(PAIR)};
-#undef PAIR
-#define ESTIMATOR(init, step) {init, step, step##_sparsity_in, step##_sparsity_in},
-static const estimator_pair ESTIMATORS[TWR_N_ESTIMATORS - 1] = {TWR_ESTIMATOR_PAIRS(ESTIMATOR)};
-#undef ESTIMATOR
+static const twr_lumped_pair PITCH_LAWS[TWR_N_CONTROLLERS] = TWR_PITCH_LAW_TABLE;
+static const twr_lumped_pair YAW_LAWS[TWR_N_CONTROLLERS] = TWR_YAW_LAW_TABLE;
+static const twr_estimator_pair ESTIMATORS[TWR_N_ESTIMATORS - 1] = TWR_ESTIMATOR_TABLE;
 
 /* The readings a robot can give: the gyro and accelerometer full scales of an MPU-6050
  * (2000 deg/s, 16 g), beyond which a reading is a fault, not a measurement. */
 static const casadi_real GYRO_RANGE = (casadi_real)34.906585039886593;
 static const casadi_real ACC_RANGE = (casadi_real)156.9064;
 
-static int finite(casadi_real v) { return v == v && v - v == 0; }
+/* Not NaN and not infinite (either makes v - v a NaN); a macro, so that a size-optimised
+ * build does not call it. */
+#define FINITE(v) ((v) - (v) == 0)
 
 /* k of a law from its gains; 0 unless it fits and the generated function succeeds. */
-static int law_k(const law_pair *pair, const casadi_real *gains, casadi_real *k) {
+static int law_k(const twr_lumped_pair *pair, const casadi_real *gains, casadi_real *k) {
   const casadi_real *arg[] = {NULL};
   casadi_real *res[] = {NULL};
   if (pair->k_sparsity(0)[0] > TWR_MAX_LUMPED) return 0;
@@ -44,7 +30,7 @@ static int law_k(const law_pair *pair, const casadi_real *gains, casadi_real *k)
   return pair->of_inputs(arg, res, NULL, NULL, 0) == 0;
 }
 
-static int apply_law(const law_pair *pair, const casadi_real *x, const casadi_real *r,
+static int apply_law(const twr_lumped_pair *pair, const casadi_real *x, const casadi_real *r,
                      const casadi_real *k, casadi_real *u) {
   const casadi_real *arg[] = {NULL, NULL, NULL};
   casadi_real *res[] = {NULL};
@@ -56,29 +42,31 @@ static int apply_law(const law_pair *pair, const casadi_real *x, const casadi_re
 }
 
 int twr_controller_init(twr_controller *c, const twr_controller_config *config) {
-  const estimator_pair *pair;
-  long n_e;
+  const twr_estimator_pair *pair = NULL;
+  long n_e = 0;
   int i;
   if (!c || !config || config->controller < 0 || config->controller >= TWR_N_CONTROLLERS ||
-      config->estimator <= TWR_ESTIMATOR_NONE || config->estimator >= TWR_N_ESTIMATORS ||
-      !config->p || !config->pitch_gains || !config->yaw_gains ||
-      !config->estimator_constants || config->encoder_counts < 1 ||
-      !(config->v_max > 0) || !finite(config->v_max))
+      config->estimator < 0 || config->estimator >= TWR_N_ESTIMATORS || !config->p ||
+      !config->pitch_gains || !config->yaw_gains || config->encoder_counts < 1 ||
+      !(config->v_max > 0) || !FINITE(config->v_max))
     return TWR_BAD_CONFIG;
-  pair = &ESTIMATORS[config->estimator - 1];
-  n_e = (long)pair->constants_sparsity(4)[0];
-  if ((long)pair->state_sparsity(0)[0] > TWR_MAX_ESTIMATOR_STATE ||
-      n_e > TWR_MAX_ESTIMATOR_CONSTANTS)
-    return TWR_BAD_CONFIG;
+  if (config->estimator != TWR_ESTIMATOR_NONE) {
+    pair = &ESTIMATORS[config->estimator - 1];
+    if (!pair->step || !config->estimator_constants) return TWR_BAD_CONFIG; /* not linked */
+    n_e = (long)pair->step_sparsity_in(4)[0];
+    if ((long)pair->step_sparsity_in(0)[0] > TWR_MAX_ESTIMATOR_STATE ||
+        n_e > TWR_MAX_ESTIMATOR_CONSTANTS)
+      return TWR_BAD_CONFIG;
+  }
   for (i = 0; i < TWR_N_PARAMETERS; ++i)
-    if (!finite(config->p[i])) return TWR_BAD_CONFIG;
+    if (!FINITE(config->p[i])) return TWR_BAD_CONFIG;
   for (i = 0; i < n_e; ++i)
-    if (!finite(config->estimator_constants[i])) return TWR_BAD_CONFIG;
+    if (!FINITE(config->estimator_constants[i])) return TWR_BAD_CONFIG;
   memset(c, 0, sizeof *c);
   c->controller = config->controller;
   c->estimator = config->estimator;
   memcpy(c->p, config->p, sizeof c->p);
-  memcpy(c->e, config->estimator_constants, (size_t)n_e * sizeof(casadi_real));
+  if (n_e) memcpy(c->e, config->estimator_constants, (size_t)n_e * sizeof(casadi_real));
   c->quantum = TWR_TWO_PI / (casadi_real)config->encoder_counts;
   c->v_max = config->v_max;
   if (!law_k(&PITCH_LAWS[c->controller], config->pitch_gains, c->k_pitch) ||
@@ -90,7 +78,7 @@ int twr_controller_init(twr_controller *c, const twr_controller_config *config) 
 /* y in the layout's order from the readings; 0 if a reading is not one. */
 static int readings(const twr_controller *c, casadi_real gyro_y, casadi_real acc_x,
                     casadi_real acc_z, casadi_real enc_l, casadi_real enc_r, casadi_real *y) {
-  if (!finite(gyro_y) || !finite(acc_x) || !finite(acc_z) || !finite(enc_l) || !finite(enc_r) ||
+  if (!FINITE(gyro_y) || !FINITE(acc_x) || !FINITE(acc_z) || !FINITE(enc_l) || !FINITE(enc_r) ||
       TWR_MATH(fabs)(gyro_y) > GYRO_RANGE || TWR_MATH(fabs)(acc_x) > ACC_RANGE ||
       TWR_MATH(fabs)(acc_z) > ACC_RANGE)
     return 0;
@@ -104,11 +92,13 @@ static int readings(const twr_controller *c, casadi_real gyro_y, casadi_real acc
 
 int twr_controller_start(twr_controller *c, const casadi_real *imu, casadi_real enc_l,
                          casadi_real enc_r) {
-  const estimator_pair *pair = &ESTIMATORS[c->estimator - 1];
+  const twr_estimator_pair *pair;
   const casadi_real *arg[] = {NULL, NULL, NULL};
   casadi_real *res[] = {NULL};
   casadi_real y[TWR_N_MEASUREMENTS];
   c->started = 0;
+  if (c->estimator == TWR_ESTIMATOR_NONE) return TWR_BAD_CONFIG;
+  pair = &ESTIMATORS[c->estimator - 1];
   if (!readings(c, imu[0], imu[1], imu[2], enc_l, enc_r, y)) return TWR_BAD_MEASUREMENT;
   arg[0] = y;
   arg[1] = c->p;
@@ -132,14 +122,29 @@ static int off(twr_controller *c, casadi_real *v, int status) {
   return status;
 }
 
+int twr_controller_act(twr_controller *c, const casadi_real *x, const casadi_real *yd,
+                       const casadi_real *phid, casadi_real *v) {
+  casadi_real u1 = 0, u2 = 0;
+  int clipped = 0;
+  if (!(TWR_MATH(fabs)(x[TWR_X_PSI]) <= TWR_FALL_ANGLE)) return off(c, v, TWR_FALLEN);
+  if (apply_law(&PITCH_LAWS[c->controller], x, yd, c->k_pitch, &u1) ||
+      apply_law(&YAW_LAWS[c->controller], x + TWR_N_PITCH_STATE, phid, c->k_yaw, &u2) ||
+      !FINITE(u1) || !FINITE(u2))
+    return off(c, v, TWR_FAILED);
+  v[0] = clip((u1 - u2) / 2, c->v_max, &clipped);
+  v[1] = clip((u1 + u2) / 2, c->v_max, &clipped);
+  memcpy(c->v_before, v, sizeof c->v_before);
+  return clipped ? TWR_SATURATED : TWR_OK;
+}
+
 int twr_controller_step(twr_controller *c, const twr_measurement *m, const casadi_real *yd,
                         const casadi_real *phid, casadi_real *v) {
-  const estimator_pair *pair = &ESTIMATORS[c->estimator - 1];
+  const twr_estimator_pair *pair;
   const casadi_real *arg[] = {NULL, NULL, NULL, NULL, NULL};
   casadi_real *res[] = {NULL, NULL};
-  casadi_real y[TWR_N_MEASUREMENTS], z_next[TWR_MAX_ESTIMATOR_STATE], u1 = 0, u2 = 0;
-  int clipped = 0;
+  casadi_real y[TWR_N_MEASUREMENTS], z_next[TWR_MAX_ESTIMATOR_STATE];
   if (!c->started) return off(c, v, TWR_NOT_STARTED);
+  pair = &ESTIMATORS[c->estimator - 1];
   if (!readings(c, m->gyro_y, m->acc_x, m->acc_z, (casadi_real)m->enc_l, (casadi_real)m->enc_r,
                 y))
     return off(c, v, TWR_BAD_MEASUREMENT);
@@ -151,16 +156,8 @@ int twr_controller_step(twr_controller *c, const twr_measurement *m, const casad
   res[0] = z_next;
   res[1] = c->x_hat;
   if (pair->step(arg, res, NULL, NULL, 0)) return off(c, v, TWR_FAILED);
-  memcpy(c->z, z_next, (size_t)pair->state_sparsity(0)[0] * sizeof(casadi_real));
-  if (!(TWR_MATH(fabs)(c->x_hat[TWR_X_PSI]) <= TWR_FALL_ANGLE)) return off(c, v, TWR_FALLEN);
-  if (apply_law(&PITCH_LAWS[c->controller], c->x_hat, yd, c->k_pitch, &u1) ||
-      apply_law(&YAW_LAWS[c->controller], c->x_hat + TWR_N_PITCH_STATE, phid, c->k_yaw, &u2) ||
-      !finite(u1) || !finite(u2))
-    return off(c, v, TWR_FAILED);
-  v[0] = clip((u1 - u2) / 2, c->v_max, &clipped);
-  v[1] = clip((u1 + u2) / 2, c->v_max, &clipped);
-  memcpy(c->v_before, v, sizeof c->v_before);
-  return clipped ? TWR_SATURATED : TWR_OK;
+  memcpy(c->z, z_next, (size_t)pair->step_sparsity_in(0)[0] * sizeof(casadi_real));
+  return twr_controller_act(c, c->x_hat, yd, phid, v);
 }
 
 const casadi_real *twr_controller_estimate(const twr_controller *c) { return c->x_hat; }

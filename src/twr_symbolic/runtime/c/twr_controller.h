@@ -47,11 +47,11 @@ typedef struct {
 /* The design: copied into the record by twr_controller_init (the arrays too). */
 typedef struct {
   int controller;                        /* TWR_LQR (gains K) or TWR_BACKSTEPPING (gains c) */
-  int estimator;                         /* TWR_ESTIMATOR_COMPLEMENTARY, _KALMAN or _EKF */
+  int estimator;                         /* TWR_ESTIMATOR_*; NONE: twr_controller_act only */
   const casadi_real *p;                  /* TWR_N_PARAMETERS design parameters */
   const casadi_real *pitch_gains;        /* TWR_N_PITCH_GAINS */
   const casadi_real *yaw_gains;          /* TWR_N_YAW_GAINS */
-  const casadi_real *estimator_constants; /* e of the estimator (the manifest's) */
+  const casadi_real *estimator_constants; /* e of the estimator (the manifest's), or NULL for NONE */
   long encoder_counts;                   /* counts per wheel revolution, >= 1 */
   casadi_real v_max;                     /* [V] > 0 */
 } twr_controller_config;
@@ -69,11 +69,13 @@ typedef struct {
 } twr_controller;
 
 /* Checks and copies the configuration, computes the laws' coefficients once.
- * Returns TWR_OK, TWR_BAD_CONFIG or TWR_FAILED. */
+ * Returns TWR_OK, TWR_BAD_CONFIG (also for an estimator the image was built without,
+ * -DTWR_LINK_<NAME>=0) or TWR_FAILED. */
 int twr_controller_init(twr_controller *c, const twr_controller_config *config);
 
 /* Initialises the estimator from the mean of readings taken at rest (the encoders'
- * mean may be fractional counts). Returns TWR_OK, TWR_BAD_MEASUREMENT or TWR_FAILED. */
+ * mean may be fractional counts). Returns TWR_OK, TWR_BAD_MEASUREMENT, TWR_FAILED, or
+ * TWR_BAD_CONFIG without an estimator. */
 int twr_controller_start(twr_controller *c, const casadi_real *gyro_y_acc_x_acc_z,
                          casadi_real enc_l, casadi_real enc_r);
 
@@ -83,6 +85,12 @@ int twr_controller_start(twr_controller *c, const casadi_real *gyro_y_acc_x_acc_
  * TWR_FAILED). */
 int twr_controller_step(twr_controller *c, const twr_measurement *m, const casadi_real *yd,
                         const casadi_real *phid, casadi_real *v);
+
+/* The laws and the mixing alone, on a state x[TWR_N_STATE] (TWR_X_* order) the caller
+ * has from elsewhere; what twr_controller_step does after its estimator. Returns
+ * TWR_OK, TWR_SATURATED, or with v = 0: TWR_FALLEN, TWR_FAILED. */
+int twr_controller_act(twr_controller *c, const casadi_real *x, const casadi_real *yd,
+                       const casadi_real *phid, casadi_real *v);
 
 /* The last estimate [x_hat, gyro bias] (TWR_N_ESTIMATE values). */
 const casadi_real *twr_controller_estimate(const twr_controller *c);

@@ -1,14 +1,17 @@
-/* make c-demo: balance from an initial tilt with the generated backstepping (or LQR)
- * laws on the generated exact plant, in plain C; writes the trajectory as CSV.
+/* make c-demo: balance from an initial tilt with the controller library (the firmware's
+ * calls: twr_controller.h) on the generated exact plant and sensors, in plain C; writes
+ * the trajectory as CSV.
  *
- *   twr_demo [psi0 [duration [lqr|backstepping]]] > trajectory.csv
+ *   twr_demo [psi0 [duration [lqr|backstepping [kalman|complementary|ekf|none]]]]
  *
- * The CSV's first line, a comment starting with '#', names the robot the controllers
- * and the plant are for; read it with numpy.genfromtxt(path, delimiter=",",
- * names=True, skip_header=1) or pandas.read_csv(path, comment="#").
+ * The controller reads the simulated encoders (in counts), gyro and accelerometer
+ * (ideal: no bias, no noise) through its estimator; with `none` it acts on the exact
+ * state. The CSV's first line, a comment starting with '#', names the robot the
+ * controllers and the plant are for; read it with numpy.genfromtxt(path,
+ * delimiter=",", names=True, skip_header=1) or pandas.read_csv(path, comment="#").
  *
- * The starting point of a firmware loop: replace the plant by the sensors and the
- * motor driver, keep the control call. */
+ * The starting point of a firmware loop: the calls of twr_sim.c are the firmware's,
+ * with the plant in place of the sensors and the motor driver. */
 #include <errno.h>
 #include <math.h>
 #include <stdio.h>
@@ -16,22 +19,27 @@
 #include <string.h>
 
 #include "twr_defaults.h"
-#include "twr_loop.h"
+#include "twr_sim.h"
 
 enum { MAX_SAMPLES = 20000 };
 
 static casadi_real yd[MAX_SAMPLES][TWR_N_PITCH_REFERENCE], phid[MAX_SAMPLES][TWR_N_YAW_REFERENCE];
 static casadi_real states[MAX_SAMPLES + 1][TWR_N_LOOP_STATE];
 static casadi_real voltages[MAX_SAMPLES][TWR_N_INPUTS];
+static int statuses[MAX_SAMPLES];
+static const char *const CONTROLLERS[TWR_N_CONTROLLERS] = TWR_CONTROLLER_NAMES;
+static const char *const ESTIMATORS[TWR_N_ESTIMATORS] = TWR_ESTIMATOR_NAMES;
 
 static void usage(FILE *out) {
   fprintf(out,
-          "usage: twr_demo [psi0 [duration [lqr|backstepping]]] > trajectory.csv\n"
-          "  psi0      initial tilt [rad], |psi0| < %g (default 0.1)\n"
-          "  duration  run length [s], at most %g s (default 3)\n"
-          "  law       lqr or backstepping (default backstepping)\n"
-          "Balances the generated exact plant of %s (%.19s) and writes t, the loop state\n"
-          "and the voltages as CSV; exit status 0 upright, 1 fell, 2 bad arguments.\n",
+          "usage: twr_demo [psi0 [duration [law [estimator]]]] > trajectory.csv\n"
+          "  psi0       initial tilt [rad], |psi0| < %g (default 0.1)\n"
+          "  duration   run length [s], at most %g s (default 3)\n"
+          "  law        lqr or backstepping (default backstepping)\n"
+          "  estimator  kalman, complementary, ekf or none (the exact state; default kalman)\n"
+          "Balances the generated exact plant of %s (%.19s) with the controller library\n"
+          "and writes t, the loop state, the voltages and the controller's status as CSV;\n"
+          "exit status 0 upright, 1 fell, 2 bad arguments.\n",
           (double)TWR_FALL_ANGLE, MAX_SAMPLES * (double)TWR_DEFAULT_SAMPLE_PERIOD,
           TWR_PARAMETER_SOURCE, TWR_PARAMETER_HASH);
 }
@@ -48,16 +56,31 @@ static int number(const char *text, const char *what, double *value) {
   return 1;
 }
 
+/* The index of `text` among `names`, or -1. */
+static int lookup(const char *text, const char *const *names, int count) {
+  int i;
+  for (i = 0; i < count; ++i)
+    if (strcmp(text, names[i]) == 0) return i;
+  return -1;
+}
+
 int main(int argc, char **argv) {
   static const casadi_real p[TWR_N_PARAMETERS] = TWR_PARAMETERS;
   static const casadi_real lqr_pitch[TWR_N_PITCH_GAINS] = TWR_LQR_PITCH_K;
   static const casadi_real lqr_yaw[TWR_N_YAW_GAINS] = TWR_LQR_YAW_K;
   static const casadi_real bs_pitch[TWR_N_PITCH_GAINS] = TWR_BACKSTEPPING_PITCH_C;
   static const casadi_real bs_yaw[TWR_N_YAW_GAINS] = TWR_BACKSTEPPING_YAW_C;
+  static const casadi_real complementary_e[] = TWR_COMPLEMENTARY_E;
+  static const casadi_real kalman_e[] = TWR_KALMAN_E;
+  static const casadi_real ekf_e[] = TWR_EKF_E;
+  static const casadi_real mount[TWR_N_MOUNT] = TWR_SENSOR_MOUNT;
+  static const casadi_real no_bias[TWR_N_SENSOR_BIAS] = {0};
+  const casadi_real *constants[TWR_N_ESTIMATORS] = {NULL, complementary_e, kalman_e, ekf_e};
   double psi0 = 0.1, duration = 3.0;
-  int lqr = 0;
+  int law = TWR_BACKSTEPPING, estimator = TWR_ESTIMATOR_KALMAN;
   casadi_real x0[TWR_N_STATE] = {0};
-  twr_loop_settings settings;
+  twr_loop_settings robot;
+  twr_controller_config config;
   long n, done, k;
   int fell;
 
@@ -71,60 +94,72 @@ int main(int argc, char **argv) {
       return 2;
     }
   }
-  if (argc > 4) {
-    fprintf(stderr, "twr_demo: at most 3 arguments, got %d (see --help)\n", argc - 1);
+  if (argc > 5) {
+    fprintf(stderr, "twr_demo: at most 4 arguments, got %d (see --help)\n", argc - 1);
     return 2;
   }
   if (argc > 1 && !number(argv[1], "psi0", &psi0)) return 2;
   if (argc > 2 && !number(argv[2], "duration", &duration)) return 2;
-  if (argc > 3) {
-    lqr = strcmp(argv[3], "lqr") == 0;
-    if (!lqr && strcmp(argv[3], "backstepping") != 0) {
-      fprintf(stderr, "twr_demo: the law is lqr or backstepping, got '%s' (see --help)\n", argv[3]);
-      return 2;
-    }
+  if (argc > 3 && (law = lookup(argv[3], CONTROLLERS, TWR_N_CONTROLLERS)) < 0) {
+    fprintf(stderr, "twr_demo: the law is lqr or backstepping, got '%s' (see --help)\n", argv[3]);
+    return 2;
+  }
+  if (argc > 4 && (estimator = lookup(argv[4], ESTIMATORS, TWR_N_ESTIMATORS)) < 0) {
+    fprintf(stderr,
+            "twr_demo: the estimator is kalman, complementary, ekf or none, got '%s' (see --help)\n",
+            argv[4]);
+    return 2;
   }
   if (!(fabs(psi0) < TWR_FALL_ANGLE)) {
     fprintf(stderr, "twr_demo: psi0 must lie in (-%g, %g) rad, got %g\n", (double)TWR_FALL_ANGLE,
             (double)TWR_FALL_ANGLE, psi0);
     return 2;
   }
-  settings.plant = TWR_PLANT_EXACT;
-  settings.controller = lqr ? TWR_LQR : TWR_BACKSTEPPING;
-  settings.sample_period = TWR_DEFAULT_SAMPLE_PERIOD;
-  settings.substeps = TWR_DEFAULT_SUBSTEPS;
-  settings.v_max = TWR_DEFAULT_V_MAX;
-  settings.p = p;
-  settings.pitch_gains = lqr ? lqr_pitch : bs_pitch;
-  settings.yaw_gains = lqr ? lqr_yaw : bs_yaw;
-  settings.encoder_counts = 0;
-  settings.delay = 0;
-  settings.estimator = TWR_ESTIMATOR_NONE; /* the true state */
-  settings.estimator_p = settings.estimator_constants = NULL;
-  settings.mount = settings.sensor_bias = NULL;
+  memset(&robot, 0, sizeof robot);
+  robot.plant = TWR_PLANT_EXACT;
+  robot.sample_period = TWR_DEFAULT_SAMPLE_PERIOD;
+  robot.substeps = TWR_DEFAULT_SUBSTEPS;
+  robot.p = p;
+  robot.encoder_counts = 360;
+  robot.mount = mount;
+  robot.sensor_bias = no_bias;
+  config.controller = law;
+  config.estimator = estimator;
+  config.p = p;
+  config.pitch_gains = law == TWR_LQR ? lqr_pitch : bs_pitch;
+  config.yaw_gains = law == TWR_LQR ? lqr_yaw : bs_yaw;
+  config.estimator_constants = constants[estimator];
+  config.encoder_counts = robot.encoder_counts;
+  config.v_max = TWR_DEFAULT_V_MAX;
 
-  if (!(duration >= settings.sample_period && duration <= MAX_SAMPLES * settings.sample_period)) {
+  if (!(duration >= robot.sample_period && duration <= MAX_SAMPLES * robot.sample_period)) {
     fprintf(stderr, "twr_demo: duration must lie in [%g, %g] s, got %g\n",
-            (double)settings.sample_period, MAX_SAMPLES * settings.sample_period, duration);
+            (double)robot.sample_period, MAX_SAMPLES * robot.sample_period, duration);
     return 2;
   }
-  n = (long)(duration / settings.sample_period + 0.5);
+  n = (long)(duration / robot.sample_period + 0.5);
   x0[TWR_X_PSI] = (casadi_real)psi0;
   memset(yd, 0, sizeof yd);
   memset(phid, 0, sizeof phid);
-  done = twr_loop_run(&settings, n, x0, &yd[0][0], &phid[0][0], NULL, &states[0][0],
-                      &voltages[0][0], NULL, &fell);
-  if (done < 0) return 2;
-  printf("# twr_demo: %s on the exact plant, controllers and plant for %s (%s), psi0 %g rad\n",
-         lqr ? "lqr" : "backstepping", TWR_PARAMETER_SOURCE, TWR_PARAMETER_HASH, psi0);
-  printf("t,%s,%s\n", TWR_LOOP_STATE_NAMES, TWR_INPUT_NAMES);
+  done = twr_sim_run(&robot, &config, n, x0, &yd[0][0], &phid[0][0], NULL, &states[0][0],
+                     &voltages[0][0], statuses, &fell);
+  if (done < 0) {
+    fprintf(stderr, "twr_demo: the simulation failed (status %ld)\n", done);
+    return 2;
+  }
+  printf("# twr_demo: %s on the %s estimate, exact plant, controllers and plant for %s (%s), "
+         "psi0 %g rad\n",
+         CONTROLLERS[law], ESTIMATORS[estimator], TWR_PARAMETER_SOURCE, TWR_PARAMETER_HASH, psi0);
+  printf("t,%s,%s,status\n", TWR_LOOP_STATE_NAMES, TWR_INPUT_NAMES);
   for (k = 0; k <= done; ++k) {
     int i;
-    printf("%.6f", (double)(k * settings.sample_period));
+    printf("%.6f", (double)(k * robot.sample_period));
     for (i = 0; i < TWR_N_LOOP_STATE; ++i) printf(",%.17g", (double)states[k][i]);
-    if (k < done) printf(",%.17g,%.17g\n", (double)voltages[k][0], (double)voltages[k][1]);
-    else printf(",,\n");
+    if (k < done)
+      printf(",%.17g,%.17g,%d\n", (double)voltages[k][0], (double)voltages[k][1], statuses[k]);
+    else
+      printf(",,,\n");
   }
-  if (fell) fprintf(stderr, "twr_demo: fell at t = %.3f s\n", (double)(done * settings.sample_period));
+  if (fell) fprintf(stderr, "twr_demo: fell at t = %.3f s\n", (double)(done * robot.sample_period));
   return fell ? 1 : 0;
 }

@@ -41,6 +41,33 @@ long twr_loop_run(const twr_loop_settings *settings, long n, const casadi_real *
                   casadi_real *states, casadi_real *voltages, casadi_real *estimates,
                   int *fell);
 
+/* The simulated robot alone, for a program that runs its own controller on it (the
+ * controller library, in twr_demo.c): the plant settings->plant on the parameters
+ * settings->p, its sensors at settings->mount (NULL: the axle), advanced by one sample
+ * (settings->sample_period in settings->substeps RK4 steps) at a time. */
+typedef struct {
+  int plant, substeps;
+  long encoder_counts; /* 0: the encoders are not quantized */
+  casadi_real dt;
+  casadi_real p[TWR_N_PARAMETERS], mount[TWR_N_MOUNT];
+  casadi_real k[TWR_MAX_LUMPED]; /* the plant's lumped parameters */
+} twr_robot;
+
+/* From the settings' plant, p, sample_period, substeps, encoder_counts and mount.
+ * Returns 0, TWR_INVALID_SETTINGS or TWR_FUNCTION_FAILED. */
+int twr_robot_init(twr_robot *robot, const twr_loop_settings *settings);
+
+/* One sample with v[TWR_N_INPUTS] held: s (TWR_N_LOOP_STATE values [x, X, Y]) moves on
+ * by the sample period. Returns 0 or TWR_FUNCTION_FAILED. */
+int twr_robot_advance(const twr_robot *robot, const casadi_real *v, casadi_real *s);
+
+/* The readings y[TWR_N_MEASUREMENTS] (TWR_Y_* order, the encoders quantized) at the state
+ * s with v held (the accelerometer reads the plant's accelerations under v), or with
+ * v = NULL of the robot held still at s's angles; error (NULL: none) is added to
+ * [gyro_y, acc_x, acc_z]. Returns 0 or TWR_FUNCTION_FAILED. */
+int twr_robot_read(const twr_robot *robot, const casadi_real *s, const casadi_real *v,
+                   const casadi_real *error, casadi_real *y);
+
 /* Runs `runs` loops that differ in their parameters (p: runs x TWR_N_PARAMETERS rows,
  * replacing settings->p) and initial states (x0: runs x TWR_N_STATE), sharing the
  * references; noise: runs x (n + 1) x TWR_N_NOISE values, or NULL. Stores no trajectory: final_states

@@ -1,0 +1,98 @@
+/* A firmware's use of the controller library, as a template: start-up, the estimator's
+ * start from readings at rest, and a 1 kHz timer interrupt that reads the sensors,
+ * steps the controller and sets the motors' PWM. `make firmware` links it for the
+ * Cortex-M4F to measure the flash a product image needs.
+ *
+ * The board_* functions are the board's (stand-ins here, on volatile variables, so that
+ * the example links): replace them with your drivers. The design comes from
+ * twr_defaults.h, written by `make regenerate-model` for your robot. */
+#include "twr_controller.h"
+#include "twr_defaults.h"
+
+#ifndef ENCODER_COUNTS
+#define ENCODER_COUNTS 360 /* counts per wheel revolution of your encoders */
+#endif
+
+/* --- the board (stand-ins) ------------------------------------------------------- */
+static volatile long encoder_register[2];
+static volatile casadi_real imu_register[3]; /* gyro_y [rad/s], acc_x, acc_z [m/s^2] */
+static volatile casadi_real duty_register[2];
+static volatile casadi_real battery_register = (casadi_real)12.0;
+
+/* Each wheel's encoder relative to the body [counts], and the IMU converted to SI
+ * units in the body frame of twr_controller.h. */
+static void board_read(twr_measurement *m) {
+  m->enc_l = encoder_register[0];
+  m->enc_r = encoder_register[1];
+  m->gyro_y = imu_register[0];
+  m->acc_x = imu_register[1];
+  m->acc_z = imu_register[2];
+}
+
+/* Signed duty cycles in [-1, 1] of the left and right H-bridges. */
+static void board_drive(casadi_real left, casadi_real right) {
+  duty_register[0] = left;
+  duty_register[1] = right;
+}
+
+static casadi_real board_battery_voltage(void) { return battery_register; }
+
+/* --- the controller ------------------------------------------------------------- */
+static twr_controller controller; /* the library's memory: the application owns it */
+
+static int controller_init(void) {
+  static const casadi_real p[TWR_N_PARAMETERS] = TWR_PARAMETERS;
+  static const casadi_real pitch[TWR_N_PITCH_GAINS] = TWR_BACKSTEPPING_PITCH_C;
+  static const casadi_real yaw[TWR_N_YAW_GAINS] = TWR_BACKSTEPPING_YAW_C;
+  static const casadi_real e[] = TWR_KALMAN_E;
+  twr_controller_config config;
+  config.controller = TWR_BACKSTEPPING;
+  config.estimator = TWR_ESTIMATOR_KALMAN;
+  config.p = p;
+  config.pitch_gains = pitch;
+  config.yaw_gains = yaw;
+  config.estimator_constants = e;
+  config.encoder_counts = ENCODER_COUNTS;
+  config.v_max = TWR_DEFAULT_V_MAX;
+  return twr_controller_init(&controller, &config);
+}
+
+/* The robot held upright and still: the mean of TWR_INITIAL_SAMPLES readings, one per
+ * tick, gives the gyro's bias and the tilt. (A real firmware waits for each tick.) */
+static int controller_start(void) {
+  casadi_real imu[3] = {0, 0, 0}, enc_l = 0, enc_r = 0;
+  twr_measurement m;
+  int i;
+  for (i = 0; i < TWR_INITIAL_SAMPLES; ++i) {
+    board_read(&m);
+    imu[0] += m.gyro_y;
+    imu[1] += m.acc_x;
+    imu[2] += m.acc_z;
+    enc_l += (casadi_real)m.enc_l;
+    enc_r += (casadi_real)m.enc_r;
+  }
+  for (i = 0; i < 3; ++i) imu[i] /= TWR_INITIAL_SAMPLES;
+  return twr_controller_start(&controller, imu, enc_l / TWR_INITIAL_SAMPLES,
+                              enc_r / TWR_INITIAL_SAMPLES);
+}
+
+/* The 1 kHz timer interrupt (TWR_DEFAULT_SAMPLE_PERIOD): the voltages the library
+ * returns, over the battery's, are the duty cycles. Motors off on any fault. */
+void timer_interrupt(void) {
+  static const casadi_real yd[TWR_N_PITCH_REFERENCE] = {0}; /* stand still */
+  static const casadi_real phid[TWR_N_YAW_REFERENCE] = {0};
+  casadi_real v[TWR_N_INPUTS], battery = board_battery_voltage();
+  twr_measurement m;
+  int status;
+  board_read(&m);
+  status = twr_controller_step(&controller, &m, yd, phid, v);
+  if ((status == TWR_OK || status == TWR_SATURATED) && battery > 0)
+    board_drive(v[0] / battery, v[1] / battery);
+  else
+    board_drive(0, 0);
+}
+
+int main(void) {
+  if (controller_init() != TWR_OK || controller_start() != TWR_OK) return 1;
+  for (;;) timer_interrupt(); /* stands for: enable the timer, then sleep */
+}

@@ -1,0 +1,38 @@
+/* The controller library on the simulated robot: the firmware's calls, in a loop with
+ * the generated plant and sensors in place of the hardware. twr_demo runs it on the
+ * host, and the tests run it on an emulated Cortex-M4F.
+ *
+ * Each sample k at t_k = k h: the robot's readings (the generated sensors at the
+ * state, the accelerometer under the voltages held since the sample before, plus
+ * biases and the noise row k + 1; the encoders in whole counts), then
+ * twr_controller_step, whose voltages are held for one sample on the plant (RK4). The
+ * controller starts from one reading with the robot held still at x0 (noise row 0).
+ * Without an estimator (config->estimator NONE) twr_controller_act acts on the exact
+ * state instead. A fall of the true state (|psi| > pi/2) ends the run. */
+#ifndef TWR_SIM_H
+#define TWR_SIM_H
+
+#include "twr_controller.h"
+#include "twr_loop.h"
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+/* Runs n samples from x0 (TWR_N_STATE values) of the robot described by `robot`'s
+ * plant, p, sample_period, substeps, encoder_counts (>= 1), mount and sensor_bias (its
+ * other fields are the controller's, and unused) under the controller `config`.
+ * yd, phid, noise, states and voltages as for twr_loop_run (noise may be NULL);
+ * statuses (n values, or NULL) gets each step's status. Returns the number of samples
+ * done (n unless the robot fell; then *fell = 1), TWR_INVALID_SETTINGS (also when the
+ * controller refuses its configuration or its start), or TWR_FUNCTION_FAILED. */
+long twr_sim_run(const twr_loop_settings *robot, const twr_controller_config *config, long n,
+                 const casadi_real *x0, const casadi_real *yd, const casadi_real *phid,
+                 const casadi_real *noise, casadi_real *states, casadi_real *voltages,
+                 int *statuses, int *fell);
+
+#ifdef __cplusplus
+}
+#endif
+
+#endif /* TWR_SIM_H */
