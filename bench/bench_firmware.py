@@ -14,8 +14,9 @@ Cortex-M4 Technical Reference Manual's timing (1 cycle for ALU and most FPU
 operations, 2 for a load or store or 1 when it follows one, 1 + N for a multiple
 load or store of N registers, 3 for VMLA/VFMA-type, 14 for VDIV and VSQRT, 2-12 for
 an integer divide), plus 1 to 3 cycles of pipeline refill per taken branch, call or
-return, with memory at zero wait states. Low and high bounds of that model; it leaves
-out FPU result stalls and flash wait states, so a part with slow flash and no cache is
+return, with memory at zero wait states. Low and high bounds of that model (an
+instruction an IT block skips is charged in full, where the core takes one cycle); it
+leaves out FPU result stalls and flash wait states, so a part with slow flash and no cache is
 slower: measure with the DWT cycle counter on the hardware.
 
 Flash and stack are ``make firmware``'s report (``twr_symbolic.firmware``): each
@@ -193,8 +194,10 @@ def measure(quick: bool) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
         counts = {level: _count(folder, level) for level in (LEVELS[:1] if quick else LEVELS)}
-        report = firmware.build(folder / "firmware", generated.artefacts() / "c", runtime_sources())
-    return {"counts": counts, "report": report.split("\nhost:")[0]}
+        out = folder / "firmware"
+        report = firmware.build(out, generated.artefacts() / "c", runtime_sources())
+    report = report.split("\nhost:")[0].replace(str(out), "build/firmware")
+    return {"counts": counts, "report": report}
 
 
 def section(data: dict) -> str:

@@ -52,6 +52,9 @@ def pointer(array: np.ndarray):
     return array.ctypes.data_as(_real_p)
 
 
+NAN_GAINS = np.array([15.0, math.nan, 15.0, 15.0])
+
+
 class Controller:
     """A twr_controller record (a generous buffer) and the arrays its configuration names."""
 
@@ -151,7 +154,8 @@ def test_faults_turn_the_motors_off_with_their_status(library):
 @pytest.mark.parametrize(
     "changed",
     [{"controller": 7}, {"estimator": 9}, {"encoder_counts": 0}, {"v_max": -1.0},
-     {"v_max": math.nan}, {"p": None}, {"estimator_constants": None}],
+     {"v_max": math.nan}, {"p": None}, {"estimator_constants": None},
+     {"pitch_gains": pointer(NAN_GAINS)}],
 )  # fmt: skip
 def test_a_bad_configuration_is_refused(library, changed):
     assert Controller(library, changed=changed).status == -1
@@ -179,3 +183,5 @@ def test_without_an_estimator_the_laws_act_on_a_given_state_as_in_the_c_loop(lib
         np.testing.assert_array_equal(v, run.v[k], err_msg=f"sample {k}")
     status, v = c.act([0, 1.7, 0, 0, 0, 0], yd[0], phid[0])
     assert status == STATUS["fallen"] and v.tolist() == [0.0, 0.0]
+    status, v = c.act([0, math.nan, 0, 0, 0, 0], yd[0], phid[0])
+    assert status == -2 and v.tolist() == [0.0, 0.0]  # failed: a tilt that is not a number

@@ -65,11 +65,11 @@ static void laws(const twr_controller *c, int lumped, const casadi_real *x,
   casadi_real *res[1];
   int lqr = c->controller == TWR_LQR;
   const casadi_real *pitch_gains = lqr ? LQR_PITCH : BS_PITCH, *yaw_gains = lqr ? LQR_YAW : BS_YAW;
+  bench_begin();
   arg[0] = x;
   arg[1] = yd;
   arg[2] = lumped ? c->k_pitch : pitch_gains;
   res[0] = &u[0];
-  bench_begin();
   if (lumped)
     lqr ? twr_state_feedback_pitch_lumped(arg, res, 0, 0, 0)
         : twr_backstepping_pitch_lumped(arg, res, 0, 0, 0);

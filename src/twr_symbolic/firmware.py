@@ -167,11 +167,14 @@ def _image(
     library: Path,
     runtime_c: Path,
     flags: list[str],
+    estimator: str,
 ) -> tuple[int, int]:
-    """(flash, RAM) in bytes of the example firmware linked with the library."""
+    """(flash, RAM) in bytes of the example firmware, on ``estimator``, linked with the
+    library."""
     image = folder / "twr_firmware_example.elf"
-    _run([cc, *target.flags, *FLAGS, *flags, f"-I{include}", *_LINK,
-          str(runtime_c / _EXAMPLE), str(library), "-lm", "-o", str(image)])  # fmt: skip
+    _run([cc, *target.flags, *FLAGS, *flags, f"-DESTIMATOR={estimator.upper()}",
+          f"-I{include}", *_LINK, str(runtime_c / _EXAMPLE), str(library), "-lm", "-o",
+          str(image)])  # fmt: skip
     text, data, bss = (int(v) for v in _run([size, str(image)]).splitlines()[1].split()[:3])
     return text + data, data + bss
 
@@ -211,7 +214,8 @@ def build(out: Path, generated_c: Path, runtime_c: Path, estimators=DEFAULT_ESTI
         lines += [
             f"{target.name}: {library} (single precision; estimators: {', '.join(estimators)})",
             "",
-            "| function | code [B] | own stack frame [B] | worst-case stack [B] |",
+            "| function | code [B] | own stack frame [B] "
+            "| worst-case stack, the C library's frames not counted [B] |",
             "|---|---|---|---|",
             *(
                 f"| `{name}` | {sizes[name]} | {frames.get(name, 0)} | {stacks.get(name, 0)} |"
@@ -219,15 +223,18 @@ def build(out: Path, generated_c: Path, runtime_c: Path, estimators=DEFAULT_ESTI
             ),
             f"| all of {', '.join(o.name for o in objects)} | {sum(sizes.values())} | — | — |",
             "",
-            f"Worst-case stacks count the C library's {', '.join(sorted(outside))} as 0 B. "
-            "A generated function that only jumps to its body shows a few bytes of code: "
-            "the linked image below is the flash a firmware needs.",
+            f"Worst-case stacks count the C library's {', '.join(sorted(outside))} as 0 B "
+            "(newlib's atan2f, in start, takes 32 B more). An interrupt that calls the step "
+            "adds its own frame and the exception frame the core pushes (32 B, 104 B with "
+            "the FPU's registers). A generated function that only jumps to its body shows a "
+            "few bytes of code: the linked image below is the flash a firmware needs.",
         ]
         if target.prefix:
             flash, ram = _image(target, cc, _tool(target, "size"), folder, include, library,
-                                runtime_c, flags)  # fmt: skip
+                                runtime_c, flags, estimators[0])  # fmt: skip
             lines.append(
-                f"Linked with {_EXAMPLE} (start-up, a 1 kHz interrupt) and the C library: "
+                f"Linked with {_EXAMPLE} (on the {estimators[0]} estimator; its start-up and "
+                "1 kHz interrupt, without a vector table or C start-up code) and the C library: "
                 f"{flash} B of flash (code, constants, initial data), {ram} B of RAM "
                 "(the controller's record included), besides the stack."
             )

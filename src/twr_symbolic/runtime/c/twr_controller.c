@@ -19,6 +19,9 @@ static const casadi_real ACC_RANGE = (casadi_real)156.9064;
 /* Not NaN and not infinite (either makes v - v a NaN); a macro, so that a size-optimised
  * build does not call it. */
 #define FINITE(v) ((v) - (v) == 0)
+#if defined(__FINITE_MATH_ONLY__) && __FINITE_MATH_ONLY__
+#error "twr_controller.c needs NaN and infinity: build it without -ffast-math / -ffinite-math-only"
+#endif
 
 /* k of a law from its gains; 0 unless it fits and the generated function succeeds. */
 static int law_k(const twr_lumped_pair *pair, const casadi_real *gains, casadi_real *k) {
@@ -45,6 +48,7 @@ int twr_controller_init(twr_controller *c, const twr_controller_config *config) 
   const twr_estimator_pair *pair = NULL;
   long n_e = 0;
   int i;
+  if (c) c->started = 0; /* a refused configuration leaves a record that will not run */
   if (!c || !config || config->controller < 0 || config->controller >= TWR_N_CONTROLLERS ||
       config->estimator < 0 || config->estimator >= TWR_N_ESTIMATORS || !config->p ||
       !config->pitch_gains || !config->yaw_gains || config->encoder_counts < 1 ||
@@ -60,6 +64,10 @@ int twr_controller_init(twr_controller *c, const twr_controller_config *config) 
   }
   for (i = 0; i < TWR_N_PARAMETERS; ++i)
     if (!FINITE(config->p[i])) return TWR_BAD_CONFIG;
+  for (i = 0; i < TWR_N_PITCH_GAINS; ++i)
+    if (!FINITE(config->pitch_gains[i])) return TWR_BAD_CONFIG;
+  for (i = 0; i < TWR_N_YAW_GAINS; ++i)
+    if (!FINITE(config->yaw_gains[i])) return TWR_BAD_CONFIG;
   for (i = 0; i < n_e; ++i)
     if (!FINITE(config->estimator_constants[i])) return TWR_BAD_CONFIG;
   memset(c, 0, sizeof *c);
@@ -126,6 +134,7 @@ int twr_controller_act(twr_controller *c, const casadi_real *x, const casadi_rea
                        const casadi_real *phid, casadi_real *v) {
   casadi_real u1 = 0, u2 = 0;
   int clipped = 0;
+  if (!FINITE(x[TWR_X_PSI])) return off(c, v, TWR_FAILED);
   if (!(TWR_MATH(fabs)(x[TWR_X_PSI]) <= TWR_FALL_ANGLE)) return off(c, v, TWR_FALLEN);
   if (apply_law(&PITCH_LAWS[c->controller], x, yd, c->k_pitch, &u1) ||
       apply_law(&YAW_LAWS[c->controller], x + TWR_N_PITCH_STATE, phid, c->k_yaw, &u2) ||

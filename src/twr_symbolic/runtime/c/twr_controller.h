@@ -68,7 +68,8 @@ typedef struct {
   casadi_real quantum, v_max;
 } twr_controller;
 
-/* Checks and copies the configuration, computes the laws' coefficients once.
+/* Checks and copies the configuration (every number finite), computes the laws'
+ * coefficients once.
  * Returns TWR_OK, TWR_BAD_CONFIG (also for an estimator the image was built without,
  * -DTWR_LINK_<NAME>=0) or TWR_FAILED. */
 int twr_controller_init(twr_controller *c, const twr_controller_config *config);
@@ -88,7 +89,8 @@ int twr_controller_step(twr_controller *c, const twr_measurement *m, const casad
 
 /* The laws and the mixing alone, on a state x[TWR_N_STATE] (TWR_X_* order) the caller
  * has from elsewhere; what twr_controller_step does after its estimator. Returns
- * TWR_OK, TWR_SATURATED, or with v = 0: TWR_FALLEN, TWR_FAILED. */
+ * TWR_OK, TWR_SATURATED, or with v = 0: TWR_FALLEN, TWR_FAILED (also for a tilt that is
+ * not a number). */
 int twr_controller_act(twr_controller *c, const casadi_real *x, const casadi_real *yd,
                        const casadi_real *phid, casadi_real *v);
 

@@ -147,9 +147,11 @@ int main(int argc, char **argv) {
     fprintf(stderr, "twr_demo: the simulation failed (status %ld)\n", done);
     return 2;
   }
-  printf("# twr_demo: %s on the %s estimate, exact plant, controllers and plant for %s (%s), "
+  printf("# twr_demo: %s on the %s%s, exact plant, controllers and plant for %s (%s), "
          "psi0 %g rad\n",
-         CONTROLLERS[law], ESTIMATORS[estimator], TWR_PARAMETER_SOURCE, TWR_PARAMETER_HASH, psi0);
+         CONTROLLERS[law], estimator == TWR_ESTIMATOR_NONE ? "exact state" : ESTIMATORS[estimator],
+         estimator == TWR_ESTIMATOR_NONE ? "" : " estimate", TWR_PARAMETER_SOURCE,
+         TWR_PARAMETER_HASH, psi0);
   printf("t,%s,%s,status\n", TWR_LOOP_STATE_NAMES, TWR_INPUT_NAMES);
   for (k = 0; k <= done; ++k) {
     int i;

@@ -12,6 +12,12 @@
 #ifndef ENCODER_COUNTS
 #define ENCODER_COUNTS 360 /* counts per wheel revolution of your encoders */
 #endif
+/* The estimator: KALMAN, COMPLEMENTARY or EKF (one the library links). */
+#ifndef ESTIMATOR
+#define ESTIMATOR KALMAN
+#endif
+#define CONCATENATE_(a, b) a##b
+#define CONCATENATE(a, b) CONCATENATE_(a, b)
 
 /* --- the board (stand-ins) ------------------------------------------------------- */
 static volatile long encoder_register[2];
@@ -44,10 +50,10 @@ static int controller_init(void) {
   static const casadi_real p[TWR_N_PARAMETERS] = TWR_PARAMETERS;
   static const casadi_real pitch[TWR_N_PITCH_GAINS] = TWR_BACKSTEPPING_PITCH_C;
   static const casadi_real yaw[TWR_N_YAW_GAINS] = TWR_BACKSTEPPING_YAW_C;
-  static const casadi_real e[] = TWR_KALMAN_E;
+  static const casadi_real e[] = CONCATENATE(CONCATENATE(TWR_, ESTIMATOR), _E);
   twr_controller_config config;
   config.controller = TWR_BACKSTEPPING;
-  config.estimator = TWR_ESTIMATOR_KALMAN;
+  config.estimator = CONCATENATE(TWR_ESTIMATOR_, ESTIMATOR);
   config.p = p;
   config.pitch_gains = pitch;
   config.yaw_gains = yaw;

@@ -4,9 +4,15 @@
 #include <math.h>
 #include <string.h>
 
-/* The nearest whole count of an encoder reading y (a multiple of q). */
-static long counts(casadi_real y, casadi_real q) {
-  return (long)TWR_MATH(floor)(y / q + (casadi_real)0.5);
+/* The nearest whole count of an encoder reading y (a multiple of q); 0 if y is not a
+ * number or beyond a long's range (a diverged simulation, stopped by the caller). */
+static long counts(casadi_real y, casadi_real q, int *bad) {
+  casadi_real c = TWR_MATH(floor)(y / q + (casadi_real)0.5);
+  if (!(TWR_MATH(fabs)(c) < (casadi_real)1e9)) {
+    *bad = 1;
+    return 0;
+  }
+  return (long)c;
 }
 
 /* The errors added to [gyro_y, acc_x, acc_z]: the biases and one noise row. */
@@ -26,10 +32,11 @@ long twr_sim_run(const twr_loop_settings *robot, const twr_controller_config *co
   casadi_real v_before[TWR_N_INPUTS] = {0};
   twr_controller c;
   twr_robot plant;
-  int i, status, estimated;
+  int i, status, estimated, bad = 0;
   long k;
   *fell = 0;
-  if (!robot || !config || robot->encoder_counts < 1 || !robot->sensor_bias)
+  if (!robot || !config || robot->encoder_counts < 1 || !robot->sensor_bias ||
+      config->encoder_counts != robot->encoder_counts)
     return TWR_INVALID_SETTINGS;
   if ((status = twr_robot_init(&plant, robot)) != 0) return status;
   if (twr_controller_init(&c, config) != TWR_OK) return TWR_INVALID_SETTINGS;
@@ -49,8 +56,9 @@ long twr_sim_run(const twr_loop_settings *robot, const twr_controller_config *co
     imu[0] = y[TWR_Y_GYRO_Y];
     imu[1] = y[TWR_Y_ACC_X];
     imu[2] = y[TWR_Y_ACC_Z];
-    if (twr_controller_start(&c, imu, (casadi_real)counts(y[TWR_Y_ENC_L], q),
-                             (casadi_real)counts(y[TWR_Y_ENC_R], q)) != TWR_OK)
+    if (twr_controller_start(&c, imu, (casadi_real)counts(y[TWR_Y_ENC_L], q, &bad),
+                             (casadi_real)counts(y[TWR_Y_ENC_R], q, &bad)) != TWR_OK ||
+        bad)
       return TWR_INVALID_SETTINGS;
   }
   for (k = 0; k < n; ++k) {
@@ -61,8 +69,9 @@ long twr_sim_run(const twr_loop_settings *robot, const twr_controller_config *co
       twr_measurement m;
       errors(robot, gyro_bias, noise ? noise + TWR_N_NOISE * (k + 1) : quiet, error);
       if (twr_robot_read(&plant, now, v_before, error, y)) return TWR_FUNCTION_FAILED;
-      m.enc_l = counts(y[TWR_Y_ENC_L], q);
-      m.enc_r = counts(y[TWR_Y_ENC_R], q);
+      m.enc_l = counts(y[TWR_Y_ENC_L], q, &bad);
+      m.enc_r = counts(y[TWR_Y_ENC_R], q, &bad);
+      if (bad) return TWR_FUNCTION_FAILED;
       m.gyro_y = y[TWR_Y_GYRO_Y];
       m.acc_x = y[TWR_Y_ACC_X];
       m.acc_z = y[TWR_Y_ACC_Z];

@@ -20,8 +20,9 @@ extern "C" {
 #endif
 
 /* Runs n samples from x0 (TWR_N_STATE values) of the robot described by `robot`'s
- * plant, p, sample_period, substeps, encoder_counts (>= 1), mount and sensor_bias (its
- * other fields are the controller's, and unused) under the controller `config`.
+ * plant, p, sample_period, substeps, encoder_counts (>= 1, the controller's too), mount
+ * and sensor_bias (its other fields are the controller's, and unused) under the
+ * controller `config`.
  * yd, phid, noise, states and voltages as for twr_loop_run (noise may be NULL);
  * statuses (n values, or NULL) gets each step's status. Returns the number of samples
  * done (n unless the robot fell; then *fell = 1), TWR_INVALID_SETTINGS (also when the
