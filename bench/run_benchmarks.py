@@ -15,6 +15,7 @@ import bench_closed_loop
 import bench_codegen
 import bench_estimation
 import bench_firmware
+import bench_identification
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -25,6 +26,7 @@ BENCHMARKS = (
     bench_estimation,
     bench_backstepping,
     bench_firmware,
+    bench_identification,
 )
 
 

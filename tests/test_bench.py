@@ -136,3 +136,11 @@ def test_the_firmware_counts_are_exact_and_add_up(quick):
         for estimator in ("complementary", "kalman", "ekf"):
             assert regions[f"{controller} step {estimator}"][0] > act
     assert "B of flash" in data["report"]
+
+
+@pytest.mark.slow
+def test_the_identification_benchmark_fits_its_log(quick):
+    """Even on 2 s the fit converges and every interval is a real interval."""
+    data = quick["bench_identification"]
+    assert data["status"] == "Solve_Succeeded" and data["wall"] > 0
+    assert all(np.isfinite(data["half_width"])) and sum(data["covered"]) >= len(data["covered"]) - 2

@@ -74,7 +74,7 @@ def test_the_import_contracts_hold_and_can_fail(tmp_path):
     lint = Path(sys.executable).with_name("lint-imports")
     kept = subprocess.run([lint], cwd=ROOT, capture_output=True, text=True, check=False)
     assert kept.returncode == 0, kept.stdout
-    assert "7 kept, 0 broken" in kept.stdout
+    assert "8 kept, 0 broken" in kept.stdout
     shutil.copytree(ROOT / "src", tmp_path / "src")
     shutil.copy(ROOT / "pyproject.toml", tmp_path)
     with open(tmp_path / "src/twr_symbolic/runtime/loop.py", "a") as module:

@@ -40,7 +40,12 @@ from .runtime import loop as runtime
 from .runtime.artefacts import BACKENDS
 from .sensor_settings import SensorSettings
 from .studies import demo, robots, robustness, scenarios
-from .studies.scenarios import CONTACT_SCENARIOS, ENGINES, SCENARIOS
+from .studies.scenarios import (
+    CONTACT_SCENARIOS,
+    ENGINES,
+    IDENTIFICATION_SCENARIOS,
+    SCENARIOS,
+)
 
 __all__ = ["main"]
 
@@ -217,9 +222,11 @@ def _parser() -> argparse.ArgumentParser:
         "simulate", parents=[robot, folder, loop], help="run one closed-loop scenario"
     )
     sim.add_argument(
-        "--scenario", choices=(*SCENARIOS, *CONTACT_SCENARIOS), default="balance",
+        "--scenario", choices=(*SCENARIOS, *CONTACT_SCENARIOS, *IDENTIFICATION_SCENARIOS),
+        default="balance",
         help="balance from a tilt, sine tracking, a yaw ramp, X-Y motion; on the mujoco "
-        "plant also a slope, a step in the floor, low friction (default: balance)",
+        "plant also a slope, a step in the floor, low friction; excitation (multisines on "
+        "the flat output and the heading, for a log to identify from; default: balance)",
     )  # fmt: skip
     sim.add_argument(
         "--controller", choices=CONTROLLERS, default="backstepping",
@@ -253,6 +260,37 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument(
         "--backend", choices=BACKENDS, default="casadi",
         help="the generated functions the Python engine calls (default: casadi)",
+    )  # fmt: skip
+    sim.add_argument(
+        "--write-log", type=Path, default=None, metavar="CSV",
+        help="also write what the robot measured and was driven with, as a robot's log for "
+        "`identify` (default: none; needs --estimator)",
+    )  # fmt: skip
+
+    ide = commands.add_parser(
+        "identify", help="fit a robot's parameters to its log and write a parameter file"
+    )
+    ide.add_argument(
+        "--log", type=Path, required=True, metavar="CSV",
+        help="the robot's log to fit (default: none, required)",
+    )  # fmt: skip
+    ide.add_argument(
+        "--params", default=parameters.DEFAULT_PRESET, metavar="NAME_OR_TOML",
+        help=f"the robot: a preset ({presets}) or a TOML file (default: "
+        f"{parameters.DEFAULT_PRESET}; the guess the fit starts from)",
+    )  # fmt: skip
+    ide.add_argument(
+        "--output", type=Path, required=True, metavar="TOML",
+        help="the file to write (default: none, required; the fitted parameter file, which "
+        "regenerate --params takes)",
+    )  # fmt: skip
+    ide.add_argument(
+        "--free", default=None, metavar="LIST",
+        help="the parameters to fit, comma-separated (default: all a log can determine)",
+    )  # fmt: skip
+    ide.add_argument(
+        "--interval", type=float, default=0.02, metavar="S",
+        help="the multiple-shooting interval [s] (default: 0.02)",
     )  # fmt: skip
 
     dem = commands.add_parser(
@@ -293,7 +331,7 @@ def _parser() -> argparse.ArgumentParser:
     )  # fmt: skip
     model.add_argument(
         "--output", type=Path, default=None, metavar="FILE",
-        help="the MJCF file to write (default: standard output)",
+        help="the file to write (default: standard output; the MJCF model)",
     )  # fmt: skip
     model.add_argument(
         "--slope", type=float, default=0.0, metavar="RAD",
@@ -418,10 +456,33 @@ def _report(args: argparse.Namespace) -> None:
     _warn(warnings)
 
 
+def _identify(args: argparse.Namespace) -> None:
+    from .identification import identify
+
+    guess = parameters.load(args.params)
+    free = None if args.free is None else [n.strip() for n in args.free.split(",") if n.strip()]
+    interval = number_setting("interval", args.interval, 0.0, 1.0, unit="s", low_open=True)
+    analysis, result, log = identify.identify(
+            args.log, guess, free=free, interval=interval,
+        progress=lambda line: print(f"identify: {line}", file=sys.stderr, flush=True),
+    )  # fmt: skip
+    identify.write(args.output, identify.parameter_file(result, args.log))
+    print(identify.report(analysis, result, log, args.log))
+    print(f"wrote {args.output}: make regenerate-model PARAMS={args.output}")
+
+
 def _simulate(args: argparse.Namespace) -> None:
     if args.plot is not None:
         _require_matplotlib()
         outputs.check_folder(args.plot)
+    if args.write_log is not None:
+        if args.estimator == "none":
+            raise InputError("--write-log needs --estimator: a run on the exact state "
+                             "simulates no IMU to log")  # fmt: skip
+        if args.plant in runtime.PHYSICS_PLANTS:
+            raise InputError(f"--write-log is for the generated plants, not {args.plant}")
+        if args.write_log.is_dir():
+            raise InputError(f"--write-log {args.write_log} is a folder, not a file")
     folder = _folder(args)
     plant = None if args.plant_params is None else parameters.load(args.plant_params)
     sensors = runtime.Sensors(
@@ -439,6 +500,17 @@ def _simulate(args: argparse.Namespace) -> None:
         sensors=sensors, estimator=args.estimator, directory=folder, max_samples=max_samples,
     )  # fmt: skip
     summary = {**result.summary(), "artefacts": artefacts.provenance(folder)}
+    if args.write_log is not None:
+        from .runtime import log as logs
+
+        robot = plant or artefacts.robot(folder)
+        design = artefacts.robot(folder)
+        logs.write(args.write_log, logs.from_run(
+            result.trajectory, result.settings, artefacts.parameter_vector(robot, folder),
+            parameters=f"{design.label} ({design.digest()})", directory=folder,
+            source=f"twr-symbolic simulate: {args.scenario}, {args.plant} plant ({robot.label}), "
+            f"{args.controller} on the {args.estimator} estimate",
+        ))  # fmt: skip
     if args.plot is not None:
         from .studies import figures
 
@@ -574,6 +646,7 @@ def main(argv: list[str] | None = None) -> int:
                 "demo": _demo,
                 "robustness": _robustness,
                 "mjcf": _mjcf,
+                "identify": _identify,
             }[args.command](args)
     except InputError as exc:
         _error(str(exc))

@@ -80,6 +80,7 @@ __all__ = [
     "controller_gains",
     "estimated_inputs",
     "estimation",
+    "readings",
     "run",
     "run_inputs",
     "sensor_mount",
@@ -666,6 +667,29 @@ def estimated_inputs(settings: LoopSettings, p, n: int, directory=None, given=No
     imu = sensors.imu
     bias = np.array([imu.gyro_initial_bias, imu.accel_bias, imu.accel_bias])
     return chosen, noise, mount, bias
+
+
+def readings(trajectory: Trajectory, settings: LoopSettings, p, directory=None) -> np.ndarray:
+    """(n, 5) the readings y_k an estimated run's estimator was given, rebuilt.
+
+    As the loops read them: the generated sensors at x_k with the accelerations under
+    v_(k−1), the run's true gyro bias and noise rows, the accelerometer's offset, the
+    encoders quantized (in radians); before any delay. ``p`` is the simulated robot's.
+    """
+    if trajectory.estimate is None:
+        raise SettingsError("a run without an estimator simulates no IMU: it has no readings")
+    n, h, sensors = len(trajectory.v), settings.sample_period, settings.sensors
+    noise = sensors.noise_rows(n, h, settings.estimator)
+    read = _reading(sensors.estimated_counts(), "casadi", directory).map(n)
+    plant = _plant(settings.plant, "casadi", directory).map(n)
+    x = trajectory.x[:n].T
+    v_before = np.column_stack([np.zeros(len(layout.INPUTS)), trajectory.v[: n - 1].T])
+    p = np.asarray(p, dtype=float)
+    xdot = plant(x, v_before, p)
+    acc = sensors.imu.accel_bias + noise[1:, 1:3].T
+    gyro = trajectory.estimate[:n, -1] + noise[1:, 0]
+    y = read(x, xdot, p, sensor_mount(sensors, directory), gyro[None, :], acc)
+    return np.array(y).T
 
 
 def _run_estimated(x0, yd, phid, settings, p, gains, backend, directory, given):

@@ -39,6 +39,8 @@ from . import metrics, robots
 
 __all__ = [
     "CONTACT_SCENARIOS",
+    "EXCITATION",
+    "IDENTIFICATION_SCENARIOS",
     "METRICS",
     "SCENARIOS",
     "Result",
@@ -52,6 +54,16 @@ __all__ = [
 ]
 
 SCENARIOS = ("balance", "sine", "yaw-ramp", "xy")
+#: For identification (``twr-symbolic identify``): ``excitation`` balances while the flat
+#: output and the heading follow multisines (:data:`EXCITATION`), so that a log of it
+#: moves every parameter a fit determines; turning while tilting reaches the coupling
+#: of pitch and yaw.
+IDENTIFICATION_SCENARIOS = ("excitation",)
+#: (amplitude, frequency [Hz], phase) of each sine: the flat output [rad], the heading [rad].
+EXCITATION = {
+    "flat": ((0.15, 0.23, 0.0), (0.08, 0.61, 1.1), (0.04, 1.37, 2.3), (0.02, 2.9, 0.4)),
+    "heading": ((0.8, 0.17, 0.0), (0.4, 0.53, 1.9), (0.15, 1.21, 0.7)),
+}
 #: What contact adds, on a physics engine's plant only: the floor of each (MJCF options,
 #: ``twr_symbolic.physics.mjcf``). ``slope``: balance from upright on a 0.05 rad (2.9°)
 #: incline; ``step``: forward at ``FORWARD_SPEED`` into a 1 cm step 0.3 m ahead;
@@ -97,6 +109,7 @@ _PSI, _PHI = layout.STATE.index("psi"), layout.STATE.index("phi")
 #: The closed loops: the Python runtime over CasADi functions, or the plain-C loop.
 ENGINES = ("python", "c")
 DURATION = {
+    "excitation": 30.0,
     "balance": 3.0, "sine": 8.0, "yaw-ramp": 5.0, "xy": 4 * np.pi,
     "slope": 5.0, "step": 5.0, "low-friction": 4 * np.pi,
 }  # fmt: skip
@@ -148,11 +161,19 @@ def flat_coefficients(directory=None) -> np.ndarray:
 
 
 def _check_scenario(scenario: str) -> None:
-    if scenario not in (*SCENARIOS, *CONTACT_SCENARIOS):
-        raise SettingsError(
-            f"unknown scenario {scenario!r} "
-            f"(expected one of {', '.join((*SCENARIOS, *CONTACT_SCENARIOS))})"
-        )
+    known = (*SCENARIOS, *CONTACT_SCENARIOS, *IDENTIFICATION_SCENARIOS)
+    if scenario not in known:
+        raise SettingsError(f"unknown scenario {scenario!r} (expected one of {', '.join(known)})")
+
+
+def _multisine(t: np.ndarray, sines, derivatives: int) -> np.ndarray:
+    """(n, derivatives) Σ A sin(w t + φ) and its derivatives (exact)."""
+    out = np.zeros((len(t), derivatives))
+    for amplitude, frequency, phase in sines:
+        w = 2 * np.pi * frequency
+        for k in range(derivatives):
+            out[:, k] += amplitude * w**k * np.sin(w * t + phase + k * np.pi / 2)
+    return out
 
 
 def follows(scenario: str) -> str:
@@ -177,6 +198,9 @@ def references(scenario: str, t: np.ndarray, params: Mapping[str, float], direct
             yd[:, k] = SINE_AMPLITUDE * w**k * np.sin(w * t + k * np.pi / 2)
     if scenario in ("yaw-ramp", "xy"):
         phid[:, 0], phid[:, 1] = YAW_RATE * t, YAW_RATE
+    if scenario == "excitation":
+        yd[:] = _multisine(t, EXCITATION["flat"], yd.shape[1])
+        phid[:] = _multisine(t, EXCITATION["heading"], phid.shape[1])
     if scenario in ("xy", "forward"):
         theta = layout.PITCH_STATE.index("theta")
         slope = flat_coefficients(directory)[theta] * FORWARD_SPEED / params["R"]
@@ -342,7 +366,7 @@ def tracked_signal(
     scenario = follows(scenario)
     if scenario == "balance":
         return tr.x[:n, _PSI], psi0 if psi0 else 1.0
-    if scenario in ("sine", "forward"):
+    if scenario in ("sine", "forward", "excitation"):
         if flat is None:
             raise SettingsError(
                 f"the {scenario} scenario's tracked signal needs flat (flat_coefficients())"
@@ -350,13 +374,16 @@ def tracked_signal(
         error = tr.x[:n, : len(flat)] @ flat - tr.yd[:, 0]
         if scenario == "sine":
             return error, SINE_AMPLITUDE
+        if scenario == "excitation":
+            return error, sum(amplitude for amplitude, _, _ in EXCITATION["flat"])
         return error, max(abs(tr.yd[-1, 0]), 1e-12) if n else 1.0
     final = YAW_RATE * DURATION[scenario] if n == 0 else max(abs(tr.phid[-1, 0]), 1e-12)
     return tr.x[:n, _PHI] - tr.phid[:, 0], final
 
 
 def _tracked(scenario: str, tr: Trajectory, psi0: float, directory) -> tuple[np.ndarray, float]:
-    flat = flat_coefficients(directory) if follows(scenario) in ("sine", "forward") else None
+    tracks_flat = follows(scenario) in ("sine", "forward", "excitation")
+    flat = flat_coefficients(directory) if tracks_flat else None
     return tracked_signal(scenario, tr, psi0, flat)
 
 

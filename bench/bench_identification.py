@@ -1,0 +1,94 @@
+"""Identification benchmark: the wall time of a fit, and what it recovers.
+
+The ``table-i`` robot (the "real" one) under the ``excitation`` scenario with the default
+sensors (LQR on the Kalman filter, C loop), logged; ``identify`` from the ``paper``
+guess (the fitted set of the identifiability analysis, multiple shooting with 20 ms
+intervals, IPOPT). The figures: wall time and iterations, and each determined
+combination's error against the truth.
+
+Part of ``make bench``; ``python bench/bench_identification.py [--quick]`` prints this
+section alone (``--quick``: a 2 s log).
+"""
+
+from __future__ import annotations
+
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+from bench_codegen import section_main
+
+from twr_symbolic import generated, parameters, runtime
+from twr_symbolic.identification import identify
+from twr_symbolic.runtime import cloop
+from twr_symbolic.runtime import log as logs
+from twr_symbolic.studies import scenarios
+
+TRUTH, GUESS = "table-i", "paper"
+
+
+def measure(quick: bool) -> dict:
+    """One fit of a 30 s log (``quick``: 2 s)."""
+    duration = 2.0 if quick else 30.0
+    truth = parameters.load(TRUTH)
+    settings = runtime.LoopSettings(
+        controller="lqr", estimator="kalman", sensors=runtime.Sensors(seed=3)
+    )
+    n = round(duration / settings.sample_period)
+    t = np.arange(n) * settings.sample_period
+    yd, phid = scenarios.references("excitation", t, generated.robot().as_dict())
+    run = cloop.run(np.zeros(6), yd, phid, settings, truth, runtime.controller_gains("lqr"))
+    p_true = generated.parameter_vector(truth)
+    with tempfile.TemporaryDirectory() as tmp:
+        path = logs.write(Path(tmp) / "run.csv",
+                          logs.from_run(run, settings, p_true, parameters=GUESS))  # fmt: skip
+        start = time.perf_counter()
+        _, result, _ = identify.identify(path, parameters.load(GUESS))
+        wall = time.perf_counter() - start
+    k_true = np.array(generated.load("twr_lumped_parameters_exact")(p_true)).ravel()
+    truth_ratios = k_true[result.ratio_indices] / k_true[result.reference]
+    interval = result.ratio_interval()
+    return {
+        "duration": duration,
+        "wall": wall,
+        "iterations": result.iterations,
+        "status": result.status,
+        "names": [result.k_names[i] for i in result.ratio_indices],
+        "reference": result.k_names[result.reference],
+        "error": (result.ratios() / truth_ratios - 1).tolist(),
+        "half_width": ((interval[:, 1] - interval[:, 0]) / 2 / result.ratios()).tolist(),
+        "covered": ((interval[:, 0] <= truth_ratios) & (truth_ratios <= interval[:, 1])).tolist(),
+    }
+
+
+def section(data: dict) -> str:
+    """This benchmark's part of docs/benchmarks.md."""
+    lines = [
+        "## Identification (a fit from a log)",
+        "",
+        f"`identify` on a {data['duration']:g} s log of the table-i robot under the "
+        "excitation (default sensors), from the paper guess: "
+        f"{data['wall']:.1f} s wall time ({data['status']}; a first fit of the first "
+        f"{identify.WARM_UP:g} s, then the whole log: {data['iterations']} iterations in "
+        "the last), on one machine's two cores.",
+        "",
+        "| combination | error against the truth | 95 % half-width | covered |",
+        "|---|---|---|---|",
+    ]
+    for name, error, width, covered in zip(data["names"], data["error"], data["half_width"],
+                                           data["covered"]):  # fmt: skip
+        if width < 1e-12:
+            continue  # fixed by the measured parameters
+        lines.append(f"| {name} / {data['reference']} | {100 * error:+.2f} % | "
+                     f"{100 * width:.2f} % | {'yes' if covered else 'no'} |")  # fmt: skip
+    lines += ["", "No target for the time; the recovery goal: within 2 %.", ""]
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    return section_main(measure, section, __doc__.splitlines()[0], argv)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,238 @@
+"""Robot logs: what a robot measured and what it was driven with, one row per sample.
+
+A log is a CSV file: comment lines starting with ``#`` (the metadata, ``# key = value``,
+values in JSON), then a header naming each column with its unit, then one row per
+sample k at t_k = k h::
+
+    # twr-symbolic log, format 1
+    # sample_period = 0.001
+    # encoder_counts = 360
+    # v_max = 8.0
+    # parameters = "paper (sha256:b71b5de0ffd6…)"
+    # sensors = {"gyro_noise_density": 8.7e-05, …}
+    # source = "twr-symbolic simulate: exact plant, backstepping on the kalman estimate"
+    t [s],v_l [V],v_r [V],enc_l [count],enc_r [count],gyro_y [rad/s],acc_x [m/s^2],acc_z [m/s^2]
+
+Row k holds the readings taken at t_k (before the new voltage: the accelerometer reads
+the accelerations under the voltages of row k − 1) and the voltages applied over
+[t_k, t_k + h). The encoders count each wheel's angle relative to the body
+(``encoder_counts`` per revolution), the IMU is in the body frame of the sensor model
+(``layout.MEASUREMENTS``). ``parameters`` names the parameter set the controller ran
+with; ``sensors`` is a :class:`~twr_symbolic.sensor_settings.SensorSettings` (its noise
+densities weight the fit).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .. import layout
+from ..errors import InputError
+from ..sensor_settings import SensorSettings
+from . import loop
+
+__all__ = ["COLUMNS", "FORMAT", "MIN_SAMPLES", "Log", "LogError", "from_run", "read", "write"]
+
+FORMAT = "twr-symbolic log, format 1"
+#: (name, unit) of each column, in order: time, the inputs, the readings.
+COLUMNS = (
+    ("t", "s"),
+    *((name, "V") for name in layout.INPUTS),
+    ("enc_l", "count"),
+    ("enc_r", "count"),
+    ("gyro_y", "rad/s"),
+    ("acc_x", "m/s^2"),
+    ("acc_z", "m/s^2"),
+)
+#: The fewest samples a log can have (shorter logs cannot determine a robot).
+MIN_SAMPLES = 500
+_REQUIRED = ("sample_period", "encoder_counts", "v_max", "sensors")
+
+
+class LogError(InputError):
+    """A log that cannot be read or used, with what is wrong in it."""
+
+
+@dataclass(frozen=True)
+class Log:
+    """A robot's log (see the module's description).
+
+    Attributes
+    ----------
+    t, v, counts, imu
+        (n,) times [s], (n, 2) voltages [v_l, v_r] [V], (n, 2) encoder counts
+        [enc_l, enc_r], (n, 3) [gyro_y, acc_x, acc_z] [rad/s, m/s², m/s²].
+    sample_period, encoder_counts, v_max, sensors, parameters, source
+        The metadata.
+    """
+
+    t: np.ndarray
+    v: np.ndarray
+    counts: np.ndarray
+    imu: np.ndarray
+    sample_period: float
+    encoder_counts: int
+    v_max: float
+    sensors: SensorSettings
+    parameters: str = ""
+    source: str = ""
+
+    @property
+    def n(self) -> int:
+        return len(self.t)
+
+    def readings(self) -> np.ndarray:
+        """(n, 5) y in ``layout.MEASUREMENTS`` order, the encoders in radians."""
+        q = 2 * math.pi / self.encoder_counts
+        y = np.empty((self.n, len(layout.MEASUREMENTS)))
+        order = {name: i for i, name in enumerate(layout.MEASUREMENTS)}
+        for j, name in enumerate(("gyro_y", "acc_x", "acc_z")):
+            y[:, order[name]] = self.imu[:, j]
+        y[:, order["enc_l"]] = self.counts[:, 0] * q
+        y[:, order["enc_r"]] = self.counts[:, 1] * q
+        return y
+
+
+def from_run(
+    trajectory, settings, p, *, parameters: str = "", source: str = "", directory=None
+) -> Log:
+    """The log a robot would have written on an estimated run: its readings
+    (:func:`twr_symbolic.runtime.loop.readings`) and voltages; ``p`` is the simulated
+    robot's, ``parameters`` names the set the controller ran with."""
+    y = loop.readings(trajectory, settings, p, directory)
+    counts = settings.sensors.estimated_counts()
+    order = {name: i for i, name in enumerate(layout.MEASUREMENTS)}
+    encoders = y[:, [order["enc_l"], order["enc_r"]]] / (2 * math.pi / counts)
+    return Log(
+        t=trajectory.t[: len(trajectory.v)], v=trajectory.v,
+        counts=np.rint(encoders).astype(np.int64),
+        imu=y[:, [order["gyro_y"], order["acc_x"], order["acc_z"]]],
+        sample_period=settings.sample_period, encoder_counts=counts,
+        v_max=settings.v_max, sensors=dataclasses.replace(settings.sensors.imu,
+                                                          encoder_counts=counts),
+        parameters=parameters, source=source,
+    )  # fmt: skip
+
+
+def write(path: str | Path, log: Log) -> Path:
+    """Write ``log`` to ``path`` (CSV, the metadata in comment lines); the path."""
+    path = Path(path)
+    meta = {
+        "sample_period": log.sample_period,
+        "encoder_counts": log.encoder_counts,
+        "v_max": log.v_max,
+        "parameters": log.parameters,
+        "sensors": dataclasses.asdict(log.sensors),
+        "source": log.source,
+    }
+    lines = [f"# {FORMAT}", *(f"# {key} = {json.dumps(value)}" for key, value in meta.items())]
+    lines.append(",".join(f"{name} [{unit}]" for name, unit in COLUMNS))
+    rows = np.column_stack([log.t, log.v, log.counts, log.imu])
+    body = [
+        ",".join([f"{row[0]:.6f}", *(repr(float(v)) for v in row[1:3]),
+                  *(str(int(c)) for c in row[3:5]), *(repr(float(v)) for v in row[5:])])
+        for row in rows
+    ]  # fmt: skip
+    temporary = path.with_name(path.name + ".partial")
+    temporary.write_text("\n".join([*lines, *body]) + "\n")
+    temporary.replace(path)  # nothing half-written under the name
+    return path
+
+
+def _metadata(comments: list[str], path: Path) -> dict:
+    if not comments or comments[0] != FORMAT:
+        raise LogError(f"{path}: not a twr-symbolic log (its first line must be '# {FORMAT}')")
+    meta = {}
+    for line in comments[1:]:
+        key, sep, value = line.partition("=")
+        if not sep:
+            raise LogError(f"{path}: a metadata line must read '# key = value', got '# {line}'")
+        try:
+            meta[key.strip()] = json.loads(value)
+        except json.JSONDecodeError:
+            raise LogError(
+                f"{path}: the value of {key.strip()!r} is not JSON: {value.strip()}"
+            ) from None
+    missing = [key for key in _REQUIRED if key not in meta]
+    if missing:
+        raise LogError(f"{path}: the metadata lack {', '.join(missing)}")
+    return meta
+
+
+def read(path: str | Path) -> Log:
+    """The log at ``path``, checked.
+
+    Raises
+    ------
+    LogError
+        One message naming what is wrong: not a log, missing metadata, wrong or missing
+        columns or units, a value that is not a number, too few samples, times that do
+        not step by the sample period, encoder counts that are not whole.
+    """
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except (OSError, UnicodeDecodeError) as error:
+        raise LogError(f"cannot read the log {path}: {error}") from None
+    lines = text.splitlines()
+    comments = [line[1:].strip() for line in lines if line.startswith("#")]
+    data = [line for line in lines if line.strip() and not line.startswith("#")]
+    meta = _metadata(comments, path)
+    if not data:
+        raise LogError(f"{path}: no header line and no samples")
+    header = [cell.strip() for cell in data[0].split(",")]
+    expected = [f"{name} [{unit}]" for name, unit in COLUMNS]
+    if header != expected:
+        missing = [c for c in expected if c not in header]
+        extra = [c for c in header if c not in expected]
+        detail = "; ".join(
+            part for part in (
+                f"missing {', '.join(missing)}" if missing else "",
+                f"unexpected {', '.join(extra)}" if extra else "",
+                "" if missing or extra else "in another order",
+            ) if part
+        )  # fmt: skip
+        raise LogError(f"{path}: the columns must be {','.join(expected)} ({detail})")
+    rows = []
+    for number, line in enumerate(data[1:], start=1):
+        cells = line.split(",")
+        if len(cells) != len(COLUMNS):
+            raise LogError(f"{path}: sample {number} has {len(cells)} values, not {len(COLUMNS)}")
+        try:
+            values = [float(cell) for cell in cells]
+        except ValueError:
+            raise LogError(f"{path}: sample {number} holds a value that is not a number") from None
+        bad = [COLUMNS[i][0] for i, value in enumerate(values) if not math.isfinite(value)]
+        if bad:
+            raise LogError(f"{path}: sample {number} (t = {cells[0]}): {', '.join(bad)} not finite")
+        rows.append(values)
+    if len(rows) < MIN_SAMPLES:
+        raise LogError(f"{path}: {len(rows)} samples; a fit needs at least {MIN_SAMPLES}")
+    table = np.array(rows)
+    h = float(meta["sample_period"])
+    steps = np.diff(table[:, 0])
+    if not (h > 0 and np.allclose(steps, h, rtol=0, atol=max(1e-6, 1e-3 * h))):
+        worst = int(np.argmax(np.abs(steps - h)))
+        raise LogError(
+            f"{path}: the times must step by the sample period {h:g} s; samples {worst + 1} "
+            f"to {worst + 2} are {steps[worst]:g} s apart"
+        )
+    counts = table[:, 3:5]
+    if np.any(counts != np.round(counts)):
+        raise LogError(f"{path}: the encoder counts must be whole numbers")
+    try:
+        sensors = SensorSettings(**meta["sensors"])
+    except (TypeError, InputError) as error:
+        raise LogError(f"{path}: the sensors in the metadata: {error}") from None
+    return Log(
+        t=table[:, 0], v=table[:, 1:3], counts=counts.astype(np.int64), imu=table[:, 5:],
+        sample_period=h, encoder_counts=int(meta["encoder_counts"]),
+        v_max=float(meta["v_max"]), sensors=sensors, parameters=str(meta.get("parameters", "")),
+        source=str(meta.get("source", "")),
+    )  # fmt: skip
