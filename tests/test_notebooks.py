@@ -26,6 +26,7 @@ def test_the_notebooks_are_there():
         "07_robustness",
         "08_rigid_body_and_mujoco",
         "09_estimation",
+        "10_identification",
     ]
 
 
@@ -49,9 +50,19 @@ def _text(outputs: list[dict]) -> str:
     return "\n".join(parts)
 
 
+#: Notebooks run on the paper robot only: 10 fits and regenerates twice (a minute), and
+#: the tall robot adds nothing it does not show.
+PAPER_ONLY = {"10_identification"}
+CASES = [
+    pytest.param(path, robot, id=f"{robot}-{path.stem}")
+    for robot in ("paper", "tall")
+    for path in NOTEBOOKS
+    if robot == "paper" or path.stem not in PAPER_ONLY
+]
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("robot", ["paper", "tall"])
-@pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.stem for p in NOTEBOOKS])
+@pytest.mark.parametrize(("path", "robot"), CASES)
 def test_notebook_executes(path, robot, request, tmp_path, monkeypatch):
     """Every notebook runs without an error; from 02 on, it names the robot it shows.
 
