@@ -166,3 +166,18 @@ def test_a_manifest_whose_order_disagrees_with_its_functions_is_refused(tmp_path
     (copy / "manifest.json").write_text(json.dumps(info))
     with pytest.raises(artefacts.GeneratedError, match="input p of twr_plant_exact is"):
         artefacts.load("twr_plant_exact", directory=copy)
+
+
+def test_every_package_ships_in_the_wheel():
+    """pyproject.toml lists the packages by hand: each folder of the source with an
+    __init__.py must be among them (else an installed wheel lacks it)."""
+    import tomllib
+
+    root = Path(__file__).resolve().parents[1]
+    settings = tomllib.loads((root / "pyproject.toml").read_text())["tool"]["setuptools"]
+    listed = set(settings["packages"])
+    source = root / "src"
+    found = {
+        ".".join(init.parent.relative_to(source).parts) for init in source.rglob("__init__.py")
+    }
+    assert found <= listed, sorted(found - listed)

@@ -112,9 +112,12 @@ class Fit:
         return self.k[self.ratio_indices] / self.k[self.reference]
 
     def interval(self, level: float = 0.95) -> np.ndarray:
-        """(n, 2) intervals of the estimates at ``level`` (normal approximation)."""
-        z = _z(level)
-        return np.column_stack([self.estimate - z * self.std, self.estimate + z * self.std])
+        """(n, 2) intervals of the estimates at ``level`` (normal in their logarithm, as
+        they are fitted: always positive)."""
+        spread = _z(level) * self.std / self.estimate
+        with np.errstate(over="ignore"):
+            return np.column_stack([self.estimate * np.exp(-spread),
+                                    self.estimate * np.exp(spread)])  # fmt: skip
 
     def ratio_interval(self, level: float = 0.95) -> np.ndarray:
         """(n, 2) intervals of :meth:`ratios` at ``level`` (normal in their logarithm)."""
