@@ -71,21 +71,14 @@ def _image(folder: Path, level: str) -> Path:
 
 def _disassembly(image: Path) -> dict[int, tuple[int, str, str]]:
     """Address → (size in bytes, mnemonic, operands) of every instruction."""
-    text = subprocess.run(["arm-none-eabi-objdump", "-d", "--no-show-raw-insn", str(image)],
-                          capture_output=True, text=True, check=True).stdout  # fmt: skip
-    raw = subprocess.run(["arm-none-eabi-objdump", "-d", str(image)], capture_output=True,
-                         text=True, check=True).stdout  # fmt: skip
-    sizes = {}
-    for line in raw.splitlines():  # "  170:\t4770      \tbx\tlr": the encoding's length
-        match = re.match(r"\s*([0-9a-f]+):\t((?:[0-9a-f]{4} ?)+)\s*\t", line)
-        if match:
-            sizes[int(match.group(1), 16)] = len(match.group(2).replace(" ", "")) // 2
+    text = subprocess.run(["arm-none-eabi-objdump", "-d", str(image)], capture_output=True,
+                          text=True, check=True).stdout  # fmt: skip
     table = {}
-    for line in text.splitlines():
-        match = re.match(r"\s*([0-9a-f]+):\t(\S+)\s*(.*)", line)
-        if match and int(match.group(1), 16) in sizes:
-            address = int(match.group(1), 16)
-            table[address] = (sizes[address], match.group(2), match.group(3))
+    for line in text.splitlines():  # "  170:\t4770      \tbx\tlr": the encoding gives the size
+        match = re.match(r"\s*([0-9a-f]+):\t((?:[0-9a-f]{4} ?)+)\s*\t(\S+)\s*(.*)", line)
+        if match:
+            size = len(match.group(2).replace(" ", "")) // 2
+            table[int(match.group(1), 16)] = (size, match.group(3), match.group(4))
     return table
 
 

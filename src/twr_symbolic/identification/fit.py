@@ -39,6 +39,7 @@ from .. import layout, parameters
 from ..errors import InputError
 from ..runtime import artefacts
 from ..runtime.log import Log
+from ..runtime.loop import rk4
 
 __all__ = ["OFFSETS", "ZERO_GUESS", "Fit", "fit", "reference_index"]
 
@@ -147,11 +148,7 @@ def _interval_function(plant: ca.Function, sensors: ca.Function, h: float, sampl
     for i in range(samples):
         v = voltages[:, i]
         outputs.append(sensors(x, plant(x, previous, p), p, mount) + error)
-        k1 = plant(x, v, p)
-        k2 = plant(x + h / 2 * k1, v, p)
-        k3 = plant(x + h / 2 * k2, v, p)
-        k4 = plant(x + h * k3, v, p)
-        x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        x = rk4(lambda state, v=v: plant(state, v, p), x, h)
         previous = v
     return ca.Function("twr_interval", [x0, p, mount, offsets, v_before, voltages],
                        [x, ca.horzcat(*outputs)])  # fmt: skip

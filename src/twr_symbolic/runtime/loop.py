@@ -81,6 +81,7 @@ __all__ = [
     "estimated_inputs",
     "estimation",
     "readings",
+    "rk4",
     "run",
     "run_inputs",
     "sensor_mount",
@@ -385,15 +386,19 @@ def _step(plant: str, h: float, substeps: int, backend: str, directory) -> ca.Fu
         speed, heading = radius * x[_X["theta_dot"]], x[_X["phi"]]
         return ca.vertcat(f(x, v, k), speed * ca.cos(heading), speed * ca.sin(heading))
 
-    dt = h / substeps
     state = s
     for _ in range(substeps):
-        k1 = rate(state)
-        k2 = rate(state + dt / 2 * k1)
-        k3 = rate(state + dt / 2 * k2)
-        k4 = rate(state + dt * k3)
-        state = state + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        state = rk4(rate, state, h / substeps)
     return ca.Function("twr_step", [s, v, p], [state])
+
+
+def rk4(rate, state, dt):
+    """One classical Runge-Kutta step of d state/dt = rate(state) (CasADi or numbers)."""
+    k1 = rate(state)
+    k2 = rate(state + dt / 2 * k1)
+    k3 = rate(state + dt / 2 * k2)
+    k4 = rate(state + dt * k3)
+    return state + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
 
 
 def _measure(x, noise, p, order: tuple[str, ...], encoder_counts: int | None):
