@@ -57,7 +57,7 @@ regenerate-model: $(STAMP)
 c-demo: model
 	mkdir -p $(BUILD)/c-demo
 	$(CC) $(CFLAGS_STRICT) -I$(GENERATED)/c -I$(RUNTIME_C) $(GENERATED)/c/twr_generated.c \
-	  $(addprefix $(RUNTIME_C)/,twr_controller.c twr_loop.c twr_sim.c twr_demo.c) -lm \
+	  $(addprefix $(RUNTIME_C)/,twr_controller.c twr_log.c twr_loop.c twr_sim.c twr_demo.c) -lm \
 	  -o $(BUILD)/c-demo/twr_demo
 	$(BUILD)/c-demo/twr_demo 0.1 3 > $(BUILD)/c-demo/trajectory.csv
 	@echo "wrote $(BUILD)/c-demo/trajectory.csv ($$(wc -l < $(BUILD)/c-demo/trajectory.csv) lines)"

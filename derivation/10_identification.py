@@ -16,6 +16,7 @@
 # under an excitation, with the default sensors, and logged. From the log: what it can
 # determine (symbolically), the fit of those parameters, and the loop closed again:
 # controllers designed on the guess, on the fit and on the truth, each run on the truth.
+# Last, a log from the physics engine: what the model cannot explain there.
 
 # %%
 import subprocess
@@ -27,12 +28,13 @@ import numpy as np
 import sympy as sp
 from IPython.display import Markdown, display
 
-from twr_symbolic import generated, parameters, runtime
+from twr_symbolic import generated, layout, parameters, runtime
 from twr_symbolic.identification import identify
 from twr_symbolic.model.identifiability import identifiability
 from twr_symbolic.model.lumped import lumped_plant
 from twr_symbolic.runtime import cloop
 from twr_symbolic.runtime import log as logs
+from twr_symbolic.sensor_settings import SensorSettings
 from twr_symbolic.studies import robots, scenarios
 
 
@@ -128,3 +130,56 @@ say("\n".join(rows))
 # guess's differ where the yaw inertia and the floor friction matter. The fitted file
 # differs from the truth mostly along what the log hardly sees (the motor inertia's
 # ratio is the weakest), and what it hardly sees the controllers hardly feel.
+
+# %% [markdown]
+# ## A log from the physics engine
+# MuJoCo's robot (`physics/mjcf.py`) is the same rigid-body robot as the model, but it
+# stands on soft contacts instead of a rolling constraint, and its sensors are MuJoCo's
+# own. Its log, with sensors a hundred times quieter than the default ones and fine
+# encoders so that the model's shortfall is not hidden in the noise, fitted from the
+# parameters it was built from: the residuals left over and the parameters the fit
+# moves are what the model cannot explain there.
+
+# %%
+quiet = SensorSettings(
+    gyro_noise_density=0.01 * SensorSettings().gyro_noise_density,
+    accel_noise_density=0.01 * SensorSettings().accel_noise_density,
+    gyro_bias_random_walk=0.0, encoder_counts=1 << 16,
+)  # fmt: skip
+engine = scenarios.simulate("excitation", "lqr", "mujoco", duration=2.0, estimator="kalman",
+                            sensors=runtime.Sensors(imu=quiet))  # fmt: skip
+engine_log = logs.write(work / "mujoco.csv", logs.from_run(
+    engine.trajectory, engine.settings, generated.parameter_vector(guess),
+    parameters=guess.label, source="MuJoCo, excitation"))  # fmt: skip
+_, engine_fit, read_back = identify.identify(engine_log, guess)
+noise = read_back.sensors.measurement_std(read_back.sample_period)
+noise[3:] = 2 * np.pi / read_back.encoder_counts / np.sqrt(12)
+rows = ["| reading | residual RMS | over its noise |", "|---|---|---|"]
+for name, ratio, size in zip(layout.MEASUREMENTS, engine_fit.residual_rms, noise):
+    rows.append(f"| {name} | {ratio * size:.3g} | {ratio:.2f} |")
+say("\n".join(rows))
+interval = engine_fit.interval()
+rows = ["| parameter | MuJoCo's | fitted (95 %) | moved by |", "|---|---|---|---|"]
+for i, name in enumerate(engine_fit.names):
+    built = getattr(guess, name)
+    moved = f"{100 * (engine_fit.estimate[i] / built - 1):+.1f} %" if built else "—"
+    rows.append(f"| {name} | {built:.4g} | {engine_fit.estimate[i]:.4g} "
+                f"[{interval[i, 0]:.4g}, {interval[i, 1]:.4g}] | {moved} |")  # fmt: skip
+say("\n".join(rows))
+worst = int(np.argmax(engine_fit.residual_rms))
+moved = {name: engine_fit.estimate[i] / getattr(guess, name) - 1
+         for i, name in enumerate(engine_fit.names) if getattr(guess, name)}  # fmt: skip
+most = max(moved, key=lambda name: abs(moved[name]))
+say(f"The model leaves {engine_fit.residual_rms[worst]:.2f} times the noise in "
+    f"{layout.MEASUREMENTS[worst]}, and explains the rest only with {most} moved by "
+    f"{100 * moved[most]:+.1f} %.")  # fmt: skip
+
+# %% [markdown]
+# What is left is the contact, the one thing the engine's robot has and the model has
+# not (their rigid bodies are the same by construction): tyres that press into the floor
+# and let it creep a little under the driving torque, instead of rolling exactly. The fit
+# can explain part of that only by giving the wheels more inertia than they have; the
+# rest shows in the gyro and the accelerometer. With the default sensors a 3 s log of the
+# same kind fits to the noise (every residual's RMS within a few percent of its noise) and
+# MuJoCo's parameters lie inside the fit's intervals: at those sensors, for a
+# controller, the model is the robot.

@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 import sympy as sp
 
-from twr_symbolic import layout, parameters
+from twr_symbolic import layout, parameters, runtime
+from twr_symbolic.sensor_settings import SensorSettings
 
 #: A robot that is not the paper's: a heavier, taller body (the README's example).
 TALL_ROBOT = Path(__file__).resolve().parents[1] / "examples" / "tall.toml"
@@ -191,3 +192,15 @@ def loop_readings(run, settings, n):
         rows.append((np.floor(y[3:] / q + 0.5), imu_reading))
         v_before = run.v[i]
     return start, rows
+
+
+def c_demo_settings(controller: str = "backstepping", estimator: str = "kalman"):
+    """The loop ``twr_demo`` runs: the controller library on the exact plant with ideal
+    sensors (no noise, no bias; encoders of 360 counts)."""
+    ideal = SensorSettings(
+        gyro_noise_density=0.0, gyro_bias_random_walk=0.0, gyro_initial_bias=0.0,
+        accel_noise_density=0.0, accel_bias=0.0,
+    )  # fmt: skip
+    return runtime.LoopSettings(
+        controller=controller, estimator=estimator, sensors=runtime.Sensors(imu=ideal)
+    )

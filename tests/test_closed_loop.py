@@ -10,12 +10,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 import sympy as sp
+from helpers import c_demo_settings
 from scipy.linalg import expm
 
 from twr_symbolic import cli, generated, parameters, runtime
 from twr_symbolic.design import controllers as design
 from twr_symbolic.runtime import cloop
-from twr_symbolic.sensor_settings import SensorSettings
 from twr_symbolic.studies import demo, metrics, scenarios
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -238,13 +238,7 @@ def test_c_demo_builds_runs_and_matches_the_python_loop(tmp_path, tall_generated
     )
     rows = np.genfromtxt(csv, delimiter=",", names=True, skip_header=1)
     assert len(rows) == 3001 and set(rows["status"][:-1]) <= {0, 1}
-    ideal = SensorSettings(
-        gyro_noise_density=0.0, gyro_bias_random_walk=0.0, gyro_initial_bias=0.0,
-        accel_noise_density=0.0, accel_bias=0.0,
-    )  # fmt: skip
-    settings = runtime.LoopSettings(
-        controller="backstepping", estimator="kalman", sensors=runtime.Sensors(imu=ideal)
-    )
+    settings = c_demo_settings()
     x0, n = [0, 0.1, 0, 0, 0, 0], 3000
     gains = runtime.controller_gains("backstepping", folder)
     python = cloop.run(x0, np.zeros((n, 5)), np.zeros((n, 3)), settings, robot, gains,
@@ -271,7 +265,10 @@ def test_c_demo_builds_runs_and_matches_the_python_loop(tmp_path, tall_generated
         ("--psi0", "0.1"): "unknown option '--psi0' (see --help)",
         ("0.1", "3", "lqr", "x"): "the estimator is kalman, complementary, ekf or none, got 'x' "
         "(see --help)",
-        ("0.1", "3", "lqr", "none", "x"): "at most 4 arguments, got 5 (see --help)",
+        ("0.1", "3", "lqr", "none", "x"): "at most 4 arguments besides --write-log (see --help)",
+        ("--write-log",): "--write-log needs one file name (see --help)",
+        ("--write-log", "run.csv", "0.1", "3", "lqr", "none"): "--write-log needs an "
+        "estimator: on the exact state no sensor is read",
     }
     for args, message in refused.items():
         run = subprocess.run([demo_program, *args], capture_output=True, text=True)

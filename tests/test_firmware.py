@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import re
 import struct
 import subprocess
@@ -12,7 +13,10 @@ import pytest
 from helpers import ARM_INSTALL, loop_readings, require_program
 
 from twr_symbolic import firmware, generated
+from twr_symbolic.identification import identify
+from twr_symbolic.runtime import log as logs
 from twr_symbolic.runtime.cloop import runtime_sources
+from twr_symbolic.sensor_settings import SensorSettings
 
 PROGRAM = r"""
 #include <stdio.h>
@@ -280,7 +284,7 @@ def _closed_loops(tmp_path, encoder_counts: int):
     x0 = [0.0, 0.25, 0.0, 0.0, 0.0, 0.0]
     (tmp_path / "closed_loop_data.h").write_text(_closed_loop_data(3000, x0, encoder_counts))
     portable = ["-DTWR_MATH(name)=twr_##name##f", "-include", "portable_math.h"]
-    extra = [runtime_sources() / "twr_loop.c", runtime_sources() / "twr_sim.c"]
+    extra = [runtime_sources() / name for name in ("twr_log.c", "twr_loop.c", "twr_sim.c")]
     host, image = _programs(tmp_path, "closed_loop.c", [*extra, C_TESTS / "portable_math.c"],
                             flags=portable)  # fmt: skip
     double, _ = _programs(tmp_path, "closed_loop.c", extra, real="double")
@@ -314,3 +318,60 @@ def test_the_whole_closed_loop_on_an_emulated_cortex_m4f_is_the_hosts_float_buil
     else:
         tolerance = [2e-4, 1e-5, 5e-4, 2e-4, 1e-6, 1e-6, 1e-5, 1e-6, 5e-4, 5e-4]
     assert np.all(deviation <= tolerance), deviation
+
+
+@pytest.mark.slow
+def test_the_firmware_example_writes_a_log_that_identify_fits(tmp_path):
+    """The example firmware with its log (LOG=1) on a simulated board (the design robot
+    released from a 0.2 rad tilt, ideal sensors), on the host in float and as an image
+    for the emulated target: both send the same log over their serial line, it reads as
+    a log, and the fit from a guess with the pitch inertia 30 % off finds it again."""
+    require_program("qemu-system-arm", ARM_INSTALL)
+    example = runtime_sources() / "twr_firmware_example.c"
+    flags = ["-DLOG=1", '-DBOARD="simulated_board.h"', "-DTWR_MATH(name)=twr_##name##f",
+             "-include", "portable_math.h"]  # fmt: skip
+    extra = [runtime_sources() / name for name in ("twr_log.c", "twr_loop.c")]
+    host, image = _programs(tmp_path, example, [*extra, C_TESTS / "portable_math.c"],
+                            flags=flags)  # fmt: skip
+    on_host, on_target = _output(host), _output(image, emulated=True)
+    assert on_target == on_host
+    path = tmp_path / "firmware.csv"
+    path.write_text(on_target)
+    log = logs.read(path)
+    robot = generated.robot()
+    assert log.n == 3000 and log.source == "twr_firmware_example"
+    assert log.parameters == f"{robot.label} ({robot.digest()})"
+    # Released at the tilt: the wheels at −0.2 rad from the body, no rate yet.
+    np.testing.assert_array_equal(log.counts[0], round(-0.2 / (2 * np.pi / 360)))
+    assert log.imu[0, 0] == 0.0
+    guess = robot.replace(J_psi=1.3 * robot.J_psi)
+    _, result, _ = identify.identify(path, guess, free=("J_psi",))
+    assert abs(result.estimate[0] / robot.J_psi - 1) < 0.005
+
+
+def test_the_log_writer_refuses_what_does_not_fit_and_marks_what_is_not_a_number(tmp_path):
+    """twr_log.h's edges: a row too long for its buffer gives −1 and an empty string; a
+    value that is not a number, or beyond 1e9, is written as nan or inf, which the
+    reader refuses by name; the source is escaped as JSON; times are exact from whole
+    microseconds (sample 123 456 789 of 1 ms) and otherwise k h."""
+    program = tmp_path / "log_edges"
+    c_dir, runtime_c = generated.artefacts() / "c", runtime_sources()
+    subprocess.run(["gcc", "-std=c99", "-O2", "-Dcasadi_real=double", f"-I{c_dir}",
+                    f"-I{runtime_c}", str(C_TESTS / "log_edges.c"), str(runtime_c / "twr_log.c"),
+                    "-lm", "-o", str(program)], check=True)  # fmt: skip
+    lines = _output(program).splitlines()
+    row = "123456.789000,-1.234568,8.000000,-2147483647,42,nan,inf,-0.000000"
+    assert lines[:5] == [f"{len(row) + 1}|{row}", "-1||", "0.021000,", "-1",
+                         '# source = "a \\"b\\" \\\\ c\\u000a"']  # fmt: skip
+    assert json.loads(lines[4].partition("=")[2]) == 'a "b" \\ c\n'
+    good = logs.write(tmp_path / "good.csv", logs.Log(
+        t=np.arange(600) * 0.001, v=np.zeros((600, 2)), counts=np.zeros((600, 2), int),
+        imu=np.zeros((600, 3)), sample_period=0.001, encoder_counts=360, v_max=8.0,
+        sensors=SensorSettings()))  # fmt: skip
+    text = good.read_text().splitlines()
+    text[20] = "0.012000,0.0,0.0,0,0,nan,inf,0.0"
+    good.write_text("\n".join(text) + "\n")
+    with pytest.raises(
+        logs.LogError, match=r"sample 13 \(t = 0.012000\): gyro_y, acc_x not finite"
+    ):
+        logs.read(good)

@@ -1,7 +1,8 @@
 """Identification: a robot's log, what it determines, and the fit from a guess to the truth.
 
 The "real" robot is ``table-i`` (another J_phi, a floor friction), simulated with the
-default sensors under the excitation; the fit starts from ``paper``. Independent
+default sensors under the excitation; the fit starts from ``paper`` with the truth's g
+(what a builder measures is held, and the two presets' g differ: 9.81 and 9.8). Independent
 references: the lumped plant's own scaling symmetry (SymPy), the truth's lumped
 parameters (the generated k(p)), and the noise the log was simulated with.
 """
@@ -10,10 +11,12 @@ from __future__ import annotations
 
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
 import sympy as sp
+from helpers import MUJOCO_INSTALL, c_demo_settings, require
 
 from twr_symbolic import cli, generated, parameters, runtime
 from twr_symbolic.identification import identify
@@ -24,6 +27,7 @@ from twr_symbolic.runtime import log as logs
 from twr_symbolic.studies import scenarios
 
 TRUTH, GUESS = "table-i", "paper"
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def _log(duration: float, scenario: str = "excitation", seed: int = 3) -> logs.Log:
@@ -136,32 +140,54 @@ def test_the_analysis_fits_what_a_log_can_tell_apart_and_says_why_not_the_rest(e
 # --- the fit --------------------------------------------------------------------------
 
 
+def _guess() -> parameters.Parameters:
+    """The paper preset with the measured g: the truth's."""
+    return parameters.load(GUESS).replace(g=parameters.load(TRUTH).g)
+
+
 @pytest.fixture(scope="module")
 def fitted(excitation_log):
-    analysis, result, log = identify.identify(excitation_log, parameters.load(GUESS))
+    analysis, result, log = identify.identify(excitation_log, _guess())
     return analysis, result, log
 
 
 @pytest.mark.slow
 def test_the_fit_recovers_the_combinations_the_log_determines(fitted):
-    """From paper to table-i on 8 s of the excitation: every combination determined to
-    better than ±10 % lies within 2 % of the truth, the 95 % intervals cover it (all
-    but one at most), and the residuals are the sensors' own noise."""
+    """From paper to table-i on 8 s of the excitation: every combination but the motor
+    inertia's lies within 2 % of the truth; that one (2 J_m n², seen only as 1 % of the
+    pitch-wheel coupling) is the least determined; the 95 % intervals cover the truth
+    (all but one at most), and the residuals are the sensors' own noise."""
     _, result, _ = fitted
     p_true = generated.parameter_vector(parameters.load(TRUTH))
     k_true = np.array(generated.load("twr_lumped_parameters_exact")(p_true)).ravel()
     truth = k_true[result.ratio_indices] / k_true[result.reference]
     interval = result.ratio_interval()
     width = (interval[:, 1] - interval[:, 0]) / 2 / result.ratios()
-    determined = width < identify.WEAK
-    assert determined.sum() >= 9
-    np.testing.assert_array_less(np.abs(result.ratios() / truth - 1)[determined], 0.02)
+    weakest = int(np.argmax(width))
+    assert result.k_names[result.ratio_indices[weakest]] == "k_3"
+    others = np.arange(len(truth)) != weakest
+    np.testing.assert_array_less(np.abs(result.ratios() / truth - 1)[others], 0.02)
     covered = (interval[:, 0] <= truth * (1 + 1e-12)) & (truth <= interval[:, 1] * (1 + 1e-12))
     assert covered.sum() >= len(truth) - 1  # 95 % intervals: one miss in ten is chance
     np.testing.assert_allclose(result.residual_rms, 1.0, atol=0.05)
     # The yaw inertia, 6x the guess's: found within 2 %.
     j_phi = result.estimate[result.names.index("J_phi")]
     assert abs(j_phi / parameters.load(TRUTH).J_phi - 1) < 0.02
+
+
+@pytest.mark.slow
+def test_a_parameter_the_log_does_not_excite_keeps_the_guess(tmp_path):
+    """On the pitch-only sine nothing turns the robot: the yaw inertia is not excited,
+    the report says so, and the parameter file keeps the guess's value for it while it
+    takes the fitted pitch inertia."""
+    path = logs.write(tmp_path / "sine.csv", _log(2.0, "sine"))
+    analysis, result, log = identify.identify(path, _guess(), free=("J_psi", "J_phi"))
+    assert identify.unexcited(result) == ["J_phi"]
+    assert "Not excited by this log: J_phi" in identify.report(analysis, result, log, path)
+    text = identify.parameter_file(result, path)
+    written = parameters.load(identify.write(tmp_path / "fitted.toml", text))
+    assert written.J_phi == _guess().J_phi and written.J_psi == result.estimate[0]
+    assert "not excited by the log: J_phi" in text
 
 
 @pytest.mark.slow
@@ -185,6 +211,58 @@ def test_identify_writes_a_file_that_regenerates(tmp_path, capsys):
     )  # fmt: skip
     assert regenerate.returncode == 0, regenerate.stderr
     assert generated.robot(folder).J_phi == fitted_robot.J_phi
+
+
+@pytest.mark.slow
+def test_the_c_demo_writes_the_log_python_writes_and_identify_fits_it(tmp_path):
+    """``twr_demo --write-log`` (the controller library on the simulated robot, ideal
+    sensors, from a 0.2 rad tilt): its log holds the Python loop's readings and voltages
+    (the encoders exactly, the rest to its 6 decimals), and the fit from a guess with
+    the pitch inertia 30 % and the back-EMF constant 20 % off finds both again."""
+    subprocess.run(["make", "-s", "c-demo", f"BUILD={tmp_path}"], cwd=ROOT, check=True,
+                   capture_output=True)  # fmt: skip
+    path = tmp_path / "demo.csv"
+    subprocess.run([tmp_path / "c-demo" / "twr_demo", "--write-log", path, "0.2", "3",
+                    "backstepping", "kalman"], check=True, capture_output=True)  # fmt: skip
+    log = logs.read(path)
+    settings = c_demo_settings()
+    robot, n = generated.robot(), 3000
+    run = cloop.run([0, 0.2, 0, 0, 0, 0], np.zeros((n, 5)), np.zeros((n, 3)), settings, robot,
+                    runtime.controller_gains("backstepping"))  # fmt: skip
+    python = logs.from_run(run, settings, generated.parameter_vector(robot))
+    np.testing.assert_array_equal(log.counts, python.counts)
+    np.testing.assert_allclose(log.imu, python.imu, rtol=0, atol=5e-7)
+    np.testing.assert_allclose(log.v, python.v, rtol=0, atol=5e-7)
+    assert log.sensors.mount(robot) == python.sensors.mount(robot)
+    guess = robot.replace(J_psi=1.3 * robot.J_psi, K_b=0.8 * robot.K_b)
+    _, result, _ = identify.identify(path, guess, free=("J_psi", "K_b"))
+    found = result.estimate / np.array([robot.J_psi, robot.K_b])
+    np.testing.assert_allclose(found, 1.0, atol=0.005)
+
+
+@pytest.mark.slow
+def test_a_mujoco_log_fits_to_its_noise_with_mujocos_parameters_inside_the_intervals(
+    tmp_path, capsys
+):
+    """``simulate --plant mujoco --write-log``, then ``identify`` from the parameters the
+    MuJoCo model was built from: at the default sensors the model explains the engine's
+    log (soft contacts, MuJoCo's own sensors) to the noise, and the intervals hold the
+    engine's parameters."""
+    require("mujoco", MUJOCO_INSTALL)
+    path = tmp_path / "mujoco.csv"
+    argv = ["simulate", "--plant", "mujoco", "--scenario", "excitation", "--duration", "3",
+            "--controller", "lqr", "--estimator", "kalman", "--write-log", str(path)]  # fmt: skip
+    assert cli.main(argv) == 0
+    capsys.readouterr()
+    log = logs.read(path)
+    assert "mujoco plant" in log.source and log.n == 3000
+    robot = generated.robot()
+    _, result, _ = identify.identify(path, robot)
+    np.testing.assert_allclose(result.residual_rms, 1.0, atol=0.05)
+    built = np.array([getattr(robot, name) for name in result.names])
+    interval = result.interval()
+    inside = (interval[:, 0] <= built) & (built <= interval[:, 1])
+    assert inside[built > 0].all(), dict(zip(result.names, result.estimate))
 
 
 def test_identify_refuses_bad_input_in_one_line(tmp_path, capsys):

@@ -479,8 +479,6 @@ def _simulate(args: argparse.Namespace) -> None:
         if args.estimator == "none":
             raise InputError("--write-log needs --estimator: a run on the exact state "
                              "simulates no IMU to log")  # fmt: skip
-        if args.plant in runtime.PHYSICS_PLANTS:
-            raise InputError(f"--write-log is for the generated plants, not {args.plant}")
         if args.write_log.is_dir():
             raise InputError(f"--write-log {args.write_log} is a folder, not a file")
     folder = _folder(args)

@@ -63,8 +63,9 @@ FLAGS = (
 #: complementary filter pulls in expf and the C library's errno, the EKF is 62 KB).
 DEFAULT_ESTIMATORS = ("kalman",)
 _REPORT_FLAGS = ("-fstack-usage", "-fcallgraph-info=su")
-_LIBRARY = ("twr_generated.c", "twr_controller.c")
-_HEADERS = ("twr_generated.h", "twr_layout.h", "twr_defaults.h", "twr_controller.h")
+_LIBRARY = ("twr_generated.c", "twr_controller.c", "twr_log.c")  # the generated first
+_HEADERS = ("twr_generated.h", "twr_layout.h", "twr_defaults.h", "twr_controller.h", "twr_log.h")
+_RUNTIME_HEADERS = ("twr_controller.h", "twr_log.h")
 _EXAMPLE = "twr_firmware_example.c"
 _LINK = ("-nostartfiles", "-Wl,--gc-sections", "-Wl,-e,main")
 
@@ -168,13 +169,14 @@ def _image(
     runtime_c: Path,
     flags: list[str],
     estimator: str,
+    log: bool = False,
 ) -> tuple[int, int]:
     """(flash, RAM) in bytes of the example firmware, on ``estimator``, linked with the
-    library."""
-    image = folder / "twr_firmware_example.elf"
+    library; with ``log``, writing the robot's log too."""
+    image = folder / f"twr_firmware_example{'_log' if log else ''}.elf"
     _run([cc, *target.flags, *FLAGS, *flags, f"-DESTIMATOR={estimator.upper()}",
-          f"-I{include}", *_LINK, str(runtime_c / _EXAMPLE), str(library), "-lm", "-o",
-          str(image)])  # fmt: skip
+          f"-DLOG={int(log)}", f"-I{include}", *_LINK, str(runtime_c / _EXAMPLE), str(library),
+          "-lm", "-o", str(image)])  # fmt: skip
     text, data, bss = (int(v) for v in _run([size, str(image)]).splitlines()[1].split()[:3])
     return text + data, data + bss
 
@@ -188,9 +190,9 @@ def build(out: Path, generated_c: Path, runtime_c: Path, estimators=DEFAULT_ESTI
     include = out / "include"
     include.mkdir(parents=True, exist_ok=True)
     for header in _HEADERS:
-        source = (runtime_c if header == "twr_controller.h" else generated_c) / header
+        source = (runtime_c if header in _RUNTIME_HEADERS else generated_c) / header
         shutil.copyfile(source, include / header)
-    sources = [generated_c / _LIBRARY[0], runtime_c / _LIBRARY[1]]
+    sources = [generated_c / _LIBRARY[0], *(runtime_c / name for name in _LIBRARY[1:])]
     indirect = _table_functions(estimators)
     lines = []
     for target in TARGETS:
@@ -232,11 +234,14 @@ def build(out: Path, generated_c: Path, runtime_c: Path, estimators=DEFAULT_ESTI
         if target.prefix:
             flash, ram = _image(target, cc, _tool(target, "size"), folder, include, library,
                                 runtime_c, flags, estimators[0])  # fmt: skip
+            logged = _image(target, cc, _tool(target, "size"), folder, include, library,
+                            runtime_c, flags, estimators[0], log=True)  # fmt: skip
             lines.append(
                 f"Linked with {_EXAMPLE} (on the {estimators[0]} estimator; its start-up and "
                 "1 kHz interrupt, without a vector table or C start-up code) and the C library: "
                 f"{flash} B of flash (code, constants, initial data), {ram} B of RAM "
-                "(the controller's record included), besides the stack."
+                "(the controller's record included), besides the stack. Writing the robot's "
+                f"log as well (LOG=1): {logged[0]} B of flash, {logged[1]} B of RAM."
             )
         lines.append("")
     return "\n".join(lines)

@@ -44,7 +44,7 @@ int main(void) {
   config.encoder_counts = LOOP_ENCODER_COUNTS;
   config.v_max = LOOP_V_MAX;
   done = twr_sim_run(&robot, &config, LOOP_N, x0, &yd[0][0], &phid[0][0], &noise[0][0],
-                     &states[0][0], &voltages[0][0], NULL, &fell);
+                     &states[0][0], &voltages[0][0], NULL, NULL, &fell);
   if (done != LOOP_N || fell) return 5;
   for (k = 0; k < LOOP_N; k += STRIDE) {
     for (i = 0; i < TWR_N_LOOP_STATE; ++i) put_bits(states[k][i]);

@@ -116,6 +116,7 @@ def defaults_header(
     parameters: Mapping[str, float],
     arrays: Mapping[str, Sequence[float]],
     robot: tuple[str, str],
+    strings: Mapping[str, str] | None = None,
 ) -> str:
     """``twr_defaults.h``: the parameter vector and default gains as C initializers.
 
@@ -128,6 +129,9 @@ def defaults_header(
     robot
         (source, parameter hash) of the robot they are for: ``TWR_PARAMETER_SOURCE``
         and ``TWR_PARAMETER_HASH``, string literals a program can print.
+    strings
+        C macro name (without the ``TWR_`` prefix) → text, written as string literals
+        (the robot log's fixed lines).
     """
 
     def initializer(values) -> str:
@@ -151,6 +155,9 @@ def defaults_header(
     ]
     for name, values in arrays.items():
         lines.append(f"#define TWR_{name} {initializer(values)}")
+    if strings:
+        lines += ["/* The robot log's lines that do not change (twr_log.h writes the others). */"]
+        lines += [f"#define TWR_{name} {c_string(text)}" for name, text in strings.items()]
     lines += ["", "#endif /* TWR_DEFAULTS_H */", ""]
     return "\n".join(lines)
 

@@ -47,7 +47,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from .. import compiler, layout, parameters
+from .. import compiler, layout, log_format, parameters
 from ..design import estimators
 from ..errors import InputError, terminate_raises
 from ..model.mechanics import FORMS, derive
@@ -323,6 +323,10 @@ def _layout_header(functions) -> str:
 
 
 def _defaults_header(wanted: Request, design, estimator_constants) -> str:
+    sensors = SensorSettings()
+    height, forward = sensors.mount(wanted.params)
+    mounted = dataclasses.replace(sensors, imu_height=height, imu_forward=forward)
+    robot = f"{wanted.label} ({wanted.params.digest()})"
     return c.defaults_header(
         wanted.params.as_dict(),
         {
@@ -331,9 +335,17 @@ def _defaults_header(wanted: Request, design, estimator_constants) -> str:
             "BACKSTEPPING_PITCH_C": _floats(design.pitch_gains),
             "BACKSTEPPING_YAW_C": _floats(design.yaw_gains),
             **{f"{name.upper()}_E": _floats(e) for name, e in estimator_constants.items()},
-            "SENSOR_MOUNT": _floats(SensorSettings().mount(wanted.params)),
+            "SENSOR_MOUNT": _floats(sensors.mount(wanted.params)),
         },
         (wanted.label, wanted.params.digest()),
+        {
+            "LOG_FORMAT": f"# {log_format.FORMAT}",
+            "LOG_PARAMETERS": log_format.metadata_line("parameters", robot),
+            "LOG_SENSORS": log_format.metadata_line(
+                "sensors", log_format.sensors_metadata(mounted)
+            ),
+            "LOG_COLUMNS": log_format.COLUMN_LINE,
+        },
     )
 
 

@@ -18,9 +18,11 @@ simulation over the whole log diverge for a wrong guess, and a prediction-error 
 would need the estimator's model to be right first. Short intervals keep each
 prediction near the data, and IPOPT handles the continuity constraints.
 
-The confidence intervals come from the curvature at the optimum: the Gauss-Newton
-Hessian JᵀJ of the weighted residuals, constrained by the continuity (the KKT matrix,
-solved sparse), scaled by the residuals' variance per degree of freedom.
+The confidence intervals come from the curvature at the optimum: with P the inverse of
+the Gauss-Newton Hessian JᵀJ of the weighted residuals under the continuity constraints
+(the KKT matrix, solved sparse), the estimates' covariance is P Jᵀ E[r rᵀ] J P, the
+IMU's share from its residuals (white noise), the encoders' from their quantization
+(not white: it holds while a wheel turns less than a count).
 """
 
 from __future__ import annotations
@@ -45,10 +47,13 @@ __all__ = ["OFFSETS", "ZERO_GUESS", "Fit", "fit", "reference_index"]
 
 #: The starting value of a parameter whose guess is 0 (a friction left out) [SI].
 ZERO_GUESS = 1e-3
+#: Draws of the encoders' quantization grid for the intervals (see :func:`fit`).
+QUANTIZATION_DRAWS = 200
 #: The sensor offsets the fit estimates besides the parameters.
 OFFSETS = ("gyro_bias", "acc_x_offset", "acc_z_offset")
 _N_X, _N_U = len(layout.STATE), len(layout.INPUTS)
 _N_Y = len(layout.MEASUREMENTS)
+_Y = {name: i for i, name in enumerate(layout.MEASUREMENTS)}
 
 
 @dataclass(frozen=True)
@@ -77,7 +82,8 @@ class Fit:
         Per measurement (``layout.MEASUREMENTS``), the RMS of the residuals over their
         noise's standard deviation (about 1 when the model explains the log).
     sigma2
-        The residuals' variance per degree of freedom (the intervals' scale).
+        The residuals' variance per degree of freedom (about 1 when the model explains
+        the log; the intervals take the residuals as they are).
     correlation
         The estimates' correlation matrix.
     iterations, seconds, status
@@ -141,9 +147,8 @@ def _interval_function(plant: ca.Function, sensors: ca.Function, h: float, sampl
     mount, offsets = ca.SX.sym("mount", len(layout.MOUNT)), ca.SX.sym("offsets", len(OFFSETS))
     v_before, voltages = ca.SX.sym("v_before", _N_U), ca.SX.sym("V", _N_U, samples)
     error = ca.SX.zeros(_N_Y)
-    order = {name: i for i, name in enumerate(layout.MEASUREMENTS)}
     for j, name in enumerate(("gyro_y", "acc_x", "acc_z")):
-        error[order[name]] = offsets[j]
+        error[_Y[name]] = offsets[j]
     x, previous, outputs = x0, v_before, []
     for i in range(samples):
         v = voltages[:, i]
@@ -159,11 +164,10 @@ def _initial_states(log: Log, guess_p: np.ndarray, starts: np.ndarray) -> np.nda
     ψ from the accelerometer, ψ̇ the gyro, θ and φ from the encoders, rates by
     differences."""
     y = log.readings()
-    order = {name: i for i, name in enumerate(layout.MEASUREMENTS)}
     names = {name: i for i, name in enumerate(layout.PARAMETERS)}
     half_track = guess_p[names["W"]] / (2 * guess_p[names["R"]])
-    psi = np.arctan2(-y[:, order["acc_x"]], y[:, order["acc_z"]])
-    left, right = y[:, order["enc_l"]], y[:, order["enc_r"]]
+    psi = np.arctan2(-y[:, _Y["acc_x"]], y[:, _Y["acc_z"]])
+    left, right = y[:, _Y["enc_l"]], y[:, _Y["enc_r"]]
     theta = (left + right) / 2 + psi
     phi = (right - left) / (2 * half_track)
     h = log.sample_period
@@ -176,7 +180,7 @@ def _initial_states(log: Log, guess_p: np.ndarray, starts: np.ndarray) -> np.nda
         states[:, index[name]] = smoothed[starts]
         states[:, index[f"{name}_dot"]] = np.gradient(smoothed, h)[starts]
     states[:, index["psi_dot"]] = np.convolve(
-        y[:, order["gyro_y"]] - np.median(y[:, order["gyro_y"]]), kernel, mode="same"
+        y[:, _Y["gyro_y"]] - np.median(y[:, _Y["gyro_y"]]), kernel, mode="same"
     )[starts]
     return states
 
@@ -318,7 +322,28 @@ def fit(
     n_theta = len(names) + len(OFFSETS)
     rhs = np.zeros((n_w + n_g, n_theta))
     rhs[np.arange(n_theta), np.arange(n_theta)] = 1.0
-    covariance = sigma2 * sparse_linalg.splu(kkt).solve(rhs)[:n_theta, :n_theta]
+    inverse = sparse_linalg.splu(kkt).solve(rhs)[:n_w]  # (n_w, n_theta)
+    # The estimates move with the residuals as P Jrᵀ r (P: the constrained inverse), so
+    # their covariance is P Jrᵀ E[r rᵀ] Jr P. The IMU's noise is white: its share comes
+    # from its residuals. An encoder's error is its quantization, a function of the
+    # wheel's angle that stays put while the wheel turns less than a count, not white
+    # noise: its share is that of the quantization of the fitted angles on grids
+    # shifted by a random fraction of a count. The ridge's share of P, σ² ridge P²,
+    # is what marks an unexcited direction.
+    pulls = jr @ inverse  # (residuals, n_theta)
+    encoder = np.zeros((used, _N_Y), dtype=bool)
+    encoder[:, [_Y["enc_l"], _Y["enc_r"]]] = True
+    encoder = encoder.ravel()  # the residuals run sample by sample, y's order within
+    imu_scores = (pulls * np.where(encoder, 0.0, r_opt)[:, None]).reshape(used, _N_Y, n_theta)
+    imu_scores = imu_scores.sum(axis=1)
+    covariance = imu_scores.T @ imu_scores
+    covariance += _quantization_covariance(
+        pulls[encoder],
+        (r_opt * np.tile(std, used) + y.T.ravel())[encoder],
+        2 * math.pi / log.encoder_counts,
+        std[_Y["enc_l"]],
+    )
+    covariance += sigma2 * ridge * inverse.T @ inverse
     std_all = np.sqrt(np.clip(np.diag(covariance), 0, None))
     estimate = initial * np.exp(w_opt[: len(names)])
     cov_theta = covariance[: len(names), : len(names)]
@@ -348,6 +373,27 @@ def fit(
         correlation=correlation, iterations=int(stats.get("iter_count", 0)),
         seconds=time.perf_counter() - start_time, status=str(stats.get("return_status", "")),
     )  # fmt: skip
+
+
+def _quantization_covariance(
+    pulls: np.ndarray,
+    angles: np.ndarray,
+    quantum: float,
+    std: float,
+    draws: int = QUANTIZATION_DRAWS,
+) -> np.ndarray:
+    """E[δ δᵀ] of the estimates' error δ = pullsᵀ e / std from quantizing the
+    encoders' ``angles`` (left, right alternating) to ``quantum`` on grids shifted by
+    u ~ U(0, 1) of a count, each encoder its own (seeded: the same intervals every fit)."""
+    shifts = np.random.default_rng(0).uniform(size=(draws, 2))
+    covariance = np.zeros((pulls.shape[1], pulls.shape[1]))
+    wheel = np.arange(len(angles)) % 2
+    for u in shifts:
+        grid = u[wheel]
+        error = (np.floor(angles / quantum - grid + 0.5) + grid) * quantum - angles
+        pull = pulls.T @ (error / std)
+        covariance += np.outer(pull, pull)
+    return covariance / draws
 
 
 def _sparse(matrix: ca.DM) -> sparse.csc_matrix:

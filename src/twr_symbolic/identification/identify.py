@@ -22,7 +22,7 @@ from ..model.identifiability import Identifiability, identifiability
 from ..runtime import log as logs
 from .fit import Fit, fit
 
-__all__ = ["WARM_UP", "WEAK", "identify", "parameter_file", "report", "write"]
+__all__ = ["WARM_UP", "WEAK", "identify", "parameter_file", "report", "unexcited", "write"]
 
 #: A relative 95 % half-width above which an estimate is called weakly determined.
 WEAK = 0.10
@@ -147,13 +147,11 @@ def report(analysis: Identifiability, result: Fit, log: logs.Log, log_path) -> s
         f"{rms}; variance per degree of freedom {result.sigma2:.3f}",
         "signals used: " + ", ".join(layout.MEASUREMENTS) + " and the voltages v_l, v_r",
     ]
-    unseen = [
-        n for i, n in enumerate(result.names) if _relative(interval[i], result.estimate[i]) > 1
-    ]
+    unseen = unexcited(result)
     if unseen:
         lines.append(
             f"Not excited by this log: {', '.join(unseen)} (uncertain by more than their "
-            "value); they stay near the guess. Log a run that moves them: "
+            "value); the parameter file keeps the guess's. Log a run that moves them: "
             "`twr-symbolic simulate --scenario excitation` shows one."
         )
     if any(_relative(interval[i], result.estimate[i]) > WEAK for i in range(len(result.names))):
@@ -169,19 +167,32 @@ def _relative(bounds: np.ndarray, value: float) -> float:
     return float((bounds[1] - bounds[0]) / 2 / abs(value)) if value else float("inf")
 
 
+def unexcited(result: Fit) -> list[str]:
+    """The fitted parameters the log does not excite: a 95 % half-width over the value."""
+    interval = result.interval()
+    return [n for i, n in enumerate(result.names)
+            if _relative(interval[i], result.estimate[i]) > 1]  # fmt: skip
+
+
 def parameter_file(result: Fit, log_path) -> str:
-    """The fitted robot as a parameter file: every value given (so none is derived)."""
+    """The fitted robot as a parameter file: every value given (so none is derived),
+    the parameters the log does not excite at the guess's values (a fit leaves them
+    anywhere along the direction it cannot see)."""
+    unseen = unexcited(result)
+    fitted = [name for name in result.names if name not in unseen]
     lines = [
         f"# Fitted by twr-symbolic identify from {Path(log_path).name}, starting from "
         f"{result.guess.label}.",
-        f"# Fitted: {', '.join(result.names)}; the others are the guess's.",
+        f"# Fitted: {', '.join(fitted) or 'none'}; the others are the guess's"
+        + (f" (not excited by the log: {', '.join(unseen)})." if unseen else "."),
         f'preset = "{parameters.DEFAULT_PRESET}"',
         "",
         "[parameters]",
     ]
+    values = {**result.values, **{name: result.guess.as_dict()[name] for name in unseen}}
     for name in parameters.NAMES:  # a derived value not fitted is derived again
         if name not in parameters.DERIVED or name in result.names:
-            lines.append(f"{name} = {result.values[name]!r}")
+            lines.append(f"{name} = {values[name]!r}")
     return "\n".join(lines) + "\n"
 
 
@@ -189,7 +200,7 @@ def write(path: str | Path, text: str) -> Path:
     """Write ``text`` to ``path`` whole, or not at all."""
     path = Path(path)
     if path.exists() and path.is_dir():
-        raise InputError(f"--out {path} is a folder, not a file")
+        raise InputError(f"--output {path} is a folder, not a file")
     temporary = path.with_name(path.name + ".partial")
     temporary.write_text(text)
     os.replace(temporary, path)

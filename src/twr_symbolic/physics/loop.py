@@ -209,6 +209,7 @@ def _run_estimated(x0, yd, phid, settings, p, pv, gains, directory, backend, giv
     states = np.full((n + 1, _N_LOOP), np.nan)
     voltages = np.zeros((n, len(layout.INPUTS)))
     records = np.zeros((n, len(layout.ESTIMATE_RECORD)))
+    measured = np.zeros((n, len(layout.MEASUREMENTS)))
     plant.set_state(x0)
     states[0, :_N_STATE], states[0, _N_STATE:] = x0, plant.position()
     # The last delay + 1 readings, each with the voltage held while it was taken.
@@ -220,7 +221,8 @@ def _run_estimated(x0, yd, phid, settings, p, pv, gains, directory, backend, giv
     for i in range(n if not fell else 0):
         row = noise[i + 1]
         reading = errors(plant.readings(), gyro_bias + row[0], bias[1:] + row[1:3])
-        readings.append((np.array(reading).ravel(), v_before))
+        measured[i] = np.array(reading).ravel()
+        readings.append((measured[i], v_before))
         seen, seen_v = readings[0]  # the reading of sample max(i − delay, 0)
         z_next, x_hat = step(z, seen, seen_v, p_est, e)
         z, x_hat = np.array(z_next).ravel(), np.array(x_hat).ravel()
@@ -233,5 +235,6 @@ def _run_estimated(x0, yd, phid, settings, p, pv, gains, directory, backend, giv
         if not abs(x[_PSI]) <= layout.FALL_ANGLE:  # NaN counts as a fall
             done, fell = i + 1, True
             break
-    trajectory = runtime.Trajectory.from_loop(states, voltages, yd, phid, done, fell, h, records)
+    trajectory = runtime.Trajectory.from_loop(states, voltages, yd, phid, done, fell, h, records,
+                                              measured)  # fmt: skip
     return trajectory, plant.contact_log().cut(done)

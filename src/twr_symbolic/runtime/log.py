@@ -9,7 +9,7 @@ sample k at t_k = k h::
     # encoder_counts = 360
     # v_max = 8.0
     # parameters = "paper (sha256:b71b5de0ffd6…)"
-    # sensors = {"gyro_noise_density": 8.7e-05, …}
+    # sensors = {"gyro_noise_density": 8.7e-05, …, "imu_height": 0.072, "imu_forward": 0.0}
     # source = "twr-symbolic simulate: exact plant, backstepping on the kalman estimate"
     t [s],v_l [V],v_r [V],enc_l [count],enc_r [count],gyro_y [rad/s],acc_x [m/s^2],acc_z [m/s^2]
 
@@ -18,8 +18,10 @@ the accelerations under the voltages of row k − 1) and the voltages applied ov
 [t_k, t_k + h). The encoders count each wheel's angle relative to the body
 (``encoder_counts`` per revolution), the IMU is in the body frame of the sensor model
 (``layout.MEASUREMENTS``). ``parameters`` names the parameter set the controller ran
-with; ``sensors`` is a :class:`~twr_symbolic.sensor_settings.SensorSettings` (its noise
-densities weight the fit).
+with; ``sensors`` is a :class:`~twr_symbolic.sensor_settings.SensorSettings` without
+its ``encoder_counts`` (its noise densities weight the fit; the IMU's mount is in
+metres). The format's fixed parts are :mod:`twr_symbolic.log_format`'s, which the C
+writer (``twr_log.h``) shares through the generated ``twr_defaults.h``.
 """
 
 from __future__ import annotations
@@ -34,24 +36,12 @@ import numpy as np
 
 from .. import layout
 from ..errors import InputError
+from ..log_format import COLUMN_LINE, COLUMNS, FORMAT, MIN_SAMPLES, header
 from ..sensor_settings import SensorSettings
 from . import loop
 
 __all__ = ["COLUMNS", "FORMAT", "MIN_SAMPLES", "Log", "LogError", "from_run", "read", "write"]
 
-FORMAT = "twr-symbolic log, format 1"
-#: (name, unit) of each column, in order: time, the inputs, the readings.
-COLUMNS = (
-    ("t", "s"),
-    *((name, "V") for name in layout.INPUTS),
-    ("enc_l", "count"),
-    ("enc_r", "count"),
-    ("gyro_y", "rad/s"),
-    ("acc_x", "m/s^2"),
-    ("acc_z", "m/s^2"),
-)
-#: The fewest samples a log can have (shorter logs cannot determine a robot).
-MIN_SAMPLES = 500
 _REQUIRED = ("sample_period", "encoder_counts", "v_max", "sensors")
 
 
@@ -109,13 +99,14 @@ def from_run(
     counts = settings.sensors.estimated_counts()
     order = {name: i for i, name in enumerate(layout.MEASUREMENTS)}
     encoders = y[:, [order["enc_l"], order["enc_r"]]] / (2 * math.pi / counts)
+    height, forward = (float(value) for value in loop.sensor_mount(settings.sensors, directory))
     return Log(
         t=trajectory.t[: len(trajectory.v)], v=trajectory.v,
         counts=np.rint(encoders).astype(np.int64),
         imu=y[:, [order["gyro_y"], order["acc_x"], order["acc_z"]]],
         sample_period=settings.sample_period, encoder_counts=counts,
-        v_max=settings.v_max, sensors=dataclasses.replace(settings.sensors.imu,
-                                                          encoder_counts=counts),
+        v_max=settings.v_max, sensors=dataclasses.replace(
+            settings.sensors.imu, encoder_counts=counts, imu_height=height, imu_forward=forward),
         parameters=parameters, source=source,
     )  # fmt: skip
 
@@ -123,16 +114,8 @@ def from_run(
 def write(path: str | Path, log: Log) -> Path:
     """Write ``log`` to ``path`` (CSV, the metadata in comment lines); the path."""
     path = Path(path)
-    meta = {
-        "sample_period": log.sample_period,
-        "encoder_counts": log.encoder_counts,
-        "v_max": log.v_max,
-        "parameters": log.parameters,
-        "sensors": dataclasses.asdict(log.sensors),
-        "source": log.source,
-    }
-    lines = [f"# {FORMAT}", *(f"# {key} = {json.dumps(value)}" for key, value in meta.items())]
-    lines.append(",".join(f"{name} [{unit}]" for name, unit in COLUMNS))
+    lines = header(log.sample_period, log.encoder_counts, log.v_max, log.parameters,
+                   log.sensors, log.source)  # fmt: skip
     rows = np.column_stack([log.t, log.v, log.counts, log.imu])
     body = [
         ",".join([f"{row[0]:.6f}", *(repr(float(v)) for v in row[1:3]),
@@ -186,11 +169,11 @@ def read(path: str | Path) -> Log:
     meta = _metadata(comments, path)
     if not data:
         raise LogError(f"{path}: no header line and no samples")
-    header = [cell.strip() for cell in data[0].split(",")]
-    expected = [f"{name} [{unit}]" for name, unit in COLUMNS]
-    if header != expected:
-        missing = [c for c in expected if c not in header]
-        extra = [c for c in header if c not in expected]
+    names = [cell.strip() for cell in data[0].split(",")]
+    expected = COLUMN_LINE.split(",")
+    if names != expected:
+        missing = [c for c in expected if c not in names]
+        extra = [c for c in names if c not in expected]
         detail = "; ".join(
             part for part in (
                 f"missing {', '.join(missing)}" if missing else "",
@@ -227,7 +210,9 @@ def read(path: str | Path) -> Log:
     if np.any(counts != np.round(counts)):
         raise LogError(f"{path}: the encoder counts must be whole numbers")
     try:
-        sensors = SensorSettings(**meta["sensors"])
+        if not isinstance(meta["sensors"], dict):
+            raise TypeError(f"must be a JSON object, got {meta['sensors']!r}")
+        sensors = SensorSettings(**{**meta["sensors"], "encoder_counts": meta["encoder_counts"]})
     except (TypeError, InputError) as error:
         raise LogError(f"{path}: the sensors in the metadata: {error}") from None
     return Log(

@@ -246,7 +246,9 @@ class Trajectory:
     ``"diverged"`` (the state stopped being finite); fell_at the time it ended.
     With an estimator, estimate (n, 8): at each sample the estimate x̂ the controller
     read and the estimated gyro bias, then the true bias (``layout.ESTIMATE_RECORD``);
-    else ``None``.
+    else ``None``. readings (n, 5): the readings the estimator was given, where the loop
+    keeps them (a physics engine's sensors; the generated loops' are rebuilt by
+    :func:`readings`).
     """
 
     t: np.ndarray
@@ -258,9 +260,11 @@ class Trajectory:
     status: str
     fell_at: float | None
     estimate: np.ndarray | None = None
+    readings: np.ndarray | None = None
 
     @classmethod
-    def from_loop(cls, states, voltages, yd, phid, done: int, fell: bool, h: float, estimates=None):
+    def from_loop(cls, states, voltages, yd, phid, done: int, fell: bool, h: float,
+                  estimates=None, readings=None):  # fmt: skip
         """Cut the loop's buffers ((n+1, 8) states [x, X, Y], (n, 2) v) at ``done`` samples."""
         x = states[: done + 1, :_N_STATE]
         status = "ok" if not fell else "fell" if np.all(np.isfinite(x[-1])) else "diverged"
@@ -274,6 +278,7 @@ class Trajectory:
             status=status,
             fell_at=done * h if fell else None,
             estimate=None if estimates is None else estimates[:done],
+            readings=None if readings is None else readings[:done],
         )
 
 
@@ -680,9 +685,12 @@ def readings(trajectory: Trajectory, settings: LoopSettings, p, directory=None) 
     As the loops read them: the generated sensors at x_k with the accelerations under
     v_(k−1), the run's true gyro bias and noise rows, the accelerometer's offset, the
     encoders quantized (in radians); before any delay. ``p`` is the simulated robot's.
+    A run that kept its readings (a physics engine's) gives those.
     """
     if trajectory.estimate is None:
         raise SettingsError("a run without an estimator simulates no IMU: it has no readings")
+    if trajectory.readings is not None:
+        return trajectory.readings
     n, h, sensors = len(trajectory.v), settings.sample_period, settings.sensors
     noise = sensors.noise_rows(n, h, settings.estimator)
     read = _reading(sensors.estimated_counts(), "casadi", directory).map(n)

@@ -2,7 +2,11 @@
  * calls: twr_controller.h) on the generated exact plant and sensors, in plain C; writes
  * the trajectory as CSV.
  *
- *   twr_demo [psi0 [duration [lqr|backstepping [kalman|complementary|ekf|none]]]]
+ *   twr_demo [--write-log run.csv]
+ *            [psi0 [duration [lqr|backstepping [kalman|complementary|ekf|none]]]]
+ *
+ * --write-log also writes the robot's log (twr_log.h: what it read and was driven
+ * with), which `twr-symbolic identify` fits.
  *
  * The controller reads the simulated encoders (in counts), gyro and accelerometer
  * (ideal: no bias, no noise) through its estimator; with `none` it acts on the exact
@@ -27,12 +31,15 @@ static casadi_real yd[MAX_SAMPLES][TWR_N_PITCH_REFERENCE], phid[MAX_SAMPLES][TWR
 static casadi_real states[MAX_SAMPLES + 1][TWR_N_LOOP_STATE];
 static casadi_real voltages[MAX_SAMPLES][TWR_N_INPUTS];
 static int statuses[MAX_SAMPLES];
+static twr_log_record records[MAX_SAMPLES];
 static const char *const CONTROLLERS[TWR_N_CONTROLLERS] = TWR_CONTROLLER_NAMES;
 static const char *const ESTIMATORS[TWR_N_ESTIMATORS] = TWR_ESTIMATOR_NAMES;
 
 static void usage(FILE *out) {
   fprintf(out,
-          "usage: twr_demo [psi0 [duration [law [estimator]]]] > trajectory.csv\n"
+          "usage: twr_demo [--write-log run.csv] [psi0 [duration [law [estimator]]]] "
+          "> trajectory.csv\n"
+          "  --write-log  also write the robot's log (readings and voltages) for identify\n"
           "  psi0       initial tilt [rad], |psi0| < %g (default 0.1)\n"
           "  duration   run length [s], at most %g s (default 3)\n"
           "  law        lqr or backstepping (default backstepping)\n"
@@ -64,6 +71,41 @@ static int lookup(const char *text, const char *const *names, int count) {
   return -1;
 }
 
+/* The robot's log of the run's `done` samples into `path` (written whole under a
+ * temporary name, then renamed: nothing half-written under `path`); 1, or a message
+ * and 0. */
+static int write_log(const char *path, const twr_log_record *r, long done,
+                     const twr_loop_settings *robot, const twr_controller_config *config,
+                     const char *law, const char *estimator) {
+  char line[2048], partial[4096], source[256];
+  FILE *out;
+  long k;
+  int ok;
+  if (strlen(path) + 9 > sizeof partial) {
+    fprintf(stderr, "twr_demo: the log's name is too long\n");
+    return 0;
+  }
+  snprintf(source, sizeof source, "twr_demo: exact plant, %s on the %s estimate, ideal sensors",
+           law, estimator);
+  snprintf(partial, sizeof partial, "%s.partial", path);
+  if (!(out = fopen(partial, "w"))) {
+    fprintf(stderr, "twr_demo: cannot write %s: %s\n", partial, strerror(errno));
+    return 0;
+  }
+  ok = twr_log_header(line, sizeof line, robot->sample_period, config->encoder_counts,
+                      config->v_max, source) > 0 &&
+       fputs(line, out) >= 0;
+  for (k = 0; ok && k < done; ++k)
+    ok = twr_log_row(line, sizeof line, robot->sample_period, &r[k]) > 0 && fputs(line, out) >= 0;
+  if (fclose(out) != 0) ok = 0;
+  if (!ok || rename(partial, path) != 0) {
+    fprintf(stderr, "twr_demo: cannot write the log %s: %s\n", path, strerror(errno));
+    remove(partial);
+    return 0;
+  }
+  return 1;
+}
+
 int main(int argc, char **argv) {
   static const casadi_real p[TWR_N_PARAMETERS] = TWR_PARAMETERS;
   static const casadi_real lqr_pitch[TWR_N_PITCH_GAINS] = TWR_LQR_PITCH_K;
@@ -84,30 +126,44 @@ int main(int argc, char **argv) {
   long n, done, k;
   int fell;
 
+  const char *log_path = NULL, *args[4];
+  int n_args = 0;
   if (argc > 1 && (strcmp(argv[1], "--help") == 0 || strcmp(argv[1], "-h") == 0)) {
     usage(stdout);
     return 0;
   }
   for (k = 1; k < argc; ++k) {
-    if (strncmp(argv[k], "--", 2) == 0) {
+    if (strcmp(argv[k], "--write-log") == 0) {
+      if (k + 1 >= argc || log_path) {
+        fprintf(stderr, "twr_demo: --write-log needs one file name (see --help)\n");
+        return 2;
+      }
+      log_path = argv[++k];
+    } else if (strncmp(argv[k], "--", 2) == 0) {
       fprintf(stderr, "twr_demo: unknown option '%s' (see --help)\n", argv[k]);
       return 2;
+    } else if (n_args == 4) {
+      fprintf(stderr, "twr_demo: at most 4 arguments besides --write-log (see --help)\n");
+      return 2;
+    } else {
+      args[n_args++] = argv[k];
     }
   }
-  if (argc > 5) {
-    fprintf(stderr, "twr_demo: at most 4 arguments, got %d (see --help)\n", argc - 1);
+  if (n_args > 0 && !number(args[0], "psi0", &psi0)) return 2;
+  if (n_args > 1 && !number(args[1], "duration", &duration)) return 2;
+  if (n_args > 2 && (law = lookup(args[2], CONTROLLERS, TWR_N_CONTROLLERS)) < 0) {
+    fprintf(stderr, "twr_demo: the law is lqr or backstepping, got '%s' (see --help)\n", args[2]);
     return 2;
   }
-  if (argc > 1 && !number(argv[1], "psi0", &psi0)) return 2;
-  if (argc > 2 && !number(argv[2], "duration", &duration)) return 2;
-  if (argc > 3 && (law = lookup(argv[3], CONTROLLERS, TWR_N_CONTROLLERS)) < 0) {
-    fprintf(stderr, "twr_demo: the law is lqr or backstepping, got '%s' (see --help)\n", argv[3]);
-    return 2;
-  }
-  if (argc > 4 && (estimator = lookup(argv[4], ESTIMATORS, TWR_N_ESTIMATORS)) < 0) {
+  if (n_args > 3 && (estimator = lookup(args[3], ESTIMATORS, TWR_N_ESTIMATORS)) < 0) {
     fprintf(stderr,
             "twr_demo: the estimator is kalman, complementary, ekf or none, got '%s' (see --help)\n",
-            argv[4]);
+            args[3]);
+    return 2;
+  }
+  if (log_path && estimator == TWR_ESTIMATOR_NONE) {
+    fprintf(stderr, "twr_demo: --write-log needs an estimator: on the exact state no sensor is "
+                    "read\n");
     return 2;
   }
   if (!(fabs(psi0) < TWR_FALL_ANGLE)) {
@@ -142,11 +198,14 @@ int main(int argc, char **argv) {
   memset(yd, 0, sizeof yd);
   memset(phid, 0, sizeof phid);
   done = twr_sim_run(&robot, &config, n, x0, &yd[0][0], &phid[0][0], NULL, &states[0][0],
-                     &voltages[0][0], statuses, &fell);
+                     &voltages[0][0], statuses, log_path ? records : NULL, &fell);
   if (done < 0) {
     fprintf(stderr, "twr_demo: the simulation failed (status %ld)\n", done);
     return 2;
   }
+  if (log_path && !write_log(log_path, records, done, &robot, &config, CONTROLLERS[law],
+                             ESTIMATORS[estimator]))
+    return 2;
   printf("# twr_demo: %s on the %s%s, exact plant, controllers and plant for %s (%s), "
          "psi0 %g rad\n",
          CONTROLLERS[law], estimator == TWR_ESTIMATOR_NONE ? "exact state" : ESTIMATORS[estimator],

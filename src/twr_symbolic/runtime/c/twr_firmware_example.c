@@ -3,11 +3,16 @@
  * steps the controller and sets the motors' PWM. `make firmware` links it for the
  * Cortex-M4F to measure the flash a product image needs.
  *
+ * With LOG=1 it also writes the robot's log (twr_log.h) to a serial line, for
+ * `twr-symbolic identify`: the interrupt queues each sample's readings and voltages,
+ * the main loop formats them (about 80 bytes a row: 80 kB/s at 1 kHz, a 1 Mbaud line).
+ *
  * The board_* functions are the board's (stand-ins here, on volatile variables, so that
  * the example links): replace them with your drivers. The design comes from
  * twr_defaults.h, written by `make regenerate-model` for your robot. */
 #include "twr_controller.h"
 #include "twr_defaults.h"
+#include "twr_log.h"
 
 #ifndef ENCODER_COUNTS
 #define ENCODER_COUNTS 360 /* counts per wheel revolution of your encoders */
@@ -16,10 +21,18 @@
 #ifndef ESTIMATOR
 #define ESTIMATOR KALMAN
 #endif
+/* 1: write the robot's log to the serial line. */
+#ifndef LOG
+#define LOG 0
+#endif
 #define CONCATENATE_(a, b) a##b
 #define CONCATENATE(a, b) CONCATENATE_(a, b)
 
-/* --- the board (stand-ins) ------------------------------------------------------- */
+/* --- the board ------------------------------------------------------------------ */
+#ifdef BOARD
+#include BOARD /* your board's board_* functions (the tests': a simulated robot) */
+#else
+/* Stand-ins. */
 static volatile long encoder_register[2];
 static volatile casadi_real imu_register[3]; /* gyro_y [rad/s], acc_x, acc_z [m/s^2] */
 static volatile casadi_real duty_register[2];
@@ -42,6 +55,55 @@ static void board_drive(casadi_real left, casadi_real right) {
 }
 
 static casadi_real board_battery_voltage(void) { return battery_register; }
+
+#if LOG
+static volatile char serial_register;
+
+/* Sends `length` bytes over the serial line (a UART's transmit, by DMA on a board). */
+static void board_serial_write(const char *data, int length) {
+  int i;
+  for (i = 0; i < length; ++i) serial_register = data[i];
+}
+#endif
+
+/* Whether to go on (a firmware runs until powered off). */
+static int board_running(void) { return 1; }
+#endif
+
+#if LOG
+/* --- the log: a queue from the interrupt to the main loop ------------------------- */
+enum { QUEUE = 32 }; /* samples the main loop may fall behind by (a power of 2) */
+static twr_log_record queue[QUEUE];
+static volatile unsigned long queued, sent; /* written by the interrupt, the main loop */
+
+static void log_sample(long k, const twr_measurement *m, const casadi_real *v) {
+  twr_log_record *r;
+  if (queued - sent >= QUEUE) return; /* the line is too slow: this sample is lost */
+  r = &queue[queued % QUEUE];
+  r->k = k;
+  r->m = *m;
+  r->v[0] = v[0];
+  r->v[1] = v[1];
+  ++queued; /* after the record: the main loop reads it only once this is seen */
+}
+
+static void log_start(void) {
+  char header[1024];
+  int length = twr_log_header(header, sizeof header, TWR_DEFAULT_SAMPLE_PERIOD, ENCODER_COUNTS,
+                              TWR_DEFAULT_V_MAX, "twr_firmware_example");
+  if (length > 0) board_serial_write(header, length);
+}
+
+/* Sends what the interrupt queued; called from the main loop. */
+static void log_send(void) {
+  char row[TWR_LOG_ROW_MAX];
+  while (sent != queued) {
+    int length = twr_log_row(row, sizeof row, TWR_DEFAULT_SAMPLE_PERIOD, &queue[sent % QUEUE]);
+    if (length > 0) board_serial_write(row, length);
+    ++sent;
+  }
+}
+#endif
 
 /* --- the controller ------------------------------------------------------------- */
 static twr_controller controller; /* the library's memory: the application owns it */
@@ -92,13 +154,30 @@ void timer_interrupt(void) {
   int status;
   board_read(&m);
   status = twr_controller_step(&controller, &m, yd, phid, v);
-  if ((status == TWR_OK || status == TWR_SATURATED) && battery > 0)
+  if ((status == TWR_OK || status == TWR_SATURATED) && battery > 0) {
     board_drive(v[0] / battery, v[1] / battery);
-  else
+  } else {
+    v[0] = v[1] = 0; /* motors off on any fault */
     board_drive(0, 0);
+  }
+#if LOG
+  {
+    static long k; /* the sample */
+    log_sample(k++, &m, v); /* the voltages applied */
+  }
+#endif
 }
 
 int main(void) {
   if (controller_init() != TWR_OK || controller_start() != TWR_OK) return 1;
-  for (;;) timer_interrupt(); /* stands for: enable the timer, then sleep */
+#if LOG
+  log_start();
+#endif
+  while (board_running()) { /* stands for: enable the timer, then sleep */
+    timer_interrupt();
+#if LOG
+    log_send(); /* what the interrupt queued, between interrupts */
+#endif
+  }
+  return 0;
 }

@@ -26,7 +26,7 @@ static void errors(const twr_loop_settings *robot, casadi_real gyro_bias,
 long twr_sim_run(const twr_loop_settings *robot, const twr_controller_config *config, long n,
                  const casadi_real *x0, const casadi_real *yd, const casadi_real *phid,
                  const casadi_real *noise, casadi_real *states, casadi_real *voltages,
-                 int *statuses, int *fell) {
+                 int *statuses, twr_log_record *records, int *fell) {
   static const casadi_real quiet[TWR_N_NOISE] = {0};
   casadi_real y[TWR_N_MEASUREMENTS], error[3], q, gyro_bias;
   casadi_real v_before[TWR_N_INPUTS] = {0};
@@ -77,6 +77,11 @@ long twr_sim_run(const twr_loop_settings *robot, const twr_controller_config *co
       m.acc_z = y[TWR_Y_ACC_Z];
       status = twr_controller_step(&c, &m, r, rphi, v);
       if (noise) gyro_bias += noise[TWR_N_NOISE * (k + 1) + TWR_NOISE_GYRO_BIAS_WALK];
+      if (records) {
+        records[k].k = k;
+        records[k].m = m;
+        memcpy(records[k].v, v, sizeof records[k].v);
+      }
     } else {
       status = twr_controller_act(&c, now, r, rphi, v);
     }

@@ -13,6 +13,7 @@
 #define TWR_SIM_H
 
 #include "twr_controller.h"
+#include "twr_log.h"
 #include "twr_loop.h"
 
 #ifdef __cplusplus
@@ -24,13 +25,15 @@ extern "C" {
  * and sensor_bias (its other fields are the controller's, and unused) under the
  * controller `config`.
  * yd, phid, noise, states and voltages as for twr_loop_run (noise may be NULL);
- * statuses (n values, or NULL) gets each step's status. Returns the number of samples
+ * statuses (n values, or NULL) gets each step's status, and records (n, or NULL; with an
+ * estimator) the readings and voltages of each sample, as the robot's log holds them.
+ * Returns the number of samples
  * done (n unless the robot fell; then *fell = 1), TWR_INVALID_SETTINGS (also when the
  * controller refuses its configuration or its start), or TWR_FUNCTION_FAILED. */
 long twr_sim_run(const twr_loop_settings *robot, const twr_controller_config *config, long n,
                  const casadi_real *x0, const casadi_real *yd, const casadi_real *phid,
                  const casadi_real *noise, casadi_real *states, casadi_real *voltages,
-                 int *statuses, int *fell);
+                 int *statuses, twr_log_record *records, int *fell);
 
 #ifdef __cplusplus
 }

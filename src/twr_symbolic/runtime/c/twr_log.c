@@ -1,0 +1,158 @@
+/* A robot's log in the toolkit's format; see twr_log.h. */
+#include "twr_log.h"
+
+#include "twr_defaults.h"
+
+/* A writer into a bounded buffer: once full it stays full and the result is -1. */
+typedef struct {
+  char *out;
+  int size, length;
+} sink;
+
+static void put(sink *s, char ch) {
+  if (s->length < 0) return;
+  if (s->length + 1 >= s->size) {
+    s->length = -1;
+    return;
+  }
+  s->out[s->length++] = ch;
+}
+
+static void text(sink *s, const char *t) {
+  while (*t) put(s, *t++);
+}
+
+static void whole(sink *s, unsigned long value) {
+  char digits[12];
+  int n = 0;
+  do {
+    digits[n++] = (char)('0' + value % 10);
+    value /= 10;
+  } while (value);
+  while (n) put(s, digits[--n]);
+}
+
+static void integer(sink *s, long value) {
+  if (value < 0) {
+    put(s, '-');
+    whole(s, 0ul - (unsigned long)value);
+  } else {
+    whole(s, (unsigned long)value);
+  }
+}
+
+/* x with `decimals` (<= 9) decimals, rounded half away from zero. The fraction is
+ * taken off in casadi_real (exact) and only it is scaled, so a float build keeps
+ * every digit a float has. */
+static void fixed(sink *s, casadi_real x, int decimals) {
+  unsigned long scale = 1, integral, fraction;
+  casadi_real magnitude = x < 0 ? -x : x;
+  int i;
+  if (x != x) {
+    text(s, "nan");
+    return;
+  }
+  if (x < 0) put(s, '-');
+  if (!(magnitude < (casadi_real)1e9)) {
+    text(s, "inf");
+    return;
+  }
+  for (i = 0; i < decimals; ++i) scale *= 10;
+  integral = (unsigned long)magnitude;
+  fraction = (unsigned long)((magnitude - (casadi_real)integral) * (casadi_real)scale +
+                             (casadi_real)0.5);
+  if (fraction >= scale) {
+    integral += 1;
+    fraction -= scale;
+  }
+  whole(s, integral);
+  if (!decimals) return;
+  put(s, '.');
+  for (scale /= 10; scale; scale /= 10) put(s, (char)('0' + fraction / scale % 10));
+}
+
+/* t_k = k h with 6 decimals, exact from whole numbers when h divides a second into
+ * whole microseconds (a float's k h would be off in the last digit after seconds). */
+static void sample_time(sink *s, long k, casadi_real h) {
+  long per_second = h > 0 ? (long)((casadi_real)1 / h + (casadi_real)0.5) : 0;
+  casadi_real off = (casadi_real)per_second * h - (casadi_real)1;
+  unsigned long micro, step;
+  if (k < 0 || per_second < 1 || per_second > 1000000 || 1000000 % per_second ||
+      off > (casadi_real)1e-6 || off < (casadi_real)-1e-6) {
+    fixed(s, (casadi_real)k * h, 6);
+    return;
+  }
+  whole(s, (unsigned long)(k / per_second));
+  put(s, '.');
+  step = 1000000ul / (unsigned long)per_second;
+  micro = (unsigned long)(k % per_second) * step;
+  for (step = 100000; step; step /= 10) put(s, (char)('0' + micro / step % 10));
+}
+
+/* A JSON string: quotes, backslashes and control characters escaped. */
+static void json_string(sink *s, const char *t) {
+  static const char hex[] = "0123456789abcdef";
+  put(s, '"');
+  for (; *t; ++t) {
+    unsigned char ch = (unsigned char)*t;
+    if (ch == '"' || ch == '\\') {
+      put(s, '\\');
+      put(s, (char)ch);
+    } else if (ch < 0x20) {
+      text(s, "\\u00");
+      put(s, hex[ch >> 4]);
+      put(s, hex[ch & 15]);
+    } else {
+      put(s, (char)ch);
+    }
+  }
+  put(s, '"');
+}
+
+static int finish(sink *s) {
+  if (s->size > 0) s->out[s->length < 0 ? 0 : s->length] = '\0';
+  return s->length;
+}
+
+int twr_log_header(char *out, int size, casadi_real sample_period, long encoder_counts,
+                   casadi_real v_max, const char *source) {
+  sink s;
+  s.out = out;
+  s.size = size;
+  s.length = out && size > 0 ? 0 : -1;
+  text(&s, TWR_LOG_FORMAT "\n# sample_period = ");
+  fixed(&s, sample_period, 9);
+  text(&s, "\n# encoder_counts = ");
+  integer(&s, encoder_counts);
+  text(&s, "\n# v_max = ");
+  fixed(&s, v_max, 6);
+  text(&s, "\n" TWR_LOG_PARAMETERS "\n" TWR_LOG_SENSORS "\n# source = ");
+  json_string(&s, source ? source : "");
+  text(&s, "\n" TWR_LOG_COLUMNS "\n");
+  return finish(&s);
+}
+
+int twr_log_row(char *out, int size, casadi_real sample_period, const twr_log_record *r) {
+  sink s;
+  s.out = out;
+  s.size = size;
+  s.length = out && size > 0 && r ? 0 : -1;
+  if (s.length < 0) return finish(&s);
+  sample_time(&s, r->k, sample_period);
+  put(&s, ',');
+  fixed(&s, r->v[0], 6);
+  put(&s, ',');
+  fixed(&s, r->v[1], 6);
+  put(&s, ',');
+  integer(&s, r->m.enc_l);
+  put(&s, ',');
+  integer(&s, r->m.enc_r);
+  put(&s, ',');
+  fixed(&s, r->m.gyro_y, 6);
+  put(&s, ',');
+  fixed(&s, r->m.acc_x, 6);
+  put(&s, ',');
+  fixed(&s, r->m.acc_z, 6);
+  put(&s, '\n');
+  return finish(&s);
+}
