@@ -10,7 +10,7 @@ combination's error against the truth; then over 50 seeded repetitions of a 4 s 
 the share whose 95 % interval covers the truth.
 
 Part of ``make bench``; ``python bench/bench_identification.py [--quick]`` prints this
-section alone (``--quick``: a 2 s log, 4 repetitions of 2 s).
+section alone (``--quick``: a 2 s log, 2 repetitions of 1 s).
 """
 
 from __future__ import annotations
@@ -55,7 +55,7 @@ def _fit(duration: float, seed: int, tmp: Path):
 def measure(quick: bool) -> dict:
     """One fit of a 30 s log (``quick``: 2 s), then the repetitions."""
     duration = 2.0 if quick else 30.0
-    repetitions, repeated = (4, 2.0) if quick else (REPETITIONS, REPEATED_DURATION)
+    repetitions, repeated = (2, 1.0) if quick else (REPETITIONS, REPEATED_DURATION)
     with tempfile.TemporaryDirectory() as tmp:
         result, truth_ratios, wall = _fit(duration, 3, Path(tmp))
         covered, errors = [], []

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from helpers import ARM_INSTALL, loop_readings, require_program
 
-from twr_symbolic import firmware, generated
+from twr_symbolic import firmware, generated, log_format
 from twr_symbolic.identification import identify
 from twr_symbolic.runtime import log as logs
 from twr_symbolic.runtime.cloop import runtime_sources
@@ -350,20 +350,27 @@ def test_the_firmware_example_writes_a_log_that_identify_fits(tmp_path):
 
 
 def test_the_log_writer_refuses_what_does_not_fit_and_marks_what_is_not_a_number(tmp_path):
-    """twr_log.h's edges: a row too long for its buffer gives −1 and an empty string; a
-    value that is not a number, or beyond 1e9, is written as nan or inf, which the
-    reader refuses by name; the source is escaped as JSON; times are exact from whole
-    microseconds (sample 123 456 789 of 1 ms) and otherwise k h."""
+    """twr_log.h's edges: a row too long for its buffer, or a sample period that does not
+    divide a second into whole microseconds, gives −1 and an empty string; a value that
+    is not a number, or beyond 1e9, is written as nan or inf, which the reader refuses
+    by name; the sensors given and the source are written as JSON; times are exact
+    (sample 123 456 789 of 1 ms); the widest row fits TWR_LOG_ROW_MAX (checked with
+    AddressSanitizer)."""
     program = tmp_path / "log_edges"
     c_dir, runtime_c = generated.artefacts() / "c", runtime_sources()
-    subprocess.run(["gcc", "-std=c99", "-O2", "-Dcasadi_real=double", f"-I{c_dir}",
+    subprocess.run(["gcc", "-std=c99", "-O2", "-fsanitize=address,undefined",
+                    "-fno-sanitize-recover=all", "-Dcasadi_real=double", f"-I{c_dir}",
                     f"-I{runtime_c}", str(C_TESTS / "log_edges.c"), str(runtime_c / "twr_log.c"),
                     "-lm", "-o", str(program)], check=True)  # fmt: skip
     lines = _output(program).splitlines()
     row = "123456.789000,-1.234568,8.000000,-2147483647,42,nan,inf,-0.000000"
-    assert lines[:5] == [f"{len(row) + 1}|{row}", "-1||", "0.021000,", "-1",
+    assert lines[:7] == [f"{len(row) + 1}|{row}", "-1||", "-1||", "-1", "-1",
+                         '# sensors = {"gyro_noise_density": 1}',
                          '# source = "a \\"b\\" \\\\ c\\u000a"']  # fmt: skip
-    assert json.loads(lines[4].partition("=")[2]) == 'a "b" \\ c\n'
+    assert json.loads(lines[6].partition("=")[2]) == 'a "b" \\ c\n'
+    assert lines[7] == log_format.COLUMN_LINE
+    widest, limit = (int(v) for v in lines[8].split("<"))
+    assert widest < limit
     good = logs.write(tmp_path / "good.csv", logs.Log(
         t=np.arange(600) * 0.001, v=np.zeros((600, 2)), counts=np.zeros((600, 2), int),
         imu=np.zeros((600, 3)), sample_period=0.001, encoder_counts=360, v_max=8.0,

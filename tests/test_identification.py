@@ -9,6 +9,7 @@ parameters (the generated k(p)), and the noise the log was simulated with.
 
 from __future__ import annotations
 
+import dataclasses
 import subprocess
 import sys
 from pathlib import Path
@@ -24,6 +25,7 @@ from twr_symbolic.model.identifiability import identifiability
 from twr_symbolic.model.lumped import lumped_plant
 from twr_symbolic.runtime import cloop
 from twr_symbolic.runtime import log as logs
+from twr_symbolic.sensor_settings import SensorSettings
 from twr_symbolic.studies import scenarios
 
 TRUTH, GUESS = "table-i", "paper"
@@ -178,12 +180,15 @@ def test_the_fit_recovers_the_combinations_the_log_determines(fitted):
 @pytest.mark.slow
 def test_a_parameter_the_log_does_not_excite_keeps_the_guess(tmp_path):
     """On the pitch-only sine nothing turns the robot: the yaw inertia is not excited,
-    the report says so, and the parameter file keeps the guess's value for it while it
-    takes the fitted pitch inertia."""
+    so it is held at the guess and the pitch inertia and the floor friction fitted
+    again; the report says so, and the parameter file has the guess's yaw inertia and
+    the fitted pitch inertia."""
     path = logs.write(tmp_path / "sine.csv", _log(2.0, "sine"))
-    analysis, result, log = identify.identify(path, _guess(), free=("J_psi", "J_phi"))
-    assert identify.unexcited(result) == ["J_phi"]
-    assert "Not excited by this log: J_phi" in identify.report(analysis, result, log, path)
+    analysis, result, log = identify.identify(path, _guess(), free=("J_psi", "J_phi", "f_w"))
+    assert result.held == ("J_phi",) and result.names == ("J_psi", "f_w")
+    assert abs(result.estimate[0] / parameters.load(TRUTH).J_psi - 1) < 0.02
+    shown = identify.report(analysis, result, log, path)
+    assert "Not excited by this log: J_phi" in shown and "the others fitted again" in shown
     text = identify.parameter_file(result, path)
     written = parameters.load(identify.write(tmp_path / "fitted.toml", text))
     assert written.J_phi == _guess().J_phi and written.J_psi == result.estimate[0]
@@ -274,3 +279,8 @@ def test_identify_refuses_bad_input_in_one_line(tmp_path, capsys):
     assert not (tmp_path / "f.toml").exists()
     assert cli.main(["simulate", "--write-log", str(tmp_path / "x.csv")]) == 2
     assert "--write-log needs --estimator" in capsys.readouterr().err
+    silent = dataclasses.replace(_log(1.0, "sine"), sensors=SensorSettings(gyro_noise_density=0))
+    logs.write(log, silent)
+    assert cli.main(["identify", "--log", str(log), "--output", str(tmp_path / "f.toml")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "give gyro_y no noise" in err

@@ -131,7 +131,7 @@ def defaults_header(
         and ``TWR_PARAMETER_HASH``, string literals a program can print.
     strings
         C macro name (without the ``TWR_`` prefix) → text, written as string literals
-        (the robot log's fixed lines).
+        (the robot log's fixed parts).
     """
 
     def initializer(values) -> str:
@@ -156,7 +156,10 @@ def defaults_header(
     for name, values in arrays.items():
         lines.append(f"#define TWR_{name} {initializer(values)}")
     if strings:
-        lines += ["/* The robot log's lines that do not change (twr_log.h writes the others). */"]
+        lines += [
+            "/* The robot log's fixed parts (twr_log.h writes the rest); TWR_LOG_SENSORS: "
+            "the default sensors. */"
+        ]
         lines += [f"#define TWR_{name} {c_string(text)}" for name, text in strings.items()]
     lines += ["", "#endif /* TWR_DEFAULTS_H */", ""]
     return "\n".join(lines)

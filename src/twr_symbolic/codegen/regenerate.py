@@ -341,9 +341,7 @@ def _defaults_header(wanted: Request, design, estimator_constants) -> str:
         {
             "LOG_FORMAT": f"# {log_format.FORMAT}",
             "LOG_PARAMETERS": log_format.metadata_line("parameters", robot),
-            "LOG_SENSORS": log_format.metadata_line(
-                "sensors", log_format.sensors_metadata(mounted)
-            ),
+            "LOG_SENSORS": json.dumps(log_format.sensors_metadata(mounted)),
             "LOG_COLUMNS": log_format.COLUMN_LINE,
         },
     )

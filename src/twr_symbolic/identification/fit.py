@@ -47,8 +47,8 @@ __all__ = ["OFFSETS", "ZERO_GUESS", "Fit", "fit", "reference_index"]
 
 #: The starting value of a parameter whose guess is 0 (a friction left out) [SI].
 ZERO_GUESS = 1e-3
-#: Draws of the encoders' quantization grid for the intervals (see :func:`fit`).
-QUANTIZATION_DRAWS = 200
+#: The lattice of the encoders' quantization-grid shifts for the intervals, per wheel.
+QUANTIZATION_GRID = 14
 #: The sensor offsets the fit estimates besides the parameters.
 OFFSETS = ("gyro_bias", "acc_x_offset", "acc_z_offset")
 _N_X, _N_U = len(layout.STATE), len(layout.INPUTS)
@@ -88,6 +88,9 @@ class Fit:
         The estimates' correlation matrix.
     iterations, seconds, status
         IPOPT's iterations, the wall time of the fit, IPOPT's return status.
+    held
+        Parameters a first fit found the log does not excite, held at the guess for
+        this one (:func:`twr_symbolic.identification.identify.identify`).
     """
 
     form: str
@@ -108,6 +111,7 @@ class Fit:
     iterations: int
     seconds: float
     status: str
+    held: tuple[str, ...] = ()
 
     @property
     def ratio_indices(self) -> list[int]:
@@ -267,8 +271,13 @@ def fit(
     one = _interval_function(plant, sensors, h, samples, len(order))
     many = one.map(intervals, "thread", 2)
 
-    std = log.sensors.measurement_std(h)
-    std[3:] = (2 * math.pi / log.encoder_counts) / math.sqrt(12)
+    std = log.sensors.measurement_std(h)  # the encoders' from their quantization
+    silent = [name for name, value in zip(layout.MEASUREMENTS, std) if not value > 0]
+    if silent:
+        raise InputError(
+            f"the log's sensors give {', '.join(silent)} no noise: the fit weights each "
+            "reading by its noise; give the sensors' noise densities in the log's metadata"
+        )
     y = log.readings()[:used].T  # (5, used)
     v = log.v[:used].T
     v_before = np.column_stack([np.zeros(_N_U), v[:, :-1]])[:, ::samples]
@@ -328,8 +337,9 @@ def fit(
     # from its residuals. An encoder's error is its quantization, a function of the
     # wheel's angle that stays put while the wheel turns less than a count, not white
     # noise: its share is that of the quantization of the fitted angles on grids
-    # shifted by a random fraction of a count. The ridge's share of P, σ² ridge P²,
-    # is what marks an unexcited direction.
+    # shifted by a fraction of a count, scaled up by the encoders' residuals where they
+    # exceed the quantization (a model error). The ridge's share of P, σ² ridge P², is
+    # what marks an unexcited direction.
     pulls = jr @ inverse  # (residuals, n_theta)
     encoder = np.zeros((used, _N_Y), dtype=bool)
     encoder[:, [_Y["enc_l"], _Y["enc_r"]]] = True
@@ -337,10 +347,10 @@ def fit(
     imu_scores = (pulls * np.where(encoder, 0.0, r_opt)[:, None]).reshape(used, _N_Y, n_theta)
     imu_scores = imu_scores.sum(axis=1)
     covariance = imu_scores.T @ imu_scores
-    covariance += _quantization_covariance(
+    covariance += max(1.0, float(np.mean(r_opt[encoder] ** 2))) * _quantization_covariance(
         pulls[encoder],
         (r_opt * np.tile(std, used) + y.T.ravel())[encoder],
-        2 * math.pi / log.encoder_counts,
+        log.sensors.encoder_quantum,
         std[_Y["enc_l"]],
     )
     covariance += sigma2 * ridge * inverse.T @ inverse
@@ -380,20 +390,22 @@ def _quantization_covariance(
     angles: np.ndarray,
     quantum: float,
     std: float,
-    draws: int = QUANTIZATION_DRAWS,
+    grid: int = QUANTIZATION_GRID,
 ) -> np.ndarray:
     """E[δ δᵀ] of the estimates' error δ = pullsᵀ e / std from quantizing the
-    encoders' ``angles`` (left, right alternating) to ``quantum`` on grids shifted by
-    u ~ U(0, 1) of a count, each encoder its own (seeded: the same intervals every fit)."""
-    shifts = np.random.default_rng(0).uniform(size=(draws, 2))
+    encoders' ``angles`` (left, right alternating) to ``quantum``, each encoder on its
+    own grid shifted by a fraction u of a count: the mean over a ``grid`` × ``grid``
+    lattice of (u_l, u_r), the midpoints of equal cells (deterministic, and with less
+    scatter than random draws)."""
+    cells = (np.arange(grid) + 0.5) / grid
+    right = np.arange(len(angles)) % 2 == 1
+    scaled = angles[:, None] / quantum
     covariance = np.zeros((pulls.shape[1], pulls.shape[1]))
-    wheel = np.arange(len(angles)) % 2
-    for u in shifts:
-        grid = u[wheel]
-        error = (np.floor(angles / quantum - grid + 0.5) + grid) * quantum - angles
-        pull = pulls.T @ (error / std)
-        covariance += np.outer(pull, pull)
-    return covariance / draws
+    for u_left in cells:  # a row of the lattice at a time: memory of angles × grid
+        u = np.where(right[:, None], cells[None, :], u_left)
+        pull = pulls.T @ ((np.floor(scaled - u + 0.5) + u - scaled) * (quantum / std))
+        covariance += pull @ pull.T
+    return covariance / grid**2
 
 
 def _sparse(matrix: ca.DM) -> sparse.csc_matrix:

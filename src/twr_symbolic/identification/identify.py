@@ -42,7 +42,9 @@ def identify(
     """The analysis, the fit and the log of ``log_path`` from ``guess``.
 
     ``free`` (default: what the analysis says can be fitted) names the parameters to
-    fit; each must be among those the analysis can fit.
+    fit; each must be among those the analysis can fit. Those the log turns out not to
+    excite (:func:`unexcited`) are then held at the guess and the rest fitted again
+    (``Fit.held`` names them).
 
     Raises
     ------
@@ -76,6 +78,18 @@ def identify(
             progress(f"the whole log ({log.n * log.sample_period:g} s)")
     result = fit(log, guess, chosen, interval=interval, directory=directory, progress=progress,
                  start=start)  # fmt: skip
+    unseen = unexcited(result)
+    if unseen and len(unseen) < len(chosen):
+        # Left free, they wander along what the log cannot see and take the others along:
+        # hold them at the guess and fit the rest again, from where the first fit ended.
+        if progress:
+            progress(f"not excited by the log: {', '.join(unseen)}; the others again with "
+                     "them at the guess")  # fmt: skip
+        rest = tuple(name for name in chosen if name not in unseen)
+        again = fit(log, guess, rest, interval=interval, directory=directory,
+                    progress=progress, start=result.values)  # fmt: skip
+        result = dataclasses.replace(again, held=tuple(unseen),
+                                     seconds=result.seconds + again.seconds)  # fmt: skip
     return analysis, result, log
 
 
@@ -147,12 +161,14 @@ def report(analysis: Identifiability, result: Fit, log: logs.Log, log_path) -> s
         f"{rms}; variance per degree of freedom {result.sigma2:.3f}",
         "signals used: " + ", ".join(layout.MEASUREMENTS) + " and the voltages v_l, v_r",
     ]
-    unseen = unexcited(result)
+    unseen = [*result.held, *unexcited(result)]
     if unseen:
         lines.append(
             f"Not excited by this log: {', '.join(unseen)} (uncertain by more than their "
-            "value); the parameter file keeps the guess's. Log a run that moves them: "
-            "`twr-symbolic simulate --scenario excitation` shows one."
+            "value): held at the guess's values"
+            + (", the others fitted again" if result.held else "")
+            + ". Log a run that moves them: `twr-symbolic simulate --scenario excitation` "
+            "shows one."
         )
     if any(_relative(interval[i], result.estimate[i]) > WEAK for i in range(len(result.names))):
         lines.append(
@@ -177,14 +193,16 @@ def unexcited(result: Fit) -> list[str]:
 def parameter_file(result: Fit, log_path) -> str:
     """The fitted robot as a parameter file: every value given (so none is derived),
     the parameters the log does not excite at the guess's values (a fit leaves them
-    anywhere along the direction it cannot see)."""
+    anywhere along the direction it cannot see; :func:`identify` holds them there and
+    fits the others again)."""
     unseen = unexcited(result)
     fitted = [name for name in result.names if name not in unseen]
+    held = [*result.held, *unseen]
     lines = [
         f"# Fitted by twr-symbolic identify from {Path(log_path).name}, starting from "
         f"{result.guess.label}.",
         f"# Fitted: {', '.join(fitted) or 'none'}; the others are the guess's"
-        + (f" (not excited by the log: {', '.join(unseen)})." if unseen else "."),
+        + (f" (not excited by the log: {', '.join(held)})." if held else "."),
         f'preset = "{parameters.DEFAULT_PRESET}"',
         "",
         "[parameters]",

@@ -92,8 +92,10 @@ static int write_log(const char *path, const twr_log_record *r, long done,
     fprintf(stderr, "twr_demo: cannot write %s: %s\n", partial, strerror(errno));
     return 0;
   }
+  /* The default sensors' noise in the metadata, though the demo's are ideal: the fit
+   * weights each reading by it (the source says so). */
   ok = twr_log_header(line, sizeof line, robot->sample_period, config->encoder_counts,
-                      config->v_max, source) > 0 &&
+                      config->v_max, NULL, source) > 0 &&
        fputs(line, out) >= 0;
   for (k = 0; ok && k < done; ++k)
     ok = twr_log_row(line, sizeof line, robot->sample_period, &r[k]) > 0 && fputs(line, out) >= 0;

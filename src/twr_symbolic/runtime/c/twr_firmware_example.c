@@ -59,7 +59,8 @@ static casadi_real board_battery_voltage(void) { return battery_register; }
 #if LOG
 static volatile char serial_register;
 
-/* Sends `length` bytes over the serial line (a UART's transmit, by DMA on a board). */
+/* Sends `length` bytes over the serial line; the bytes are the caller's only until it
+ * returns (a UART's transmit: block, or copy into the DMA's buffer). */
 static void board_serial_write(const char *data, int length) {
   int i;
   for (i = 0; i < length; ++i) serial_register = data[i];
@@ -76,7 +77,15 @@ enum { QUEUE = 32 }; /* samples the main loop may fall behind by (a power of 2) 
 static twr_log_record queue[QUEUE];
 static volatile unsigned long queued, sent; /* written by the interrupt, the main loop */
 
-static void log_sample(long k, const twr_measurement *m, const casadi_real *v) {
+/* Keeps the compiler from moving the queue's accesses across the counters' (one core:
+ * the interrupt and the main loop need no more). */
+#if defined(__GNUC__)
+#define QUEUE_BARRIER() __asm__ volatile("" ::: "memory")
+#else
+#define QUEUE_BARRIER() ((void)0)
+#endif
+
+static void log_sample(unsigned long k, const twr_measurement *m, const casadi_real *v) {
   twr_log_record *r;
   if (queued - sent >= QUEUE) return; /* the line is too slow: this sample is lost */
   r = &queue[queued % QUEUE];
@@ -84,13 +93,15 @@ static void log_sample(long k, const twr_measurement *m, const casadi_real *v) {
   r->m = *m;
   r->v[0] = v[0];
   r->v[1] = v[1];
-  ++queued; /* after the record: the main loop reads it only once this is seen */
+  QUEUE_BARRIER(); /* the record first: the main loop reads it once it sees the count */
+  ++queued;
 }
 
 static void log_start(void) {
   char header[1024];
+  /* NULL: the default sensors' noise and mount; give your IMU's as JSON here. */
   int length = twr_log_header(header, sizeof header, TWR_DEFAULT_SAMPLE_PERIOD, ENCODER_COUNTS,
-                              TWR_DEFAULT_V_MAX, "twr_firmware_example");
+                              TWR_DEFAULT_V_MAX, NULL, "twr_firmware_example");
   if (length > 0) board_serial_write(header, length);
 }
 
@@ -98,8 +109,11 @@ static void log_start(void) {
 static void log_send(void) {
   char row[TWR_LOG_ROW_MAX];
   while (sent != queued) {
-    int length = twr_log_row(row, sizeof row, TWR_DEFAULT_SAMPLE_PERIOD, &queue[sent % QUEUE]);
+    int length;
+    QUEUE_BARRIER(); /* read the record after the count that announced it */
+    length = twr_log_row(row, sizeof row, TWR_DEFAULT_SAMPLE_PERIOD, &queue[sent % QUEUE]);
     if (length > 0) board_serial_write(row, length);
+    QUEUE_BARRIER(); /* done with the record before its slot is given back */
     ++sent;
   }
 }
@@ -162,7 +176,7 @@ void timer_interrupt(void) {
   }
 #if LOG
   {
-    static long k; /* the sample */
+    static unsigned long k; /* the sample */
     log_sample(k++, &m, v); /* the voltages applied */
   }
 #endif

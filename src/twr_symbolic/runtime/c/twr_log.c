@@ -23,7 +23,7 @@ static void text(sink *s, const char *t) {
 }
 
 static void whole(sink *s, unsigned long value) {
-  char digits[12];
+  char digits[3 * sizeof value]; /* more than the decimal digits of any unsigned long */
   int n = 0;
   do {
     digits[n++] = (char)('0' + value % 10);
@@ -71,21 +71,24 @@ static void fixed(sink *s, casadi_real x, int decimals) {
   for (scale /= 10; scale; scale /= 10) put(s, (char)('0' + fraction / scale % 10));
 }
 
-/* t_k = k h with 6 decimals, exact from whole numbers when h divides a second into
- * whole microseconds (a float's k h would be off in the last digit after seconds). */
-static void sample_time(sink *s, long k, casadi_real h) {
+/* The samples in a second, when h divides a second into whole microseconds (the
+ * times are then exact in 6 decimals); else 0. */
+static long samples_per_second(casadi_real h) {
   long per_second = h > 0 ? (long)((casadi_real)1 / h + (casadi_real)0.5) : 0;
   casadi_real off = (casadi_real)per_second * h - (casadi_real)1;
-  unsigned long micro, step;
-  if (k < 0 || per_second < 1 || per_second > 1000000 || 1000000 % per_second ||
-      off > (casadi_real)1e-6 || off < (casadi_real)-1e-6) {
-    fixed(s, (casadi_real)k * h, 6);
-    return;
-  }
-  whole(s, (unsigned long)(k / per_second));
+  if (per_second < 1 || per_second > 1000000 || 1000000 % per_second ||
+      off > (casadi_real)1e-6 || off < (casadi_real)-1e-6)
+    return 0;
+  return per_second;
+}
+
+/* t_k = k h with 6 decimals, from whole numbers (a float's k h would lose the last
+ * digits after seconds). */
+static void sample_time(sink *s, unsigned long k, long per_second) {
+  unsigned long step = 1000000ul / (unsigned long)per_second;
+  unsigned long micro = (k % (unsigned long)per_second) * step;
+  whole(s, k / (unsigned long)per_second);
   put(s, '.');
-  step = 1000000ul / (unsigned long)per_second;
-  micro = (unsigned long)(k % per_second) * step;
   for (step = 100000; step; step /= 10) put(s, (char)('0' + micro / step % 10));
 }
 
@@ -115,30 +118,33 @@ static int finish(sink *s) {
 }
 
 int twr_log_header(char *out, int size, casadi_real sample_period, long encoder_counts,
-                   casadi_real v_max, const char *source) {
+                   casadi_real v_max, const char *sensors, const char *source) {
   sink s;
   s.out = out;
   s.size = size;
-  s.length = out && size > 0 ? 0 : -1;
+  s.length = out && size > 0 && samples_per_second(sample_period) ? 0 : -1;
   text(&s, TWR_LOG_FORMAT "\n# sample_period = ");
   fixed(&s, sample_period, 9);
   text(&s, "\n# encoder_counts = ");
   integer(&s, encoder_counts);
   text(&s, "\n# v_max = ");
   fixed(&s, v_max, 6);
-  text(&s, "\n" TWR_LOG_PARAMETERS "\n" TWR_LOG_SENSORS "\n# source = ");
+  text(&s, "\n" TWR_LOG_PARAMETERS "\n# sensors = ");
+  text(&s, sensors ? sensors : TWR_LOG_SENSORS);
+  text(&s, "\n# source = ");
   json_string(&s, source ? source : "");
   text(&s, "\n" TWR_LOG_COLUMNS "\n");
   return finish(&s);
 }
 
 int twr_log_row(char *out, int size, casadi_real sample_period, const twr_log_record *r) {
+  long per_second = samples_per_second(sample_period);
   sink s;
   s.out = out;
   s.size = size;
-  s.length = out && size > 0 && r ? 0 : -1;
+  s.length = out && size > 0 && r && per_second ? 0 : -1;
   if (s.length < 0) return finish(&s);
-  sample_time(&s, r->k, sample_period);
+  sample_time(&s, r->k, per_second);
   put(&s, ',');
   fixed(&s, r->v[0], 6);
   put(&s, ',');

@@ -11,32 +11,41 @@
 #ifndef TWR_LOG_H
 #define TWR_LOG_H
 
+#include <stddef.h> /* NULL, for the default sensors */
+
 #include "twr_controller.h"
 
 #ifdef __cplusplus
 extern "C" {
 #endif
 
-/* The longest row twr_log_row writes, with its newline and terminating NUL. */
+/* The longest row twr_log_row writes, with its newline and terminating NUL (159 + 1
+ * with a 64-bit long). */
 #define TWR_LOG_ROW_MAX 160
 
 /* One sample of a log. */
 typedef struct {
-  long k;                      /* the sample: t_k = k h */
+  unsigned long k;             /* the sample: t_k = k h */
   casadi_real v[TWR_N_INPUTS]; /* the voltages applied after the readings [V] */
   twr_measurement m;           /* the readings at t_k */
 } twr_log_record;
 
 /* Writes the log's first lines into out (size bytes, NUL-terminated): the format, the
- * metadata (sample_period h [s], encoder_counts per revolution, v_max [V], the robot
- * and the sensors of twr_defaults.h, and `source`: free text saying what ran) and the
- * columns. Returns the length, or -1 (out unchanged but for a NUL) if it does not fit. */
+ * metadata (sample_period h [s], encoder_counts per revolution, v_max [V], the robot of
+ * twr_defaults.h, the sensors, and `source`: free text saying what ran) and the
+ * columns. `sensors` is your IMU's settings as a JSON object (the keys of
+ * twr_symbolic.sensor_settings.SensorSettings but encoder_counts: noise densities, the
+ * mount in metres), or NULL for twr_defaults.h's, the toolkit's default sensors.
+ * Returns the length, or -1 (out holds an empty string) if it does not fit or if h does
+ * not divide a second into whole microseconds (1 ms, 2 ms, 0.5 ms do; 1/300 s does not:
+ * the log's times have 6 decimals). */
 int twr_log_header(char *out, int size, casadi_real sample_period, long encoder_counts,
-                   casadi_real v_max, const char *source);
+                   casadi_real v_max, const char *sensors, const char *source);
 
 /* Writes the row of record r (one line, with its newline) into out (size bytes,
- * NUL-terminated; TWR_LOG_ROW_MAX always suffice). Returns the length, or -1. A value
- * that is not finite or beyond 1e9 is written as nan or inf, which the reader refuses. */
+ * NUL-terminated; TWR_LOG_ROW_MAX always suffice). Returns the length, or -1 (as for
+ * the header's period). A value that is not finite or beyond 1e9 is written as nan or
+ * inf, which the reader refuses. */
 int twr_log_row(char *out, int size, casadi_real sample_period, const twr_log_record *r);
 
 #ifdef __cplusplus
