@@ -10,7 +10,7 @@ combination's error against the truth; then over 50 seeded repetitions of a 4 s 
 the share whose 95 % interval covers the truth.
 
 Part of ``make bench``; ``python bench/bench_identification.py [--quick]`` prints this
-section alone (``--quick``: a 2 s log, 2 repetitions of 1 s).
+section alone (``--quick``: a 1 s log, one repetition of 1 s).
 """
 
 from __future__ import annotations
@@ -53,9 +53,9 @@ def _fit(duration: float, seed: int, tmp: Path):
 
 
 def measure(quick: bool) -> dict:
-    """One fit of a 30 s log (``quick``: 2 s), then the repetitions."""
-    duration = 2.0 if quick else 30.0
-    repetitions, repeated = (2, 1.0) if quick else (REPETITIONS, REPEATED_DURATION)
+    """One fit of a 30 s log (``quick``: 1 s), then the repetitions."""
+    duration = 1.0 if quick else 30.0
+    repetitions, repeated = (1, 1.0) if quick else (REPETITIONS, REPEATED_DURATION)
     with tempfile.TemporaryDirectory() as tmp:
         result, truth_ratios, wall = _fit(duration, 3, Path(tmp))
         covered, errors = [], []

@@ -67,13 +67,13 @@ print(analysis.summary())
 
 # %% [markdown]
 # ## The log and the fit
-# 5 s of the excitation (multisines on the flat output and the heading: turning while
+# 4 s of the excitation (multisines on the flat output and the heading: turning while
 # tilting), LQR on the Kalman filter, the default sensors; then `identify` from the guess.
 
 # %%
 settings = runtime.LoopSettings(controller="lqr", estimator="kalman",
                                 sensors=runtime.Sensors(seed=3))  # fmt: skip
-n = 5000
+n = 4000
 t = np.arange(n) * settings.sample_period
 yd, phid = scenarios.references("excitation", t, guess.as_dict())
 run = cloop.run(np.zeros(6), yd, phid, settings, truth, runtime.controller_gains("lqr"))

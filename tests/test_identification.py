@@ -48,7 +48,7 @@ def _log(duration: float, scenario: str = "excitation", seed: int = 3) -> logs.L
 @pytest.fixture(scope="module")
 def excitation_log(tmp_path_factory):
     path = tmp_path_factory.mktemp("log") / "excitation.csv"
-    logs.write(path, _log(8.0))
+    logs.write(path, _log(6.0))
     return path
 
 
@@ -155,7 +155,7 @@ def fitted(excitation_log):
 
 @pytest.mark.slow
 def test_the_fit_recovers_the_combinations_the_log_determines(fitted):
-    """From paper to table-i on 8 s of the excitation: every combination but the motor
+    """From paper to table-i on 6 s of the excitation: every combination but the motor
     inertia's lies within 2 % of the truth; that one (2 J_m n², seen only as 1 % of the
     pitch-wheel coupling) is the least determined; the 95 % intervals cover the truth
     (all but one at most), and the residuals are the sensors' own noise."""
@@ -183,7 +183,7 @@ def test_a_parameter_the_log_does_not_excite_keeps_the_guess(tmp_path):
     so it is held at the guess and the pitch inertia and the floor friction fitted
     again; the report says so, and the parameter file has the guess's yaw inertia and
     the fitted pitch inertia."""
-    path = logs.write(tmp_path / "sine.csv", _log(2.0, "sine"))
+    path = logs.write(tmp_path / "sine.csv", _log(1.0, "sine"))
     analysis, result, log = identify.identify(path, _guess(), free=("J_psi", "J_phi", "f_w"))
     assert result.held == ("J_phi",) and result.names == ("J_psi", "f_w")
     assert abs(result.estimate[0] / parameters.load(TRUTH).J_psi - 1) < 0.02

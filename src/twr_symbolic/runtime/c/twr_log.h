@@ -20,7 +20,7 @@ extern "C" {
 #endif
 
 /* The longest row twr_log_row writes, with its newline and terminating NUL (159 + 1
- * with a 64-bit long). */
+ * with an 8-byte long). */
 #define TWR_LOG_ROW_MAX 160
 
 /* One sample of a log. */
