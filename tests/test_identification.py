@@ -172,6 +172,13 @@ def test_the_fit_recovers_the_combinations_the_log_determines(fitted):
     covered = (interval[:, 0] <= truth * (1 + 1e-12)) & (truth <= interval[:, 1] * (1 + 1e-12))
     assert covered.sum() >= len(truth) - 1  # 95 % intervals: one miss in ten is chance
     np.testing.assert_allclose(result.residual_rms, 1.0, atol=0.05)
+    analysis, _, log = fitted
+    assert "Warning" not in identify.report(analysis, result, log, "run.csv")
+    poor = dataclasses.replace(result, residual_rms=np.array([2.5, 1.0, 1.0, 1.0, 1.0]))
+    assert (
+        "Warning: the residuals are over 2 times the noise in gyro_y: the model does not "
+        "explain this log" in identify.report(analysis, poor, log, "run.csv")
+    )
     # The yaw inertia, 6x the guess's: found within 2 %.
     j_phi = result.estimate[result.names.index("J_phi")]
     assert abs(j_phi / parameters.load(TRUTH).J_phi - 1) < 0.02

@@ -22,10 +22,15 @@ from ..model.identifiability import Identifiability, identifiability
 from ..runtime import log as logs
 from .fit import Fit, fit
 
-__all__ = ["WARM_UP", "WEAK", "identify", "parameter_file", "report", "unexcited", "write"]
+__all__ = [
+    "POOR", "WARM_UP", "WEAK", "identify", "parameter_file", "report", "unexcited", "write",
+]  # fmt: skip
 
 #: A relative 95 % half-width above which an estimate is called weakly determined.
 WEAK = 0.10
+#: Residuals' RMS over their noise above which the report warns that the model does not
+#: explain the log.
+POOR = 2.0
 #: A log longer than twice this is fitted on its first WARM_UP seconds first [s].
 WARM_UP = 5.0
 
@@ -161,6 +166,14 @@ def report(analysis: Identifiability, result: Fit, log: logs.Log, log_path) -> s
         f"{rms}; variance per degree of freedom {result.sigma2:.3f}",
         "signals used: " + ", ".join(layout.MEASUREMENTS) + " and the voltages v_l, v_r",
     ]
+    poor = [n for n, rms in zip(layout.MEASUREMENTS, result.residual_rms) if not rms <= POOR]
+    if poor:
+        lines.append(
+            f"Warning: the residuals are over {POOR:g} times the noise in {', '.join(poor)}: "
+            "the model does not explain this log (a held value that is wrong, a fit stuck "
+            "far from a poor guess, or what the model lacks); find why before using these "
+            "estimates."
+        )
     unseen = [*result.held, *unexcited(result)]
     if unseen:
         lines.append(
