@@ -152,8 +152,7 @@ engine_log = logs.write(work / "mujoco.csv", logs.from_run(
     engine.trajectory, engine.settings, generated.parameter_vector(guess),
     parameters=guess.label, source="MuJoCo, excitation"))  # fmt: skip
 _, engine_fit, read_back = identify.identify(engine_log, guess)
-noise = read_back.sensors.measurement_std(read_back.sample_period)
-noise[3:] = 2 * np.pi / read_back.encoder_counts / np.sqrt(12)
+noise = read_back.sensors.measurement_std(read_back.sample_period)  # encoders: quantization
 rows = ["| reading | residual RMS | over its noise |", "|---|---|---|"]
 for name, ratio, size in zip(layout.MEASUREMENTS, engine_fit.residual_rms, noise):
     rows.append(f"| {name} | {ratio * size:.3g} | {ratio:.2f} |")

@@ -335,7 +335,7 @@ def _defaults_header(wanted: Request, design, estimator_constants) -> str:
             "BACKSTEPPING_PITCH_C": _floats(design.pitch_gains),
             "BACKSTEPPING_YAW_C": _floats(design.yaw_gains),
             **{f"{name.upper()}_E": _floats(e) for name, e in estimator_constants.items()},
-            "SENSOR_MOUNT": _floats(sensors.mount(wanted.params)),
+            "SENSOR_MOUNT": [height, forward],
         },
         (wanted.label, wanted.params.digest()),
         {
