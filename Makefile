@@ -29,6 +29,8 @@ $(STAMP): pyproject.toml
 CC ?= cc
 CFLAGS_STRICT := -std=c99 -pedantic -Wall -Wextra -Werror -O2
 RUNTIME_C := src/twr_symbolic/runtime/c
+# The runtime's library: every C source of it but the programs (those that define main).
+RUNTIME_LIBRARY = $(shell grep -L '^int main' $(RUNTIME_C)/*.c)
 
 # The generated folder, current for the robot (PARAMS, else the one it holds) and the
 # toolkit: regenerated exactly when its content says it is stale. A missing or invalid
@@ -57,8 +59,7 @@ regenerate-model: $(STAMP)
 c-demo: model
 	mkdir -p $(BUILD)/c-demo
 	$(CC) $(CFLAGS_STRICT) -I$(GENERATED)/c -I$(RUNTIME_C) $(GENERATED)/c/twr_generated.c \
-	  $(addprefix $(RUNTIME_C)/,twr_controller.c twr_log.c twr_loop.c twr_sim.c twr_demo.c) -lm \
-	  -o $(BUILD)/c-demo/twr_demo
+	  $(RUNTIME_LIBRARY) $(RUNTIME_C)/twr_demo.c -lm -o $(BUILD)/c-demo/twr_demo
 	$(BUILD)/c-demo/twr_demo 0.1 3 > $(BUILD)/c-demo/trajectory.csv
 	@echo "wrote $(BUILD)/c-demo/trajectory.csv ($$(wc -l < $(BUILD)/c-demo/trajectory.csv) lines)"
 

@@ -223,7 +223,8 @@ def test_simulate_cli_rejects_bad_input(argv, culprit, capsys):
 def test_c_demo_builds_runs_and_matches_the_python_loop(tmp_path, tall_generated):
     """``make c-demo`` on another robot's folder: the controller library with its Kalman
     filter on the simulated robot; the CSV names the robot and matches the Python loop
-    with the same (ideal) sensors, and on the exact state the true-state loop."""
+    with the same (ideal) sensors, and without an estimator the true-state loop on the
+    encoders' measured state."""
     folder = tmp_path / "generated"
     shutil.copytree(tall_generated, folder)
     subprocess.run(
@@ -249,8 +250,10 @@ def test_c_demo_builds_runs_and_matches_the_python_loop(tmp_path, tall_generated
                            capture_output=True, text=True, check=True).stdout  # fmt: skip
     rows = np.genfromtxt(exact.splitlines(), delimiter=",", names=True, skip_header=1)
     python = scenarios.simulate("balance", "lqr", "exact", psi0=0.1, duration=3.0,
+                                sensors=runtime.Sensors(encoder_counts=360),
                                 directory=folder)  # fmt: skip
     np.testing.assert_allclose(rows["psi"], python.trajectory.x[:, 1], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(rows["theta"], python.trajectory.x[:, 0], rtol=0, atol=1e-9)
 
     demo_program = tmp_path / "c-demo" / "twr_demo"
     shown = subprocess.run([demo_program, "--help"], capture_output=True, text=True)
@@ -268,7 +271,7 @@ def test_c_demo_builds_runs_and_matches_the_python_loop(tmp_path, tall_generated
         ("0.1", "3", "lqr", "none", "x"): "at most 4 arguments besides --write-log (see --help)",
         ("--write-log",): "--write-log needs one file name (see --help)",
         ("--write-log", "run.csv", "0.1", "3", "lqr", "none"): "--write-log needs an "
-        "estimator: on the exact state no sensor is read",
+        "estimator: on the measured state no IMU is read",
     }
     for args, message in refused.items():
         run = subprocess.run([demo_program, *args], capture_output=True, text=True)

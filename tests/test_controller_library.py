@@ -15,30 +15,21 @@ import pytest
 from helpers import loop_readings
 
 from twr_symbolic import generated, layout, runtime
-from twr_symbolic.runtime import artefacts, cloop
-from twr_symbolic.runtime.cloop import runtime_sources
+from twr_symbolic.runtime import cloop
 
 H = layout.DEFAULT_SAMPLE_PERIOD
 STATUS = {"ok": 0, "saturated": 1, "fallen": 2, "bad_measurement": 3, "not_started": 4}
 _real_p = ctypes.POINTER(ctypes.c_double)
 
 
-class Measurement(ctypes.Structure):
-    _fields_ = [("enc_l", ctypes.c_long), ("enc_r", ctypes.c_long), ("gyro_y", ctypes.c_double),
-                ("acc_x", ctypes.c_double), ("acc_z", ctypes.c_double)]  # fmt: skip
-
-
-class Config(ctypes.Structure):
-    _fields_ = [("controller", ctypes.c_int), ("estimator", ctypes.c_int), ("p", _real_p),
-                ("pitch_gains", _real_p), ("yaw_gains", _real_p),
-                ("estimator_constants", _real_p), ("encoder_counts", ctypes.c_long),
-                ("v_max", ctypes.c_double)]  # fmt: skip
+# The library's records, from the layout as the generated header writes them.
+Measurement = cloop.c_record("twr_measurement", layout.MEASUREMENT_RECORD)
+Config = cloop.c_record("twr_controller_config", layout.CONTROLLER_CONFIG)
 
 
 @pytest.fixture(scope="module")
 def library():
-    path = artefacts.shared_library(None, (runtime_sources() / "twr_controller.c",))
-    lib = ctypes.CDLL(str(path))
+    lib = cloop.library()  # the runtime's library holds the controller library
     lib.twr_controller_init.argtypes = [ctypes.c_void_p, ctypes.POINTER(Config)]
     lib.twr_controller_start.argtypes = [ctypes.c_void_p, _real_p, ctypes.c_double,
                                          ctypes.c_double]  # fmt: skip

@@ -15,7 +15,7 @@ from helpers import ARM_INSTALL, loop_readings, require_program
 from twr_symbolic import firmware, generated, log_format
 from twr_symbolic.identification import identify
 from twr_symbolic.runtime import log as logs
-from twr_symbolic.runtime.cloop import runtime_sources
+from twr_symbolic.runtime.cloop import library_sources, runtime_sources
 from twr_symbolic.sensor_settings import SensorSettings
 
 PROGRAM = r"""
@@ -72,7 +72,7 @@ def built(tmp_path_factory):
 def test_make_firmware_builds_both_targets_and_reports_sizes(built):
     """Both libraries and the headers; on the Cortex-M4F the controller with its Kalman
     filter fits the goals: a product image in 8 KB of flash, a step in 512 B of stack;
-    and the worst-case stack is the step's own frame plus its deepest callee's."""
+    and the worst-case stack holds at least the step's own frame and its deepest callee's."""
     out, report = built
     for target in ("cortex-m4f", "host"):
         assert (out / target / "libtwr_controller.a").stat().st_size > 0
@@ -87,7 +87,9 @@ def test_make_firmware_builds_both_targets_and_reports_sizes(built):
     }
     code, frame, worst = rows["twr_controller_step"]
     assert code > 0 and frame > 0 and worst <= 512
-    assert worst == frame + max(rows["twr_controller_act"][2], rows["twr_kalman_step"][2])
+    # Its deepest chain holds its own frame and the deeper of the laws' and the filter's
+    # (through the library's calls, whose own frames the table does not list).
+    assert frame + max(rows["twr_controller_act"][2], rows["twr_kalman_step"][2]) <= worst
     assert "twr_ekf_step" not in rows and "twr_complementary_step" not in rows
     flash = int(re.search(r"C library: (\d+) B of flash", arm).group(1))
     assert 2000 < flash <= 8192
@@ -284,7 +286,7 @@ def _closed_loops(tmp_path, encoder_counts: int):
     x0 = [0.0, 0.25, 0.0, 0.0, 0.0, 0.0]
     (tmp_path / "closed_loop_data.h").write_text(_closed_loop_data(3000, x0, encoder_counts))
     portable = ["-DTWR_MATH(name)=twr_##name##f", "-include", "portable_math.h"]
-    extra = [runtime_sources() / name for name in ("twr_log.c", "twr_loop.c", "twr_sim.c")]
+    extra = [path for path in library_sources() if path.name != "twr_controller.c"]
     host, image = _programs(tmp_path, "closed_loop.c", [*extra, C_TESTS / "portable_math.c"],
                             flags=portable)  # fmt: skip
     double, _ = _programs(tmp_path, "closed_loop.c", extra, real="double")
@@ -330,7 +332,7 @@ def test_the_firmware_example_writes_a_log_that_identify_fits(tmp_path):
     example = runtime_sources() / "twr_firmware_example.c"
     flags = ["-DLOG=1", '-DBOARD="simulated_board.h"', "-DTWR_MATH(name)=twr_##name##f",
              "-include", "portable_math.h"]  # fmt: skip
-    extra = [runtime_sources() / name for name in ("twr_log.c", "twr_loop.c")]
+    extra = [runtime_sources() / name for name in ("twr_log.c", "twr_sample.c")]
     host, image = _programs(tmp_path, example, [*extra, C_TESTS / "portable_math.c"],
                             flags=flags)  # fmt: skip
     on_host, on_target = _output(host), _output(image, emulated=True)

@@ -57,15 +57,32 @@ def test_the_manifest_records_the_layout():
     assert recorded == json.loads(json.dumps(layout.manifest_section(generated.parameter_order())))
 
 
+#: What the C runtime must not spell out: π, the fall angle, the parameter count and the
+#: delay bound, hand-made parameter indices, the layout's widths and strides, an entry of
+#: a layout array by its position (the IMU triples, the voltages, the slots of a call;
+#: only a program's own arguments are indexed by number), and the IMU's full scales.
+_SPELLED_OUT = (
+    r"\b3\.14159", r"\b1\.5707", r"\b(?:20|64)\b", r"R_INDEX|W_INDEX",
+    r"\[(?:5|6|8)\]", r"[*+] (?:3|4|5|6|8)\b",
+    r"\b(?!argv\b|args\b)[A-Za-z_]\w*\[\d\]", r"34\.9065|156\.9",
+)  # fmt: skip
+
+
 def test_no_runtime_source_spells_out_the_layout():
     """No hand-typed strides, indices, π or delay bound left in the C runtime."""
     for path in (ROOT / "src/twr_symbolic/runtime/c").glob("*.[ch]"):
         text = path.read_text()
-        for pattern in (
-            r"\b3\.14159", r"\b1\.5707", r"\b(?:20|64)\b", r"R_INDEX|W_INDEX",
-            r"\[(?:5|6|8)\]", r"[*+] (?:3|4|5|6|8)\b",  # widths and strides of the layout
-        ):  # fmt: skip
-            assert not re.search(pattern, text), (path.name, pattern)
+        for pattern in _SPELLED_OUT:
+            assert not re.search(pattern, text), (path.name, pattern, re.search(pattern, text))
+
+
+@pytest.mark.parametrize(
+    "spelled",
+    ["  error[1] = bias[1];", "  y[TWR_Y_ACC_X] += 0.5 * imu[2];", "  arg[0] = x;",
+     "#define RANGE 34.906585039886593"],
+)  # fmt: skip
+def test_the_check_for_spelled_out_indices_can_fail(spelled):
+    assert any(re.search(pattern, spelled) for pattern in _SPELLED_OUT)
 
 
 @pytest.mark.slow

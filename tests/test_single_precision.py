@@ -20,18 +20,13 @@ from helpers import ARM_INSTALL, require_program
 from twr_symbolic import generated
 from twr_symbolic.codegen import single_precision
 from twr_symbolic.compiler import SINGLE_PRECISION_FLAGS, STRICT_FLAGS
-from twr_symbolic.runtime.cloop import runtime_sources
+from twr_symbolic.runtime.cloop import library_sources, runtime_sources
 
 C_DIR = generated.artefacts() / "c"
-SOURCES = tuple(
-    [
-        C_DIR / "twr_generated.c",
-        *(
-            runtime_sources() / f"twr_{name}.c"
-            for name in ("loop", "controller", "sim", "firmware_example")
-        ),
-    ]
-)
+# The generated C, the runtime's library and the firmware example (the host demo, a
+# program of the host, is double throughout).
+SOURCES = (C_DIR / "twr_generated.c", *library_sources(),
+           runtime_sources() / "twr_firmware_example.c")  # fmt: skip
 FLAGS = [*STRICT_FLAGS, *SINGLE_PRECISION_FLAGS, "-O2", f"-I{C_DIR}", f"-I{runtime_sources()}"]
 CORTEX_M4F = ["-mcpu=cortex-m4", "-mthumb", "-mfpu=fpv4-sp-d16", "-mfloat-abi=hard"]
 #: What a single-precision object must not call: the soft-double routines of the Arm
@@ -68,7 +63,8 @@ def test_a_cortex_m4f_float_build_calls_no_double_routine(tmp_path):
     assert not {s for s in needed if DOUBLE_ROUTINES.match(s)}, sorted(needed)
     assert {"sinf", "cosf", "floorf"} <= needed  # the float math is there, by its float names
     # A double build does call them: the check can fail.
-    _compile(cc, SOURCES[1], tmp_path / "double.o", *CORTEX_M4F, "-Dcasadi_real=double")
+    rk4 = runtime_sources() / "twr_sample.c"  # the loops' RK4: cos and sin of the heading
+    _compile(cc, rk4, tmp_path / "double.o", *CORTEX_M4F, "-Dcasadi_real=double")
     symbols = subprocess.run([nm, "-u", str(tmp_path / "double.o")], capture_output=True,
                              text=True, check=True).stdout  # fmt: skip
     assert "__aeabi_dmul" in symbols and " cos\n" in symbols

@@ -18,9 +18,8 @@ static const casadi_real LQR_PITCH[TWR_N_PITCH_GAINS] = TWR_LQR_PITCH_K;
 static const casadi_real LQR_YAW[TWR_N_YAW_GAINS] = TWR_LQR_YAW_K;
 static const casadi_real BS_PITCH[TWR_N_PITCH_GAINS] = TWR_BACKSTEPPING_PITCH_C;
 static const casadi_real BS_YAW[TWR_N_YAW_GAINS] = TWR_BACKSTEPPING_YAW_C;
-static const casadi_real COMPLEMENTARY_E[] = TWR_COMPLEMENTARY_E;
-static const casadi_real KALMAN_E[] = TWR_KALMAN_E;
-static const casadi_real EKF_E[] = TWR_EKF_E;
+#define CONSTANTS_(NAME, e) static const casadi_real NAME##_E[] = e;
+TWR_ESTIMATOR_DEFAULTS(CONSTANTS_)
 
 /* Sample k: a robot rocking by a few hundredths of a radian and rolling forward. */
 static void sample(int k, casadi_real *x, twr_measurement *m) {
@@ -41,8 +40,8 @@ static void sample(int k, casadi_real *x, twr_measurement *m) {
 }
 
 static int configure(twr_controller *c, int controller, int estimator) {
-  static const casadi_real *const e[TWR_N_ESTIMATORS] = {NULL, COMPLEMENTARY_E, KALMAN_E,
-                                                         EKF_E};
+#define POINTER_(NAME, e) NAME##_E,
+  static const casadi_real *const e[TWR_N_ESTIMATORS] = {NULL, TWR_ESTIMATOR_DEFAULTS(POINTER_)};
   twr_controller_config config;
   static const casadi_real at_rest[3] = {0, 0, (casadi_real)9.81};
   config.controller = controller;

@@ -25,5 +25,11 @@
 #define TWR_LOG_PARAMETERS "# parameters = \"paper (sha256:b71b5de0ffd6bc4ec88f7dbe791bb5f9a165f11b0030f80b6a7ec5fffb690171)\""
 #define TWR_LOG_SENSORS "{\"gyro_noise_density\": 8.726646259971648e-05, \"gyro_bias_random_walk\": 0.0001, \"gyro_initial_bias\": 0.3490658503988659, \"accel_noise_density\": 0.00392266, \"accel_bias\": 0.00980665, \"imu_height\": 0.072, \"imu_forward\": 0.0}"
 #define TWR_LOG_COLUMNS "t [s],v_l [V],v_r [V],enc_l [count],enc_r [count],gyro_y [rad/s],acc_x [m/s^2],acc_z [m/s^2]"
+/* The estimators after NONE, in enumeration order: X(NAME, their constants e as an
+ * initializer). */
+#define TWR_ESTIMATOR_DEFAULTS(X) X(COMPLEMENTARY, TWR_COMPLEMENTARY_E) X(KALMAN, TWR_KALMAN_E) X(EKF, TWR_EKF_E)
+/* A log row's columns in order: TIME(), INPUT(TWR_INPUT_*), COUNT(field) and IMU(field) of
+ * twr_log_record's readings. */
+#define TWR_LOG_ROW(TIME, INPUT, COUNT, IMU) TIME() INPUT(TWR_INPUT_V_L) INPUT(TWR_INPUT_V_R) COUNT(enc_l) COUNT(enc_r) IMU(gyro_y) IMU(acc_x) IMU(acc_z)
 
 #endif /* TWR_DEFAULTS_H */

@@ -19,6 +19,12 @@
 #define TWR_X_PHI 4
 #define TWR_X_PHI_DOT 5
 #define TWR_N_INPUTS 2
+#define TWR_INPUT_V_L 0
+#define TWR_INPUT_V_R 1
+/* u = [u1, u2]: the pitch and yaw laws' outputs, mixed into the inputs */
+#define TWR_N_LAW_OUTPUTS 2
+#define TWR_U1 0
+#define TWR_U2 1
 #define TWR_N_PITCH_STATE 4
 #define TWR_N_YAW_STATE 2
 #define TWR_N_PITCH_REFERENCE 5
@@ -69,6 +75,13 @@
 #define TWR_Y_ACC_Z 2
 #define TWR_Y_ENC_L 3
 #define TWR_Y_ENC_R 4
+/* the IMU's readings, in the order of every triple of them (biases, errors, means) */
+#define TWR_N_IMU 3
+#define TWR_IMU_GYRO_Y 0
+#define TWR_IMU_ACC_X 1
+#define TWR_IMU_ACC_Z 2
+#define TWR_GYRO_FULL_SCALE ((casadi_real)34.90658503988659)
+#define TWR_ACCEL_FULL_SCALE ((casadi_real)156.9064)
 #define TWR_N_MOUNT 2
 #define TWR_N_SENSOR_BIAS 3
 /* a row of the loops' noise: [gyro_y, acc_x, acc_z, gyro_bias_walk] */
@@ -112,6 +125,40 @@ enum { TWR_ESTIMATOR_NONE = 0, TWR_ESTIMATOR_COMPLEMENTARY = 1, TWR_ESTIMATOR_KA
 #endif
 #define TWR_SENSORS twr_sensors
 
+/* How the runtime calls the generated functions (CasADi's convention): arrays of
+ * TWR_N_ARG argument and TWR_N_RES result pointers, and no work memory (iw and w
+ * NULL: regeneration refuses a function that needs more); the slot of each input
+ * (arg) and output (res) of each kind of function. */
+#define TWR_N_ARG 5
+#define TWR_N_RES 2
+#define TWR_ARG_LUMPED_IN 0
+#define TWR_RES_LUMPED_K 0
+#define TWR_ARG_PLANT_X 0
+#define TWR_ARG_PLANT_V 1
+#define TWR_ARG_PLANT_K 2
+#define TWR_RES_PLANT_XDOT 0
+#define TWR_ARG_LAW_X 0
+#define TWR_ARG_LAW_REFERENCE 1
+#define TWR_ARG_LAW_K 2
+#define TWR_RES_LAW_U 0
+#define TWR_ARG_SENSORS_X 0
+#define TWR_ARG_SENSORS_XDOT 1
+#define TWR_ARG_SENSORS_P 2
+#define TWR_ARG_SENSORS_MOUNT 3
+#define TWR_RES_SENSORS_Y 0
+#define TWR_ARG_INIT_Y 0
+#define TWR_ARG_INIT_P 1
+#define TWR_ARG_INIT_E 2
+#define TWR_RES_INIT_Z 0
+#define TWR_ARG_STEP_Z 0
+#define TWR_ARG_STEP_Y 1
+#define TWR_ARG_STEP_V 2
+#define TWR_ARG_STEP_P 3
+#define TWR_ARG_STEP_E 4
+#define TWR_RES_STEP_Z_NEXT 0
+#define TWR_RES_STEP_X_HAT 1
+
+/* The C loop's settings (twr_loop.h). */
 typedef struct {
   int plant; /* TWR_PLANT_* */
   int controller; /* TWR_LQR (gains = K) or TWR_BACKSTEPPING (gains = c) */
@@ -129,5 +176,26 @@ typedef struct {
   const casadi_real * mount; /* TWR_N_MOUNT [imu_height, imu_forward] of the simulated IMU [m] */
   const casadi_real * sensor_bias; /* TWR_N_SENSOR_BIAS simulated biases [gyro_y, acc_x, acc_z] */
 } twr_loop_settings;
+
+/* The controller library's design (twr_controller.h). */
+typedef struct {
+  int controller; /* TWR_LQR (gains K) or TWR_BACKSTEPPING (gains c) */
+  int estimator; /* TWR_ESTIMATOR_*; NONE: twr_controller_act only */
+  const casadi_real * p; /* TWR_N_PARAMETERS design parameters */
+  const casadi_real * pitch_gains; /* TWR_N_PITCH_GAINS */
+  const casadi_real * yaw_gains; /* TWR_N_YAW_GAINS */
+  const casadi_real * estimator_constants; /* e of the estimator (the manifest's), or NULL for NONE */
+  long encoder_counts; /* counts per wheel revolution, >= 1 */
+  casadi_real v_max; /* [V] > 0 */
+} twr_controller_config;
+
+/* One sample's readings, as a firmware gives them to the library. */
+typedef struct {
+  long enc_l; /* counts, relative to the body */
+  long enc_r; /* counts, relative to the body */
+  casadi_real gyro_y; /* rad/s */
+  casadi_real acc_x; /* m/s^2 */
+  casadi_real acc_z; /* m/s^2 */
+} twr_measurement;
 
 #endif /* TWR_LAYOUT_H */

@@ -4,7 +4,60 @@ The loader lives in :mod:`twr_symbolic.runtime.artefacts`; this module keeps its
 public names (``load``, ``manifest``, …) where users import them from.
 """
 
-from .runtime import artefacts as _artefacts
+from .runtime.artefacts import (
+    ALLOW_MODIFIED,
+    BACKENDS,
+    DO_NOT_EDIT,
+    GENERATED,
+    MARKER,
+    MARKER_TEXT,
+    CacheError,
+    GeneratedError,
+    ModifiedArtefactWarning,
+    artefacts,
+    cache_directory,
+    default_folder,
+    foreign_files,
+    is_generated,
+    load,
+    lumped_names,
+    lumped_source,
+    manifest,
+    manifest_digest,
+    names,
+    parameter_order,
+    parameter_vector,
+    provenance,
+    recorded,
+    robot,
+    shared_library,
+)
 
-__all__ = list(_artefacts.__all__)
-globals().update({name: getattr(_artefacts, name) for name in __all__})
+__all__ = [
+    "ALLOW_MODIFIED",
+    "BACKENDS",
+    "DO_NOT_EDIT",
+    "GENERATED",
+    "MARKER",
+    "MARKER_TEXT",
+    "CacheError",
+    "GeneratedError",
+    "ModifiedArtefactWarning",
+    "artefacts",
+    "cache_directory",
+    "default_folder",
+    "foreign_files",
+    "is_generated",
+    "load",
+    "lumped_names",
+    "lumped_source",
+    "manifest",
+    "manifest_digest",
+    "names",
+    "parameter_order",
+    "parameter_vector",
+    "provenance",
+    "recorded",
+    "robot",
+    "shared_library",
+]

@@ -24,7 +24,10 @@ from dataclasses import dataclass
 from pathlib import Path
 
 __all__ = [
+    "ACCEL_FULL_SCALE",
+    "CALLS",
     "CONTROLLERS",
+    "CONTROLLER_CONFIG",
     "DEFAULT_SAMPLE_PERIOD",
     "DEFAULT_SUBSTEPS",
     "DEFAULT_V_MAX",
@@ -35,9 +38,12 @@ __all__ = [
     "FALL_ANGLE",
     "GAIN_SLOT",
     "GENERATED",
+    "GYRO_FULL_SCALE",
+    "IMU",
     "INITIAL_SAMPLES",
     "INPUTS",
     "LAWS",
+    "LAW_OUTPUTS",
     "LOOP_SETTINGS",
     "LOOP_STATE",
     "MARKER",
@@ -46,8 +52,12 @@ __all__ = [
     "MAX_ENCODER_COUNTS",
     "MAX_SAMPLES",
     "MEASUREMENTS",
+    "MEASUREMENT_RECORD",
+    "MEASUREMENT_UNITS",
     "MOUNT",
     "NOISE",
+    "N_ARG",
+    "N_RES",
     "PARAMETERS",
     "PHYSICS_PLANTS",
     "PITCH_REFERENCE",
@@ -58,6 +68,7 @@ __all__ = [
     "STATE",
     "YAW_REFERENCE",
     "YAW_STATE",
+    "Call",
     "Field",
     "default_folder",
     "estimator_functions",
@@ -68,6 +79,7 @@ __all__ = [
     "manifest_digest",
     "manifest_section",
     "plant_function",
+    "runtime_calls",
 ]
 
 #: The robot's parameters, in the order of every parameter vector p (SI units).
@@ -80,6 +92,9 @@ PARAMETERS: tuple[str, ...] = (
 STATE: tuple[str, ...] = ("theta", "psi", "theta_dot", "psi_dot", "phi", "phi_dot")
 #: v = [v_l, v_r], the motor voltages [V]; u1 = v_l + v_r (pitch), u2 = v_r − v_l (yaw).
 INPUTS: tuple[str, ...] = ("v_l", "v_r")
+#: u = [u1, u2], what the pitch and the yaw law give; mixed into v_l = (u1 − u2)/2 and
+#: v_r = (u1 + u2)/2.
+LAW_OUTPUTS: tuple[str, ...] = ("u1", "u2")
 #: The pitch / drive subsystem (driven by u1) and the yaw subsystem (driven by u2).
 PITCH_STATE: tuple[str, ...] = STATE[:4]
 YAW_STATE: tuple[str, ...] = STATE[4:]
@@ -111,8 +126,15 @@ MEASUREMENTS: tuple[str, ...] = ("gyro_y", "acc_x", "acc_z", "enc_l", "enc_r")
 MOUNT: tuple[str, ...] = ("imu_height", "imu_forward")
 #: The generated sensors: ``twr_sensors(x, xdot, p, mount) -> y`` without bias or noise.
 SENSORS_FUNCTION = "twr_sensors"
+#: The IMU's readings, in the order of every triple of them (biases, errors, a start's means):
+#: the gyro's pitch rate [rad/s], the accelerometer's specific force along x and z [m/s²].
+IMU: tuple[str, ...] = ("gyro_y", "acc_x", "acc_z")
+#: The unit of each measurement (the encoders' in y; a firmware counts them).
+MEASUREMENT_UNITS: dict[str, str] = {
+    "gyro_y": "rad/s", "acc_x": "m/s^2", "acc_z": "m/s^2", "enc_l": "rad", "enc_r": "rad",
+}  # fmt: skip
 #: The simulated sensors' biases: the gyro's at t = 0 [rad/s], the accelerometer's [m/s²].
-SENSOR_BIAS: tuple[str, ...] = ("gyro_y", "acc_x", "acc_z")
+SENSOR_BIAS: tuple[str, ...] = IMU
 #: The noise of one sample, a row of the loops' noise input: white noise on the gyro and
 #: the accelerometer, and the gyro bias's random-walk step. Row 0 is the initialisation's
 #: (the noise of the mean of INITIAL_SAMPLES readings at rest), row k + 1 sample k's.
@@ -148,6 +170,10 @@ MAX_DELAY = 64
 MAX_SAMPLES = 600_000
 #: The largest encoder resolution [counts per wheel revolution] (a C ``long`` anywhere).
 MAX_ENCODER_COUNTS = 2**31 - 1
+#: The IMU's full scales: a reading beyond them is a fault, not a measurement. Those of an
+#: MPU-6050 at its widest ranges (±2000 °/s, ±16 g: InvenSense PS-MPU-6000A-00 §6.1–6.2).
+GYRO_FULL_SCALE = math.radians(2000.0)  # rad/s
+ACCEL_FULL_SCALE = 16 * 9.80665  # m/s², 16 g₀
 
 
 def plant_function(form: str) -> str:
@@ -204,6 +230,71 @@ LOOP_SETTINGS: tuple[Field, ...] = (
 )
 
 
+#: ``twr_controller_config`` in C: the design a firmware gives the controller library.
+CONTROLLER_CONFIG: tuple[Field, ...] = (
+    Field("controller", "int", "TWR_LQR (gains K) or TWR_BACKSTEPPING (gains c)"),
+    Field("estimator", "int", "TWR_ESTIMATOR_*; NONE: twr_controller_act only"),
+    Field("p", "array", "TWR_N_PARAMETERS design parameters"),
+    Field("pitch_gains", "array", "TWR_N_PITCH_GAINS"),
+    Field("yaw_gains", "array", "TWR_N_YAW_GAINS"),
+    Field("estimator_constants", "array", "e of the estimator (the manifest's), or NULL for NONE"),
+    Field("encoder_counts", "long", "counts per wheel revolution, >= 1"),
+    Field("v_max", "real", "[V] > 0"),
+)
+#: ``twr_measurement`` in C: one sample's readings as a firmware has them, the encoders
+#: in whole counts relative to the body, the IMU (``IMU``) in SI units.
+MEASUREMENT_RECORD: tuple[Field, ...] = (
+    Field("enc_l", "long", "counts, relative to the body"),
+    Field("enc_r", "long", "counts, relative to the body"),
+    *(Field(name, "real", MEASUREMENT_UNITS[name]) for name in IMU),
+)
+
+
+@dataclass(frozen=True)
+class Call:
+    """How the C runtime calls one kind of generated function: the names of its input
+    and output slots, in order (``TWR_<KIND>_<SLOT>`` in C, the index of ``arg`` or
+    ``res``). ``accepts`` names a slot that the functions of this kind name otherwise
+    (the gains of a law, the reference of the pitch or the yaw law)."""
+
+    inputs: tuple[str, ...]
+    outputs: tuple[str, ...]
+    accepts: tuple[tuple[str, tuple[str, ...]], ...] = ()
+
+    def names(self, slot: str) -> tuple[str, ...]:
+        """The names a function's slot ``slot`` may carry."""
+        return dict(self.accepts).get(slot, (slot,))
+
+
+#: Every kind of generated function the C runtime calls. The runtime passes argument
+#: arrays of ``N_ARG`` and ``N_RES`` pointers and no work memory (``iw = w = NULL``):
+#: regeneration refuses a function that needs more (:func:`runtime_calls` lists them).
+CALLS: dict[str, Call] = {
+    "lumped": Call(("in",), ("k",), (("in", ("p", "K", "c")),)),
+    "plant": Call(("x", "v", "k"), ("xdot",)),
+    "law": Call(("x", "reference", "k"), ("u",), (("reference", ("yd", "phid")),)),
+    "sensors": Call(("x", "xdot", "p", "mount"), ("y",)),
+    "init": Call(("y", "p", "e"), ("z",)),
+    "step": Call(("z", "y", "v", "p", "e"), ("z_next", "x_hat")),
+}
+N_ARG = max(len(call.inputs) for call in CALLS.values())
+N_RES = max(len(call.outputs) for call in CALLS.values())
+
+
+def runtime_calls() -> dict[str, str]:
+    """Each generated function the C runtime calls, with its kind (:data:`CALLS`)."""
+    calls = {SENSORS_FUNCTION: "sensors"}
+    laws = [law for controller in CONTROLLERS for law in LAWS[controller]]
+    for name in (*(plant_function(form) for form in PLANTS), *laws):
+        of_inputs, apply = lumped_names(name)
+        calls[of_inputs] = "lumped"
+        calls[apply] = "plant" if name.startswith("twr_plant_") else "law"
+    for estimator in ESTIMATORS[1:]:
+        init, step = estimator_functions(estimator)
+        calls[init], calls[step] = "init", "step"
+    return calls
+
+
 def manifest_section(parameter_order: tuple[str, ...] = PARAMETERS) -> dict:
     """The layout as the manifest records it (the order of ``p`` is the artefacts')."""
     return {
@@ -226,7 +317,14 @@ def manifest_section(parameter_order: tuple[str, ...] = PARAMETERS) -> dict:
         },
         "plants": list(PLANTS),
         "controllers": {name: list(LAWS[name]) for name in CONTROLLERS},
+        "imu": list(IMU),
         "loop_settings": [{"name": f.name, "kind": f.kind} for f in LOOP_SETTINGS],
+        "controller_config": [{"name": f.name, "kind": f.kind} for f in CONTROLLER_CONFIG],
+        "measurement_record": [{"name": f.name, "kind": f.kind} for f in MEASUREMENT_RECORD],
+        "calls": {
+            kind: {"inputs": list(call.inputs), "outputs": list(call.outputs)}
+            for kind, call in CALLS.items()
+        },
         "defaults": {
             "sample_period": DEFAULT_SAMPLE_PERIOD,
             "substeps": DEFAULT_SUBSTEPS,
@@ -234,6 +332,8 @@ def manifest_section(parameter_order: tuple[str, ...] = PARAMETERS) -> dict:
             "fall_angle": FALL_ANGLE,
             "max_delay": MAX_DELAY,
             "initial_samples": INITIAL_SAMPLES,
+            "gyro_full_scale": GYRO_FULL_SCALE,
+            "accel_full_scale": ACCEL_FULL_SCALE,
         },
     }
 

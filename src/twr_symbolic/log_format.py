@@ -10,24 +10,69 @@ from __future__ import annotations
 
 import dataclasses
 import json
+from typing import NamedTuple
 
 from . import layout
 from .sensor_settings import SensorSettings
 
-__all__ = ["COLUMNS", "COLUMN_LINE", "FORMAT", "MIN_SAMPLES", "header", "metadata_line",
-           "sensors_metadata"]  # fmt: skip
+__all__ = [
+    "COLUMNS",
+    "COLUMN_LINE",
+    "FORMAT",
+    "KINDS",
+    "MIN_SAMPLES",
+    "Column",
+    "c_row_macro",
+    "columns",
+    "header",
+    "metadata_line",
+    "sensors_metadata",
+]
 
 FORMAT = "twr-symbolic log, format 1"
-#: (name, unit) of each column, in order: time, the inputs, the readings.
-COLUMNS = (
-    ("t", "s"),
-    *((name, "V") for name in layout.INPUTS),
-    ("enc_l", "count"),
-    ("enc_r", "count"),
-    ("gyro_y", "rad/s"),
-    ("acc_x", "m/s^2"),
-    ("acc_z", "m/s^2"),
+
+
+class Column(NamedTuple):
+    """One column of a log: its name, its unit and what it holds (:data:`KINDS`)."""
+
+    name: str
+    unit: str
+    kind: str
+
+
+#: What a column holds: the sample's time, an input (a motor voltage), an encoder's whole
+#: count, an IMU reading. Each kind is written its own way, in Python and in C.
+KINDS = ("time", "input", "count", "imu")
+#: The columns, in order: time, the inputs, the encoders, the IMU.
+COLUMNS: tuple[Column, ...] = (
+    Column("t", "s", "time"),
+    *(Column(name, "V", "input") for name in layout.INPUTS),
+    Column("enc_l", "count", "count"),
+    Column("enc_r", "count", "count"),
+    *(Column(name, layout.MEASUREMENT_UNITS[name], "imu") for name in layout.IMU),
 )
+
+
+def columns(kind: str) -> list[int]:
+    """The positions of the columns of ``kind``, in order."""
+    return [i for i, column in enumerate(COLUMNS) if column.kind == kind]
+
+
+def c_row_macro() -> str:
+    """``TWR_LOG_ROW(TIME, INPUT, COUNT, IMU)``: the row's columns in order, for the C
+    writer: ``TIME()``, ``INPUT(index)`` (``TWR_INPUT_*``), ``COUNT(field)`` and
+    ``IMU(field)`` (fields of ``twr_measurement``)."""
+    calls = {
+        "time": lambda c: "TIME()",
+        "input": lambda c: f"INPUT(TWR_INPUT_{c.name.upper()})",
+        "count": lambda c: f"COUNT({c.name})",
+        "imu": lambda c: f"IMU({c.name})",
+    }
+    if COLUMNS[0].kind != "time":
+        raise ValueError("the C writer starts each row with the time, without a comma")
+    return " ".join(calls[c.kind](c) for c in COLUMNS)
+
+
 #: The fewest samples a log can have (shorter logs cannot determine a robot).
 MIN_SAMPLES = 500
 
@@ -44,7 +89,7 @@ def sensors_metadata(sensors: SensorSettings) -> dict:
 
 
 #: The line naming the columns with their units.
-COLUMN_LINE = ",".join(f"{name} [{unit}]" for name, unit in COLUMNS)
+COLUMN_LINE = ",".join(f"{column.name} [{column.unit}]" for column in COLUMNS)
 
 
 def header(

@@ -9,7 +9,7 @@
 
 #include "bits.h"
 #include "twr_defaults.h"
-#include "twr_loop.h"
+#include "twr_sample.h"
 
 #ifndef BOARD_TILT
 #define BOARD_TILT 0.2
@@ -58,8 +58,8 @@ static casadi_real board_battery_voltage(void) { return (casadi_real)12.0; }
 
 /* The duty cycles times the battery's voltage, held for one sample. */
 static void board_drive(casadi_real left, casadi_real right) {
-  board_v[0] = left * board_battery_voltage();
-  board_v[1] = right * board_battery_voltage();
+  board_v[TWR_INPUT_V_L] = left * board_battery_voltage();
+  board_v[TWR_INPUT_V_R] = right * board_battery_voltage();
   twr_robot_advance(&board, board_v, board_state);
   ++board_ticks;
 }

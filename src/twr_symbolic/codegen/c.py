@@ -21,15 +21,17 @@ from pathlib import Path
 import casadi as ca
 
 from .. import layout
-from ..compiler import C_NAME
+from ..compiler import C_NAME, CompileError
 from . import single_precision
 
 __all__ = [
     "BANNER",
     "C_NAME",
     "LAYOUT_HEADER",
+    "CallError",
     "c_sources",
     "c_string",
+    "check_calls",
     "defaults_header",
     "layout_header",
 ]
@@ -52,6 +54,57 @@ _PRECISION_NOTE = f"""\
  * work-array sizes (0 here, so iw and w may be NULL); nothing is allocated.
  * Single precision: compile with -Dcasadi_real=float. */
 """
+
+
+class CallError(CompileError):
+    """A generated function the C runtime cannot call as the layout says it does."""
+
+
+def check_calls(functions: Mapping[str, ca.Function], header: str) -> None:
+    """Refuse generated C that the runtime would call wrongly.
+
+    Every function of :func:`twr_symbolic.layout.runtime_calls` must be there, with the
+    input and output slots of its kind (:data:`~twr_symbolic.layout.CALLS`), and its
+    generated C (``header``: the work sizes CasADi's code generator declares,
+    ``<name>_SZ_ARG`` …) must need at most ``N_ARG`` argument and ``N_RES`` result
+    pointers, and no work memory: the C runtime passes ``iw = w = NULL`` (a function
+    with work arrays would write through them on a microcontroller).
+
+    Raises
+    ------
+    CallError
+        Naming the function and what does not fit.
+    """
+    sizes = {(m[1], m[2]): int(m[3]) for m in re.finditer(r"#define (\w+)_SZ_(\w+) (\d+)", header)}
+    for name, kind in layout.runtime_calls().items():
+        if name not in functions:
+            raise CallError(f"the C runtime calls {name} ({kind}), which is not generated")
+        function, call = functions[name], layout.CALLS[kind]
+        for what, count, slot_name, slots in (
+            ("inputs", function.n_in(), function.name_in, call.inputs),
+            ("outputs", function.n_out(), function.name_out, call.outputs),
+        ):
+            found = [slot_name(i) for i in range(count)]
+            if len(found) != len(slots) or any(
+                name_ not in call.names(slot) for name_, slot in zip(found, slots)
+            ):
+                raise CallError(
+                    f"{name} has the {what} ({', '.join(found)}); the C runtime calls a {kind} "
+                    f"function with ({', '.join('|'.join(call.names(s)) for s in slots)})"
+                )
+        if any((name, size) not in sizes for size in ("ARG", "RES", "IW", "W")):
+            raise CallError(f"the generated header declares no work sizes of {name}")
+        for size, passed in (("ARG", layout.N_ARG), ("RES", layout.N_RES)):
+            if sizes[name, size] > passed:
+                raise CallError(
+                    f"{name} needs {sizes[name, size]} {size.lower()} pointers; the C runtime "
+                    f"passes {passed}"
+                )
+        if sizes[name, "IW"] or sizes[name, "W"]:
+            raise CallError(
+                f"{name} needs work memory (iw: {sizes[name, 'IW']}, w: {sizes[name, 'W']}), "
+                "which the C runtime does not pass (iw = w = NULL)"
+            )
 
 
 def c_sources(functions: Mapping[str, tuple[ca.Function, str]]) -> dict[str, str]:
@@ -117,6 +170,7 @@ def defaults_header(
     arrays: Mapping[str, Sequence[float]],
     robot: tuple[str, str],
     strings: Mapping[str, str] | None = None,
+    macros: Mapping[str, tuple[str, str]] | None = None,
 ) -> str:
     """``twr_defaults.h``: the parameter vector and default gains as C initializers.
 
@@ -132,6 +186,9 @@ def defaults_header(
     strings
         C macro name (without the ``TWR_`` prefix) → text, written as string literals
         (the robot log's fixed parts).
+    macros
+        C macro name with its parameters (without the ``TWR_`` prefix) → its body, each
+        with a comment line before it: (comment, body).
     """
 
     def initializer(values) -> str:
@@ -161,6 +218,8 @@ def defaults_header(
             "the default sensors. */"
         ]
         lines += [f"#define TWR_{name} {c_string(text)}" for name, text in strings.items()]
+    for name, (comment, body) in (macros or {}).items():
+        lines += [_comment(comment).rstrip("\n"), f"#define TWR_{name} {body}"]
     lines += ["", "#endif /* TWR_DEFAULTS_H */", ""]
     return "\n".join(lines)
 
@@ -220,7 +279,27 @@ def layout_header(
         items = ", ".join(f"{prefix}{_macro(n)} = {i}" for i, n in enumerate(names))
         return f"enum {{ {items}, {count} = {len(names)} }};"
 
-    fields = [f"  {kinds[f.kind]} {f.name}; /* {f.doc} */" for f in layout.LOOP_SETTINGS]
+    def record(name: str, fields) -> list[str]:
+        return [
+            "typedef struct {",
+            *(f"  {kinds[f.kind]} {f.name}; /* {f.doc} */" for f in fields),
+            f"}} {name};",
+        ]
+
+    def calls() -> list[str]:
+        lines = [
+            "/* How the runtime calls the generated functions (CasADi's convention): arrays of",
+            " * TWR_N_ARG argument and TWR_N_RES result pointers, and no work memory (iw and w",
+            " * NULL: regeneration refuses a function that needs more); the slot of each input",
+            " * (arg) and output (res) of each kind of function. */",
+            f"#define TWR_N_ARG {layout.N_ARG}",
+            f"#define TWR_N_RES {layout.N_RES}",
+        ]
+        for kind, call in layout.CALLS.items():
+            lines += indices(f"TWR_ARG_{_macro(kind)}_", call.inputs)
+            lines += indices(f"TWR_RES_{_macro(kind)}_", call.outputs)
+        return lines
+
     lines = [
         BANNER.rstrip("\n"),
         "/* The layout contract between the generated code and the runtimes (the Python",
@@ -237,6 +316,10 @@ def layout_header(
         f"#define TWR_N_STATE {len(layout.STATE)}",
         *indices("TWR_X_", layout.STATE),
         f"#define TWR_N_INPUTS {len(layout.INPUTS)}",
+        *indices("TWR_INPUT_", layout.INPUTS),
+        "/* u = [u1, u2]: the pitch and yaw laws' outputs, mixed into the inputs */",
+        f"#define TWR_N_LAW_OUTPUTS {len(layout.LAW_OUTPUTS)}",
+        *indices("TWR_", layout.LAW_OUTPUTS),
         f"#define TWR_N_PITCH_STATE {len(layout.PITCH_STATE)}",
         f"#define TWR_N_YAW_STATE {len(layout.YAW_STATE)}",
         f"#define TWR_N_PITCH_REFERENCE {len(layout.PITCH_REFERENCE)}",
@@ -264,6 +347,11 @@ def layout_header(
         "/* y = [" + ", ".join(layout.MEASUREMENTS) + "], what the estimators read */",
         f"#define TWR_N_MEASUREMENTS {len(layout.MEASUREMENTS)}",
         *indices("TWR_Y_", layout.MEASUREMENTS),
+        "/* the IMU's readings, in the order of every triple of them (biases, errors, means) */",
+        f"#define TWR_N_IMU {len(layout.IMU)}",
+        *indices("TWR_IMU_", layout.IMU),
+        f"#define TWR_GYRO_FULL_SCALE {real(layout.GYRO_FULL_SCALE)}",
+        f"#define TWR_ACCEL_FULL_SCALE {real(layout.ACCEL_FULL_SCALE)}",
         f"#define TWR_N_MOUNT {len(layout.MOUNT)}",
         f"#define TWR_N_SENSOR_BIAS {len(layout.SENSOR_BIAS)}",
         "/* a row of the loops' noise: [" + ", ".join(layout.NOISE) + "] */",
@@ -303,9 +391,16 @@ def layout_header(
         ),
         f"#define TWR_SENSORS {layout.SENSORS_FUNCTION}",
         "",
-        "typedef struct {",
-        *fields,
-        "} twr_loop_settings;",
+        *calls(),
+        "",
+        "/* The C loop's settings (twr_loop.h). */",
+        *record("twr_loop_settings", layout.LOOP_SETTINGS),
+        "",
+        "/* The controller library's design (twr_controller.h). */",
+        *record("twr_controller_config", layout.CONTROLLER_CONFIG),
+        "",
+        "/* One sample's readings, as a firmware gives them to the library. */",
+        *record("twr_measurement", layout.MEASUREMENT_RECORD),
         "",
         "#endif /* TWR_LAYOUT_H */",
         "",

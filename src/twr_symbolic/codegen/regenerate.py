@@ -150,7 +150,11 @@ def regenerate(
                 for name, (function, _) in functions.items():
                     function.save(str(staging / "casadi" / f"{name}.casadi"))
             with stage("C code"):
-                for filename, text in c.c_sources(functions).items():
+                sources = c.c_sources(functions)
+                c.check_calls(
+                    {name: f for name, (f, _) in functions.items()}, sources[f"{c.C_NAME}.h"]
+                )
+                for filename, text in sources.items():
                     _write_text(staging / "c" / filename, text)
                 _write_text(staging / "c" / c.LAYOUT_HEADER, _layout_header(functions))
                 _write_text(
@@ -343,6 +347,20 @@ def _defaults_header(wanted: Request, design, estimator_constants) -> str:
             "LOG_PARAMETERS": log_format.metadata_line("parameters", robot),
             "LOG_SENSORS": json.dumps(log_format.sensors_metadata(mounted)),
             "LOG_COLUMNS": log_format.COLUMN_LINE,
+        },
+        {
+            "ESTIMATOR_DEFAULTS(X)": (
+                "The estimators after NONE, in enumeration order: X(NAME, their constants e "
+                "as an initializer).",
+                " ".join(
+                    f"X({name.upper()}, TWR_{name.upper()}_E)" for name in estimator_constants
+                ),
+            ),
+            "LOG_ROW(TIME, INPUT, COUNT, IMU)": (
+                "A log row's columns in order: TIME(), INPUT(TWR_INPUT_*), COUNT(field) and "
+                "IMU(field) of twr_log_record's readings.",
+                log_format.c_row_macro(),
+            ),
         },
     )
 

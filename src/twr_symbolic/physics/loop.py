@@ -20,7 +20,6 @@ preallocated buffer (~1 µs): nearly all the time is MuJoCo's.
 from __future__ import annotations
 
 import functools
-from collections import deque
 
 import casadi as ca
 import numpy as np
@@ -28,7 +27,7 @@ import numpy as np
 from .. import layout
 from ..errors import SettingsError
 from ..parameters import Parameters
-from ..runtime import artefacts
+from ..runtime import artefacts, sample
 from ..runtime import loop as runtime
 from .plant import ContactLog, MujocoPlant
 
@@ -37,35 +36,24 @@ __all__ = ["run"]
 _N_STATE, _N_LOOP = len(layout.STATE), len(layout.LOOP_STATE)
 _N_PITCH, _N_YAW = len(layout.PITCH_STATE), len(layout.YAW_STATE)
 _N_YD, _N_PHID = len(layout.PITCH_REFERENCE), len(layout.YAW_REFERENCE)
-_PSI = layout.STATE.index("psi")
 
 
 @functools.cache
-def _sense_and_control(controller, v_max, encoder_counts, delay, backend, directory):
-    """(measure, one sample) as CasADi functions.
-
-    measure: (x, noise, p) → y. The sample: z = [x, noise, the last ``delay``
-    measurements (oldest first), yd, phid] and k = [p, pitch gains, yaw gains] →
-    [v, the measurements after this sample], as the runtime's loop graph does.
-    """
-    control = runtime._controller(controller, v_max, backend, directory)
-    order = artefacts.parameter_order(directory)
+def _true_state_sample(controller, v_max, encoder_counts, delay, backend, directory):
+    """The controller's side of a sample on the measured state, for a preallocated
+    buffer: z = [x, noise, the line of the last ``delay`` measurements, yd, phid] and
+    k = [p, pitch gains, yaw gains] → [v, the line after this sample]."""
+    control = sample.true_state_sample(controller, v_max, encoder_counts, delay, backend,
+                                       directory)  # fmt: skip
     x, noise = ca.MX.sym("x", _N_STATE), ca.MX.sym("noise")
-    history = ca.MX.sym("history", _N_STATE * delay)
+    line = ca.MX.sym("line", _N_STATE * delay)
     yd, phid = ca.MX.sym("yd", _N_YD), ca.MX.sym("phid", _N_PHID)
-    p = ca.MX.sym("p", len(order))
+    p = ca.MX.sym("p", len(artefacts.parameter_order(directory)))
     g_pitch, g_yaw = ca.MX.sym("g_pitch", _N_PITCH), ca.MX.sym("g_yaw", _N_YAW)
-    y = runtime._measure(x, noise, p, order, encoder_counts)
-    measure = ca.Function("twr_measure", [x, noise, p], [y])
-    seen = history[:_N_STATE] if delay else y  # measured[max(k − delay, 0)]
-    v = control(seen, yd, phid, g_pitch, g_yaw)
-    following = ca.vertcat(history[_N_STATE:], y) if delay else ca.MX(0, 1)
-    z = ca.vertcat(x, noise, history, yd, phid)
-    k = ca.vertcat(p, g_pitch, g_yaw)
-    sample = ca.Function("twr_sense_control", [z, k], [ca.vertcat(v, following)])
-    if backend == "casadi":  # one SX graph: the fastest to evaluate
-        sample = sample.expand()
-    return measure, sample
+    v, following = control(x, noise, line, yd, phid, p, g_pitch, g_yaw)
+    z, k = ca.vertcat(x, noise, line, yd, phid), ca.vertcat(p, g_pitch, g_yaw)
+    one = ca.Function("twr_sense_control", [z, k], [ca.vertcat(v, following)])
+    return one.expand() if backend == "casadi" else one  # one SX graph: the fastest
 
 
 def run(
@@ -136,7 +124,8 @@ def run(
     sensors = settings.sensors
     noise = sensors.noise(n)
     plant = MujocoPlant(p, sample_period=h, v_max=settings.v_max, **options)
-    measure, sample = _sense_and_control(
+    measure = sample.measurement(sensors.encoder_counts, directory)
+    one = _true_state_sample(
         settings.controller, float(settings.v_max), sensors.encoder_counts, sensors.delay,
         backend, directory,
     )  # fmt: skip
@@ -145,7 +134,7 @@ def run(
     z = np.zeros(_N_STATE + 1 + width + _N_YD + _N_PHID)
     k = np.concatenate([pv, g_pitch, g_yaw])
     out = np.zeros(2 + width)
-    buffer, evaluate = sample.buffer()
+    buffer, evaluate = one.buffer()
     buffer.set_arg(0, memoryview(z))
     buffer.set_arg(1, memoryview(k))
     buffer.set_res(0, memoryview(out))
@@ -159,10 +148,8 @@ def run(
     voltages = np.zeros((n, len(layout.INPUTS)))
     plant.set_state(x0)
     states[0, :_N_STATE], states[0, _N_STATE:] = x0, plant.position()
-    done, fell = n, not abs(x0[_PSI]) <= layout.FALL_ANGLE
-    if fell:
-        done = 0
-    for i in range(n if not fell else 0):
+    done, fell = (0, True) if sample.fallen(x0) else (n, False)
+    for i in range(0 if fell else n):
         z[:_N_STATE] = states[i, :_N_STATE]
         z[_N_STATE] = noise[i]
         z[reference_slot] = references[i]
@@ -171,12 +158,29 @@ def run(
         z[history_slot] = out[2:]
         x = plant.step(out[:2])
         states[i + 1, :_N_STATE], states[i + 1, _N_STATE:] = x, plant.position()
-        if not abs(x[_PSI]) <= layout.FALL_ANGLE:  # NaN counts as a fall
+        if sample.fallen(x):
             done, fell = i + 1, True
             break
     trajectory = runtime.Trajectory.from_loop(states, voltages, yd, phid, done, fell, h)
     log = plant.contact_log().cut(done)
     return trajectory, log
+
+
+@functools.cache
+def _estimated_sample(controller, estimator, v_max, delay, backend, directory):
+    """The controller's side of a sample on an estimate, for a preallocated buffer:
+    z = [the estimator's z, the line of (reading, voltage) pairs, the reading, the voltage
+    held while it was taken, yd, phid] and k = [p_est, e, pitch gains, yaw gains] →
+    [z⁺, the line after this sample, v, x̂]."""
+    control = sample.estimated_sample(controller, estimator, v_max, delay, backend, directory)
+    sizes = [control.nnz_in(i) for i in range(control.n_in())]
+    z, k = ca.MX.sym("z", sum(sizes[:6])), ca.MX.sym("k", sum(sizes[6:]))
+    parts = [
+        *ca.vertsplit(z, np.cumsum([0, *sizes[:6]]).tolist()),
+        *ca.vertsplit(k, np.cumsum([0, *sizes[6:]]).tolist()),
+    ]
+    one = ca.Function("twr_estimate_control", [z, k], [ca.vertcat(*control(*parts))])
+    return one.expand() if backend == "casadi" else one
 
 
 def _run_estimated(x0, yd, phid, settings, p, pv, gains, directory, backend, given, options):
@@ -189,50 +193,57 @@ def _run_estimated(x0, yd, phid, settings, p, pv, gains, directory, backend, giv
         p, sample_period=h, v_max=settings.v_max, imu_height=float(mount[0]),
         imu_forward=float(mount[1]), **options,
     )  # fmt: skip
-    init, step = (
-        artefacts.load(name, backend, directory)
-        for name in layout.estimator_functions(settings.estimator)
-    )
-    control = runtime._controller(settings.controller, float(settings.v_max), backend, directory)
-    counts = sensors.estimated_counts()
-    errors = runtime._sensor_errors(counts)  # the generated loops' sensor errors
+    counts, delay = sensors.estimated_counts(), sensors.delay
+    errors = sample.sensor_errors(counts)  # the generated loops' sensor errors
     p_est, e = chosen.p, chosen.constants
-
+    gyro_bias, acc_bias = bias[0], bias[1:]
     # The initialisation: the mean of readings with the robot held still at x0 (the
     # generated sensors at rest: gravity only).
-    held = np.where([name.endswith("_dot") for name in layout.STATE], 0.0, x0)
-    at_rest = runtime._reading(counts, backend, directory)(
-        held, np.zeros(_N_STATE), pv, mount, bias[0] + noise[0, 0], bias[1:] + noise[0, 1:3]
+    start = sample.estimator_start(settings.estimator, counts, backend, directory)
+    z_0 = np.array(start(x0, noise[0], pv, p_est, e, mount, gyro_bias, acc_bias)).ravel()
+    one = _estimated_sample(
+        settings.controller, settings.estimator, float(settings.v_max), delay, backend, directory
     )
-    z = np.array(init(at_rest, p_est, e)).ravel()
+    n_z, width = len(z_0), (len(layout.MEASUREMENTS) + len(layout.INPUTS)) * delay
+    z = np.zeros(one.nnz_in(0))
+    z[:n_z] = z_0
+    k = np.concatenate([p_est, e, *gains])
+    out = np.zeros(one.nnz_out(0))
+    buffer, evaluate = one.buffer()
+    buffer.set_arg(0, memoryview(z))
+    buffer.set_arg(1, memoryview(k))
+    buffer.set_res(0, memoryview(out))
+    n_y, n_u = len(layout.MEASUREMENTS), len(layout.INPUTS)
+    line_slot = slice(n_z, n_z + width)
+    reading_slot = slice(n_z + width, n_z + width + n_y)
+    voltage_slot = slice(reading_slot.stop, reading_slot.stop + n_u)
+    reference_slot = slice(voltage_slot.stop, len(z))
+    v_out = slice(n_z + width, n_z + width + n_u)
 
     states = np.full((n + 1, _N_LOOP), np.nan)
-    voltages = np.zeros((n, len(layout.INPUTS)))
+    voltages = np.zeros((n, n_u))
     records = np.zeros((n, len(layout.ESTIMATE_RECORD)))
-    measured = np.zeros((n, len(layout.MEASUREMENTS)))
+    measured = np.zeros((n, n_y))
+    references = np.column_stack([yd, phid])
     plant.set_state(x0)
     states[0, :_N_STATE], states[0, _N_STATE:] = x0, plant.position()
-    # The last delay + 1 readings, each with the voltage held while it was taken.
-    readings: deque[tuple[np.ndarray, np.ndarray]] = deque(maxlen=sensors.delay + 1)
-    v_before, gyro_bias = np.zeros(len(layout.INPUTS)), bias[0]
-    done, fell = n, not abs(x0[_PSI]) <= layout.FALL_ANGLE
-    if fell:
-        done = 0
-    for i in range(n if not fell else 0):
+    done, fell = (0, True) if sample.fallen(x0) else (n, False)
+    for i in range(0 if fell else n):
         row = noise[i + 1]
-        reading = errors(plant.readings(), gyro_bias + row[0], bias[1:] + row[1:3])
+        reading = errors(plant.readings(), *sample.imu_errors(gyro_bias, acc_bias, row))
         measured[i] = np.array(reading).ravel()
-        readings.append((measured[i], v_before))
-        seen, seen_v = readings[0]  # the reading of sample max(i − delay, 0)
-        z_next, x_hat = step(z, seen, seen_v, p_est, e)
-        z, x_hat = np.array(z_next).ravel(), np.array(x_hat).ravel()
-        records[i, : len(x_hat)], records[i, -1] = x_hat, gyro_bias
-        gyro_bias += noise[i + 1, 3]
-        v = np.array(control(x_hat[:_N_STATE], yd[i], phid[i], *gains)).ravel()
-        voltages[i], v_before = v, v
-        x = plant.step(v)
+        z[reading_slot] = measured[i]
+        if i == 0:  # before the first `delay` samples the estimator sees the first reading
+            z[line_slot] = np.tile(z[reading_slot.start : voltage_slot.stop], delay)
+        z[reference_slot] = references[i]
+        evaluate()
+        z[:n_z], z[line_slot] = out[:n_z], out[n_z : n_z + width]
+        voltages[i] = z[voltage_slot] = out[v_out]
+        records[i, : len(layout.ESTIMATE)], records[i, -1] = out[v_out.stop :], gyro_bias
+        gyro_bias = sample.walked_bias(gyro_bias, row)
+        x = plant.step(voltages[i])
         states[i + 1, :_N_STATE], states[i + 1, _N_STATE:] = x, plant.position()
-        if not abs(x[_PSI]) <= layout.FALL_ANGLE:  # NaN counts as a fall
+        if sample.fallen(x):
             done, fell = i + 1, True
             break
     trajectory = runtime.Trajectory.from_loop(states, voltages, yd, phid, done, fell, h, records,

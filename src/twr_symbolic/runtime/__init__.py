@@ -1,15 +1,70 @@
 """The runtime: generated artefacts evaluated in closed loop, without SymPy.
 
 ``artefacts``  load the generated functions (CasADi or compiled C), checked first
-``loop``       the closed loop over them in Python (one CasADi call per run)
-``cloop``      the same loop in plain C (``runtime/c``), single runs and batches
+``cache``      the private cache of compiled generated C
+``settings``   a run's settings, sensors and result (``LoopSettings``, ``Trajectory``, …)
+``inputs``     a run's arrays checked, and the recorded gains, estimator constants, mount
+``sample``     one sample of the closed loop, written once for every engine
+``loop``       the CasADi engine: a whole run as one CasADi call
+``cloop``      the plain-C engine (``runtime/c``), single runs and batches
+``log``        robot logs: what a robot read and was driven with
 
 It reads ``generated/`` and ``twr_symbolic.layout`` only: never SymPy, nor the model,
 design or codegen packages, so it loads fast and is what a batch worker (or, in C,
 a firmware) runs. The names of :mod:`~twr_symbolic.runtime.loop` are here too.
 """
 
-from . import artefacts, cloop, loop
+from . import artefacts, cloop, inputs, loop, sample, settings
+from .loop import (
+    CONTROLLERS,
+    DEFAULT_SAMPLE_PERIOD,
+    DEFAULT_SUBSTEPS,
+    DEFAULT_V_MAX,
+    ESTIMATORS,
+    MAX_DELAY,
+    MAX_SAMPLES,
+    PLANTS,
+    Estimation,
+    LoopSettings,
+    Sensors,
+    SensorSettings,
+    Trajectory,
+    controller_gains,
+    estimated_inputs,
+    estimation,
+    readings,
+    rk4,
+    run,
+    run_inputs,
+    sensor_mount,
+)
 
-__all__ = ["artefacts", "cloop", "loop", *loop.__all__]
-globals().update({name: getattr(loop, name) for name in loop.__all__})
+__all__ = [
+    "CONTROLLERS",
+    "DEFAULT_SAMPLE_PERIOD",
+    "DEFAULT_SUBSTEPS",
+    "DEFAULT_V_MAX",
+    "ESTIMATORS",
+    "MAX_DELAY",
+    "MAX_SAMPLES",
+    "PLANTS",
+    "Estimation",
+    "LoopSettings",
+    "SensorSettings",
+    "Sensors",
+    "Trajectory",
+    "artefacts",
+    "cloop",
+    "controller_gains",
+    "estimated_inputs",
+    "estimation",
+    "inputs",
+    "loop",
+    "readings",
+    "rk4",
+    "run",
+    "run_inputs",
+    "sample",
+    "sensor_mount",
+    "settings",
+]

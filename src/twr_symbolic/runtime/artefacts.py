@@ -17,12 +17,8 @@ naming it; regenerate, or set ``TWR_SYMBOLIC_ALLOW_MODIFIED=1`` to use edited
 artefacts anyway: each use then warns, and :func:`provenance` (which every output
 of the studies records) lists the modified files.
 
-The C backend compiles the generated C once per content hash into a private cache
-(``$TWR_SYMBOLIC_CACHE``, else ``$XDG_CACHE_HOME/twr-symbolic``, else
-``~/.cache/twr-symbolic``; created 0700) and loads it with ``casadi.external``. A
-cache folder that is a symbolic link, not yours, or writable by others is refused;
-each compiled object's hash is recorded when it is built and checked before it is
-loaded, and an object that does not match (truncated, corrupt, replaced) is rebuilt.
+The C backend compiles the generated C once per content hash into the private cache
+of :mod:`twr_symbolic.runtime.cache` and loads it with ``casadi.external``.
 """
 
 from __future__ import annotations
@@ -33,7 +29,6 @@ import hashlib
 import importlib.resources
 import json
 import os
-import stat
 import warnings
 from pathlib import Path
 
@@ -41,7 +36,7 @@ import casadi as ca
 import numpy as np
 
 from .. import layout
-from ..compiler import C_NAME, compile_c, compile_flags, compiler
+from ..compiler import C_NAME
 from ..errors import InputError
 from ..layout import (
     DO_NOT_EDIT,
@@ -55,7 +50,10 @@ from ..layout import (
     lumped_source,
     manifest_digest,
 )
-from ..parameters import Parameters, recorded
+from ..parameters import Parameters
+from ..parameters import recorded as recorded_parameters
+from . import cache
+from .cache import CacheError, cache_directory
 
 __all__ = [
     "ALLOW_MODIFIED",
@@ -81,6 +79,7 @@ __all__ = [
     "parameter_order",
     "parameter_vector",
     "provenance",
+    "recorded",
     "robot",
     "shared_library",
 ]
@@ -93,10 +92,6 @@ ALLOW_MODIFIED = "TWR_SYMBOLIC_ALLOW_MODIFIED"
 
 class GeneratedError(InputError, LookupError):
     """No generated artefacts, no function of that name, or an artefact that fails its check."""
-
-
-class CacheError(InputError):
-    """The compile cache folder cannot be trusted or created (the message says why)."""
 
 
 class ModifiedArtefactWarning(UserWarning):
@@ -239,11 +234,15 @@ def manifest(directory: str | os.PathLike | None = None) -> dict:
     GeneratedError
         No artefacts, or a manifest that is not valid or was edited.
     """
-    return copy.deepcopy(_recorded(directory))
+    return copy.deepcopy(recorded(directory))
 
 
-def _recorded(directory: str | os.PathLike | None = None) -> dict:
-    """The checked manifest, shared (not copied): for reading inside the runtime."""
+def recorded(directory: str | os.PathLike | None = None) -> dict:
+    """The checked manifest, shared (not copied): read it, never change it.
+
+    What the runtime and the studies read of a design (gains, parameters, the linear
+    model) without the deep copy :func:`manifest` makes for a caller that may edit it.
+    """
     path = artefacts(directory) / "manifest.json"
     return _manifest_at(str(path), _stamp(path))
 
@@ -319,7 +318,7 @@ def provenance(directory: str | os.PathLike | None = None) -> dict:
     (possible only with ``ALLOW_MODIFIED`` set); ``modified`` lists those files.
     """
     root = artefacts(directory)
-    info = _recorded(root)
+    info = recorded(root)
     modified = sorted(_MODIFIED.get(root.resolve(), ()))
     return {
         "directory": str(root.resolve()),
@@ -332,7 +331,7 @@ def provenance(directory: str | os.PathLike | None = None) -> dict:
 
 def parameter_order(directory: str | os.PathLike | None = None) -> tuple[str, ...]:
     """The order of the parameter vector p of these artefacts (the manifest's)."""
-    return tuple(_recorded(directory)["parameter_order"])
+    return tuple(recorded(directory)["parameter_order"])
 
 
 def parameter_vector(values, directory: str | os.PathLike | None = None) -> np.ndarray:
@@ -358,13 +357,13 @@ def robot(directory: str | os.PathLike | None = None) -> Parameters:
     Its :attr:`~twr_symbolic.parameters.Parameters.label` is the recorded source (a
     preset's name or a file's name) and its digest the recorded ``parameter_hash``.
     """
-    info = _recorded(directory)
-    return recorded(info["parameters"], info["parameter_source"])
+    info = recorded(directory)
+    return recorded_parameters(info["parameters"], info["parameter_source"])
 
 
 def names(directory: str | os.PathLike | None = None) -> list[str]:
     """The names of the generated functions."""
-    return list(_recorded(directory)["functions"])
+    return list(recorded(directory)["functions"])
 
 
 def load(
@@ -390,7 +389,7 @@ def load(
     if backend not in BACKENDS:
         raise GeneratedError(f"unknown backend {backend!r} (expected one of {', '.join(BACKENDS)})")
     root = artefacts(directory)
-    info = _recorded(root)
+    info = recorded(root)
     if name not in info["functions"]:
         raise GeneratedError(
             f"no generated function {name!r} (have: {', '.join(info['functions'])})"
@@ -415,77 +414,7 @@ def _external(name: str, library: str) -> ca.Function:
     return ca.external(name, library)
 
 
-# --- the compile cache ----------------------------------------------------------------------
-
-
-def cache_directory() -> Path:
-    """Where compiled generated C is kept (never inside the package); not created here."""
-    if os.environ.get("TWR_SYMBOLIC_CACHE"):
-        return Path(os.environ["TWR_SYMBOLIC_CACHE"])
-    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
-    return Path(base) / "twr-symbolic"
-
-
-def _private_folder(path: Path) -> Path:
-    """``path`` as a folder only this user can write, created 0700 if missing."""
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        path.mkdir(mode=0o700)
-    except FileExistsError:
-        pass  # checked below, whatever it is
-    except OSError as exc:
-        raise CacheError(f"cannot create the compile cache {path}: {exc.strerror}") from None
-    st = os.lstat(path)
-    if stat.S_ISLNK(st.st_mode) or not stat.S_ISDIR(st.st_mode):
-        raise CacheError(
-            f"the compile cache {path} is a symbolic link or not a folder: point "
-            "TWR_SYMBOLIC_CACHE at a folder of your own"
-        )
-    if st.st_uid != os.getuid():
-        raise CacheError(
-            f"the compile cache {path} belongs to user id {st.st_uid}, not to you: point "
-            "TWR_SYMBOLIC_CACHE at a folder of your own"
-        )
-    if st.st_mode & (stat.S_IWGRP | stat.S_IWOTH):
-        raise CacheError(
-            f"the compile cache {path} is writable by others (mode {stat.S_IMODE(st.st_mode):o}): "
-            "delete it, or check its contents and `chmod 700` it"
-        )
-    if st.st_mode & 0o077:
-        os.chmod(path, 0o700)  # ours, merely readable by others: make it private
-    return path
-
-
-def _trusted(library: Path) -> bool:
-    """Whether ``library`` is a regular file of ours whose hash matches its record."""
-    record = library.with_name(library.name + ".sha256")
-    try:
-        st = os.lstat(library)
-        if (
-            not stat.S_ISREG(st.st_mode)
-            or st.st_uid != os.getuid()
-            or st.st_mode & (stat.S_IWGRP | stat.S_IWOTH)
-            or os.lstat(record).st_uid != os.getuid()
-        ):
-            return False
-        fd = os.open(library, os.O_RDONLY | os.O_NOFOLLOW)
-        with os.fdopen(fd, "rb") as file:
-            digest = hashlib.sha256(file.read()).hexdigest()
-        return record.read_text().strip() == digest
-    except (OSError, UnicodeDecodeError):
-        return False
-
-
-def _build(sources: list[Path], library: Path, includes: list[str]) -> None:
-    """Compile ``library`` and record its hash beside it (both replaced atomically)."""
-    for stale in (library, library.with_name(library.name + ".sha256")):
-        if stale.is_symlink() or (stale.exists() and not stale.is_file()):
-            stale.unlink()
-    compile_c(sources, library, extra_flags=[*includes, "-lm"])
-    digest = _file_digest(library)
-    record = library.with_name(f".{library.name}.sha256.{os.getpid()}.tmp")
-    record.write_text(digest + "\n")
-    os.replace(record, library.with_name(library.name + ".sha256"))
+# --- the compiled C ------------------------------------------------------------------------
 
 
 def shared_library(
@@ -493,9 +422,10 @@ def shared_library(
 ) -> Path:
     """The generated C (plus ``extra_sources``) as a shared library, built once per content hash.
 
-    The generated sources are checked against the manifest first. ``extra_sources``
-    are compiled with the generated folder and their own folder on the include path
-    (the plain-C runtime uses this).
+    The generated sources are checked against the manifest first, then compiled into the
+    private cache (:mod:`twr_symbolic.runtime.cache`). ``extra_sources`` are compiled
+    with the generated folder and their own folder on the include path (the plain-C
+    runtime uses this).
 
     Raises
     ------
@@ -509,29 +439,25 @@ def shared_library(
     root = artefacts(directory)
     c_dir = root / "c"
     sources = [c_dir / f"{C_NAME}.c", *map(Path, extra_sources)]
-    build = [*compiler(), *compile_flags()]
     # Hashing the sources costs more than a short closed-loop run: remember the
     # answer while the sources are unchanged (size and modification time; the
     # headers are written with them).
     files = _c_files(c_dir, tuple(sources), _stamp(c_dir))
     stats = [os.stat(path) for path in files]
-    key = (cache_directory(), *build, *files, *((st.st_size, st.st_mtime_ns) for st in stats))
+    key = (
+        cache.cache_directory(), *cache.build_command(), *files,
+        *((st.st_size, st.st_mtime_ns) for st in stats),
+    )  # fmt: skip
     if key in _LIBRARIES:
         library, stamp = _LIBRARIES[key]
         if _stamp(library) == stamp:  # still the object that was checked
             return library
-    info = _recorded(root)
+    info = recorded(root)
     for relative in sorted(name for name in info["files"] if name.startswith("c/")):
         _check_file(root, relative, info)
-    digest = hashlib.sha256(" ".join(build).encode())
-    for path in files:
-        digest.update(path.name.encode() + path.read_bytes())
+    includes = sorted({f"-I{c_dir}", *(f"-I{Path(s).parent}" for s in extra_sources)})
     name = "twr_loop" if extra_sources else C_NAME
-    folder = _private_folder(_private_folder(cache_directory()) / digest.hexdigest()[:20])
-    library = folder / f"lib{name}.so"
-    if not _trusted(library):
-        includes = sorted({f"-I{c_dir}", *(f"-I{Path(s).parent}" for s in extra_sources)})
-        _build(sources, library, includes)
+    library = cache.compiled(sources, files, includes, name)
     _LIBRARIES[key] = library, _stamp(library)
     return library
 

@@ -13,7 +13,8 @@ import ctypes
 import functools
 import importlib.resources
 import os
-from collections.abc import Callable, Iterable
+import re
+from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import NamedTuple
@@ -32,23 +33,49 @@ from .loop import (
     run_inputs,
 )
 
-__all__ = ["Batch", "PreparedRun", "library", "run", "run_batch", "run_many", "runtime_sources"]
+__all__ = [
+    "Batch",
+    "PreparedRun",
+    "c_record",
+    "library",
+    "library_sources",
+    "run",
+    "run_batch",
+    "run_many",
+    "runtime_sources",
+]
 
 _double_p = ctypes.POINTER(ctypes.c_double)
 _C_TYPES = {"int": ctypes.c_int, "long": ctypes.c_long, "real": ctypes.c_double, "array": _double_p}
 _N_STATE, _N_LOOP = len(layout.STATE), len(layout.LOOP_STATE)
 
 
-class _Settings(ctypes.Structure):
-    """``twr_loop_settings`` (double precision), field by field from the layout."""
+def c_record(name: str, fields: Sequence[layout.Field]) -> type[ctypes.Structure]:
+    """A record of the layout (``layout.LOOP_SETTINGS``, ``CONTROLLER_CONFIG``, …) as a
+    ``ctypes`` structure of the double-precision C, field by field."""
+    return type(
+        name, (ctypes.Structure,), {"_fields_": [(f.name, _C_TYPES[f.kind]) for f in fields]}
+    )
 
-    _fields_ = [(f.name, _C_TYPES[f.kind]) for f in layout.LOOP_SETTINGS]
+
+#: ``twr_loop_settings``, as the binding passes it.
+_Settings = c_record("twr_loop_settings", layout.LOOP_SETTINGS)
 
 
 def runtime_sources() -> Path:
     """The folder of the hand-written C runtime (the loop, the controller library, the
     demo and the firmware example)."""
     return Path(str(importlib.resources.files("twr_symbolic.runtime") / "c"))
+
+
+_MAIN = re.compile(r"^int main\b", re.M)
+
+
+def library_sources() -> tuple[Path, ...]:
+    """The C runtime's library: every source of :func:`runtime_sources` but the programs
+    (those that define ``main``: the demo and the firmware example)."""
+    sources = sorted(runtime_sources().glob("*.c"))
+    return tuple(path for path in sources if not _MAIN.search(path.read_text()))
 
 
 @functools.cache
@@ -69,8 +96,10 @@ def _load(path: str) -> ctypes.CDLL:
 
 
 def library(directory=None) -> ctypes.CDLL:
-    """The compiled loop over the generated C of ``directory`` (default artefacts)."""
-    path = artefacts.shared_library(directory, (runtime_sources() / "twr_loop.c",))
+    """The C runtime's library (:func:`library_sources`: the loop, the sample, the
+    controller library, the simulated board, the log writer) compiled with the generated
+    C of ``directory`` (default artefacts)."""
+    path = artefacts.shared_library(directory, library_sources())
     return _load(str(path))
 
 

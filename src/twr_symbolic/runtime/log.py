@@ -36,13 +36,22 @@ import numpy as np
 
 from .. import layout
 from ..errors import InputError
-from ..log_format import COLUMN_LINE, COLUMNS, FORMAT, MIN_SAMPLES, header
+from ..log_format import COLUMN_LINE, COLUMNS, FORMAT, KINDS, MIN_SAMPLES, columns, header
 from ..sensor_settings import SensorSettings
 from . import loop
 
 __all__ = ["COLUMNS", "FORMAT", "MIN_SAMPLES", "Log", "LogError", "from_run", "read", "write"]
 
 _REQUIRED = ("sample_period", "encoder_counts", "v_max", "sensors")
+# Where the log's encoders and IMU go in y; how each kind of column is written.
+_Y_ENCODERS = [layout.MEASUREMENTS.index(c.name) for c in COLUMNS if c.kind == "count"]
+_Y_IMU = [layout.MEASUREMENTS.index(c.name) for c in COLUMNS if c.kind == "imu"]
+_WRITE = {
+    "time": lambda value: f"{value:.6f}",
+    "input": lambda value: repr(float(value)),
+    "count": lambda value: str(int(value)),
+    "imu": lambda value: repr(float(value)),
+}
 
 
 class LogError(InputError):
@@ -79,13 +88,9 @@ class Log:
 
     def readings(self) -> np.ndarray:
         """(n, 5) y in ``layout.MEASUREMENTS`` order, the encoders in radians."""
-        q = 2 * math.pi / self.encoder_counts
         y = np.empty((self.n, len(layout.MEASUREMENTS)))
-        order = {name: i for i, name in enumerate(layout.MEASUREMENTS)}
-        for j, name in enumerate(("gyro_y", "acc_x", "acc_z")):
-            y[:, order[name]] = self.imu[:, j]
-        y[:, order["enc_l"]] = self.counts[:, 0] * q
-        y[:, order["enc_r"]] = self.counts[:, 1] * q
+        y[:, _Y_IMU] = self.imu
+        y[:, _Y_ENCODERS] = self.counts * (2 * math.pi / self.encoder_counts)
         return y
 
 
@@ -97,13 +102,12 @@ def from_run(
     robot's, ``parameters`` names the set the controller ran with."""
     y = loop.readings(trajectory, settings, p, directory)
     counts = settings.sensors.estimated_counts()
-    order = {name: i for i, name in enumerate(layout.MEASUREMENTS)}
-    encoders = y[:, [order["enc_l"], order["enc_r"]]] / (2 * math.pi / counts)
+    encoders = y[:, _Y_ENCODERS] / (2 * math.pi / counts)
     height, forward = (float(value) for value in loop.sensor_mount(settings.sensors, directory))
     return Log(
         t=trajectory.t[: len(trajectory.v)], v=trajectory.v,
         counts=np.rint(encoders).astype(np.int64),
-        imu=y[:, [order["gyro_y"], order["acc_x"], order["acc_z"]]],
+        imu=y[:, _Y_IMU],
         sample_period=settings.sample_period, encoder_counts=counts,
         v_max=settings.v_max, sensors=dataclasses.replace(
             settings.sensors.imu, encoder_counts=counts, imu_height=height, imu_forward=forward),
@@ -116,12 +120,11 @@ def write(path: str | Path, log: Log) -> Path:
     path = Path(path)
     lines = header(log.sample_period, log.encoder_counts, log.v_max, log.parameters,
                    log.sensors, log.source)  # fmt: skip
-    rows = np.column_stack([log.t, log.v, log.counts, log.imu])
-    body = [
-        ",".join([f"{row[0]:.6f}", *(repr(float(v)) for v in row[1:3]),
-                  *(str(int(c)) for c in row[3:5]), *(repr(float(v)) for v in row[5:])])
-        for row in rows
-    ]  # fmt: skip
+    rows = np.empty((log.n, len(COLUMNS)))
+    for kind, values in zip(KINDS, (log.t, log.v, log.counts, log.imu)):
+        rows[:, columns(kind)] = values.reshape(log.n, -1)
+    written = [_WRITE[column.kind] for column in COLUMNS]
+    body = [",".join(write(value) for write, value in zip(written, row)) for row in rows]
     temporary = path.with_name(path.name + ".partial")
     temporary.write_text("\n".join([*lines, *body]) + "\n")
     temporary.replace(path)  # nothing half-written under the name
@@ -191,7 +194,7 @@ def read(path: str | Path) -> Log:
             values = [float(cell) for cell in cells]
         except ValueError:
             raise LogError(f"{path}: sample {number} holds a value that is not a number") from None
-        bad = [COLUMNS[i][0] for i, value in enumerate(values) if not math.isfinite(value)]
+        bad = [COLUMNS[i].name for i, value in enumerate(values) if not math.isfinite(value)]
         if bad:
             raise LogError(f"{path}: sample {number} (t = {cells[0]}): {', '.join(bad)} not finite")
         rows.append(values)
@@ -199,14 +202,14 @@ def read(path: str | Path) -> Log:
         raise LogError(f"{path}: {len(rows)} samples; a fit needs at least {MIN_SAMPLES}")
     table = np.array(rows)
     h = float(meta["sample_period"])
-    steps = np.diff(table[:, 0])
+    steps = np.diff(table[:, columns("time")[0]])
     if not (h > 0 and np.allclose(steps, h, rtol=0, atol=max(1e-6, 1e-3 * h))):
         worst = int(np.argmax(np.abs(steps - h)))
         raise LogError(
             f"{path}: the times must step by the sample period {h:g} s; samples {worst + 1} "
             f"to {worst + 2} are {steps[worst]:g} s apart"
         )
-    counts = table[:, 3:5]
+    counts = table[:, columns("count")]
     if np.any(counts != np.round(counts)):
         raise LogError(f"{path}: the encoder counts must be whole numbers")
     try:
@@ -216,7 +219,8 @@ def read(path: str | Path) -> Log:
     except (TypeError, InputError) as error:
         raise LogError(f"{path}: the sensors in the metadata: {error}") from None
     return Log(
-        t=table[:, 0], v=table[:, 1:3], counts=counts.astype(np.int64), imu=table[:, 5:],
+        t=table[:, columns("time")[0]], v=table[:, columns("input")],
+        counts=counts.astype(np.int64), imu=table[:, columns("imu")],
         sample_period=h, encoder_counts=int(meta["encoder_counts"]),
         v_max=float(meta["v_max"]), sensors=sensors, parameters=str(meta.get("parameters", "")),
         source=str(meta.get("source", "")),

@@ -27,7 +27,7 @@ def of_run(directory=None, plant=None) -> dict:
     ``plant`` is the simulated robot (a :class:`~twr_symbolic.parameters.Parameters`
     or a mapping by name); ``None``: the design's own.
     """
-    recorded = artefacts._recorded(directory)
+    recorded = artefacts.recorded(directory)
     designed = _entry(recorded["parameter_source"], recorded["parameters"])
     if plant is None:
         simulated = designed

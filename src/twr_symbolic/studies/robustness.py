@@ -300,7 +300,7 @@ def run_study(
             return _measure(tr, scenario, psi0, flat)
 
         if settings.plant in layout.PHYSICS_PLANTS:
-            trajectories = [_physics_run(run, tuple(nominal), directory) for run in batch]
+            trajectories = [_sample_on_physics(run, tuple(nominal), directory) for run in batch]
             left_out |= {i for (i, _), tr in zip(loops, trajectories) if tr is None}
             results = [None if tr is None else reduce(tr) for tr in trajectories]
         else:
@@ -325,7 +325,7 @@ def run_study(
     )  # fmt: skip
 
 
-def _physics_run(run: tuple, names: tuple[str, ...], directory) -> Trajectory | None:
+def _sample_on_physics(run: tuple, names: tuple[str, ...], directory) -> Trajectory | None:
     """One sample on a physics engine's plant (MuJoCo steps in Python: one at a time);
     ``None`` for a perturbed body that is no rigid body (independent perturbations of
     its three inertias can break the triangle inequality a real body keeps)."""
@@ -334,7 +334,7 @@ def _physics_run(run: tuple, names: tuple[str, ...], directory) -> Trajectory | 
     x0, yd, phid, loop, plant, gains = run
     robot = parameters.from_mapping(dict(zip(names, plant)), source="a perturbed plant")
     try:
-        return scenarios._physics_run(x0, yd, phid, loop, robot, gains, directory)[0]
+        return scenarios.physics_run(x0, yd, phid, loop, robot, gains, directory)[0]
     except ModelError:
         return None
 

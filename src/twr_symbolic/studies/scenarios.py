@@ -29,7 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .. import layout
+from .. import layout, parameters, physics
 from ..design.lqr import lqr
 from ..errors import SettingsError, number_setting
 from ..runtime import artefacts, cloop
@@ -46,6 +46,7 @@ __all__ = [
     "Result",
     "equal_peak_tuning",
     "follows",
+    "physics_run",
     "reference_path",
     "references",
     "region_of_attraction",
@@ -302,7 +303,7 @@ def simulate(
     x0[_PSI] = psi0
     contact = None
     if plant in layout.PHYSICS_PLANTS:
-        trajectory, log = _physics_run(
+        trajectory, log = physics_run(
             x0, yd, phid, settings, params, gains, directory,
             CONTACT_SCENARIOS.get(scenario, {}), backend, estimation,
         )  # fmt: skip
@@ -323,22 +324,19 @@ def simulate(
     )  # fmt: skip
 
 
-def _physics_run(
+def physics_run(
     x0, yd, phid, settings, params, gains, directory, floor=None, backend="casadi",
     estimation=None,
 ):  # fmt: skip
     """A run on a physics engine's plant (``twr_symbolic.physics``, MuJoCo): its
     (trajectory, contact log). ``params``: the robot simulated, by name or as
     ``Parameters`` (``None``: the design's); ``floor``: the model's floor options."""
-    from .. import parameters
-    from ..physics import run
-
     if params is None:
         params = artefacts.robot(directory)  # the robot the controllers were designed for
     elif not isinstance(params, parameters.Parameters):
         params = parameters.from_mapping(params, source="the plant's parameters")
     floor = floor or {}
-    return run(
+    return physics.run(
         x0, yd, phid, settings, params, gains, directory=directory, backend=backend,
         estimation=estimation, **floor,
     )  # fmt: skip
@@ -346,7 +344,7 @@ def _physics_run(
 
 def design_parameters(directory=None) -> dict[str, float]:
     """The parameters the artefacts were generated for, by name."""
-    return dict(artefacts._recorded(directory)["parameters"])
+    return dict(artefacts.recorded(directory)["parameters"])
 
 
 def _by_name(params) -> dict[str, float]:

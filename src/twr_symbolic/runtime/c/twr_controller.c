@@ -5,16 +5,11 @@
 #include <math.h>
 #include <string.h>
 
-#include "twr_tables.h"
+#include "twr_calls.h"
 
 static const twr_lumped_pair PITCH_LAWS[TWR_N_CONTROLLERS] = TWR_PITCH_LAW_TABLE;
 static const twr_lumped_pair YAW_LAWS[TWR_N_CONTROLLERS] = TWR_YAW_LAW_TABLE;
 static const twr_estimator_pair ESTIMATORS[TWR_N_ESTIMATORS - 1] = TWR_ESTIMATOR_TABLE;
-
-/* The readings a robot can give: the gyro and accelerometer full scales of an MPU-6050
- * (2000 deg/s, 16 g), beyond which a reading is a fault, not a measurement. */
-static const casadi_real GYRO_RANGE = (casadi_real)34.906585039886593;
-static const casadi_real ACC_RANGE = (casadi_real)156.9064;
 
 /* Not NaN and not infinite (either makes v - v a NaN); a macro, so that a size-optimised
  * build does not call it. */
@@ -22,27 +17,6 @@ static const casadi_real ACC_RANGE = (casadi_real)156.9064;
 #if defined(__FINITE_MATH_ONLY__) && __FINITE_MATH_ONLY__
 #error "twr_controller.c needs NaN and infinity: build it without -ffast-math / -ffinite-math-only"
 #endif
-
-/* k of a law from its gains; 0 unless it fits and the generated function succeeds. */
-static int law_k(const twr_lumped_pair *pair, const casadi_real *gains, casadi_real *k) {
-  const casadi_real *arg[] = {NULL};
-  casadi_real *res[] = {NULL};
-  if (pair->k_sparsity(0)[0] > TWR_MAX_LUMPED) return 0;
-  arg[0] = gains;
-  res[0] = k;
-  return pair->of_inputs(arg, res, NULL, NULL, 0) == 0;
-}
-
-static int apply_law(const twr_lumped_pair *pair, const casadi_real *x, const casadi_real *r,
-                     const casadi_real *k, casadi_real *u) {
-  const casadi_real *arg[] = {NULL, NULL, NULL};
-  casadi_real *res[] = {NULL};
-  arg[0] = x;
-  arg[1] = r;
-  arg[2] = k;
-  res[0] = u;
-  return pair->apply(arg, res, NULL, NULL, 0);
-}
 
 int twr_controller_init(twr_controller *c, const twr_controller_config *config) {
   const twr_estimator_pair *pair = NULL;
@@ -57,8 +31,8 @@ int twr_controller_init(twr_controller *c, const twr_controller_config *config) 
   if (config->estimator != TWR_ESTIMATOR_NONE) {
     pair = &ESTIMATORS[config->estimator - 1];
     if (!pair->step || !config->estimator_constants) return TWR_BAD_CONFIG; /* not linked */
-    n_e = (long)pair->step_sparsity_in(4)[0];
-    if ((long)pair->step_sparsity_in(0)[0] > TWR_MAX_ESTIMATOR_STATE ||
+    n_e = (long)pair->step_sparsity_in(TWR_ARG_STEP_E)[0];
+    if ((long)pair->step_sparsity_in(TWR_ARG_STEP_Z)[0] > TWR_MAX_ESTIMATOR_STATE ||
         n_e > TWR_MAX_ESTIMATOR_CONSTANTS)
       return TWR_BAD_CONFIG;
   }
@@ -77,8 +51,8 @@ int twr_controller_init(twr_controller *c, const twr_controller_config *config) 
   if (n_e) memcpy(c->e, config->estimator_constants, (size_t)n_e * sizeof(casadi_real));
   c->quantum = TWR_TWO_PI / (casadi_real)config->encoder_counts;
   c->v_max = config->v_max;
-  if (!law_k(&PITCH_LAWS[c->controller], config->pitch_gains, c->k_pitch) ||
-      !law_k(&YAW_LAWS[c->controller], config->yaw_gains, c->k_yaw))
+  if (twr_call_lumped(&PITCH_LAWS[c->controller], config->pitch_gains, c->k_pitch) ||
+      twr_call_lumped(&YAW_LAWS[c->controller], config->yaw_gains, c->k_yaw))
     return TWR_FAILED;
   return TWR_OK;
 }
@@ -87,8 +61,8 @@ int twr_controller_init(twr_controller *c, const twr_controller_config *config) 
 static int readings(const twr_controller *c, casadi_real gyro_y, casadi_real acc_x,
                     casadi_real acc_z, casadi_real enc_l, casadi_real enc_r, casadi_real *y) {
   if (!FINITE(gyro_y) || !FINITE(acc_x) || !FINITE(acc_z) || !FINITE(enc_l) || !FINITE(enc_r) ||
-      TWR_MATH(fabs)(gyro_y) > GYRO_RANGE || TWR_MATH(fabs)(acc_x) > ACC_RANGE ||
-      TWR_MATH(fabs)(acc_z) > ACC_RANGE)
+      TWR_MATH(fabs)(gyro_y) > TWR_GYRO_FULL_SCALE || TWR_MATH(fabs)(acc_x) > TWR_ACCEL_FULL_SCALE ||
+      TWR_MATH(fabs)(acc_z) > TWR_ACCEL_FULL_SCALE)
     return 0;
   y[TWR_Y_GYRO_Y] = gyro_y;
   y[TWR_Y_ACC_X] = acc_x;
@@ -100,72 +74,48 @@ static int readings(const twr_controller *c, casadi_real gyro_y, casadi_real acc
 
 int twr_controller_start(twr_controller *c, const casadi_real *imu, casadi_real enc_l,
                          casadi_real enc_r) {
-  const twr_estimator_pair *pair;
-  const casadi_real *arg[] = {NULL, NULL, NULL};
-  casadi_real *res[] = {NULL};
   casadi_real y[TWR_N_MEASUREMENTS];
   c->started = 0;
   if (c->estimator == TWR_ESTIMATOR_NONE) return TWR_BAD_CONFIG;
-  pair = &ESTIMATORS[c->estimator - 1];
-  if (!readings(c, imu[0], imu[1], imu[2], enc_l, enc_r, y)) return TWR_BAD_MEASUREMENT;
-  arg[0] = y;
-  arg[1] = c->p;
-  arg[2] = c->e;
-  res[0] = c->z;
-  if (pair->init(arg, res, NULL, NULL, 0)) return TWR_FAILED;
+  if (!readings(c, imu[TWR_IMU_GYRO_Y], imu[TWR_IMU_ACC_X], imu[TWR_IMU_ACC_Z], enc_l, enc_r, y))
+    return TWR_BAD_MEASUREMENT;
+  if (twr_call_init(&ESTIMATORS[c->estimator - 1], y, c->p, c->e, c->z)) return TWR_FAILED;
   memset(c->v_before, 0, sizeof c->v_before);
   c->started = 1;
   return TWR_OK;
 }
 
-static casadi_real clip(casadi_real v, casadi_real limit, int *clipped) {
-  if (v > limit || v < -limit) *clipped = 1;
-  return v > limit ? limit : (v < -limit ? -limit : v);
-}
-
 /* Motors off, and the estimator restarts: a fault or a fall ends the run. */
 static int off(twr_controller *c, casadi_real *v, int status) {
-  v[0] = v[1] = 0;
+  int i;
+  for (i = 0; i < TWR_N_INPUTS; ++i) v[i] = 0;
   c->started = 0;
   return status;
 }
 
 int twr_controller_act(twr_controller *c, const casadi_real *x, const casadi_real *yd,
                        const casadi_real *phid, casadi_real *v) {
-  casadi_real u1 = 0, u2 = 0;
+  casadi_real u[TWR_N_LAW_OUTPUTS] = {0};
   int clipped = 0;
   if (!FINITE(x[TWR_X_PSI])) return off(c, v, TWR_FAILED);
   if (!(TWR_MATH(fabs)(x[TWR_X_PSI]) <= TWR_FALL_ANGLE)) return off(c, v, TWR_FALLEN);
-  if (apply_law(&PITCH_LAWS[c->controller], x, yd, c->k_pitch, &u1) ||
-      apply_law(&YAW_LAWS[c->controller], x + TWR_N_PITCH_STATE, phid, c->k_yaw, &u2) ||
-      !FINITE(u1) || !FINITE(u2))
+  if (twr_call_laws(&PITCH_LAWS[c->controller], c->k_pitch, &YAW_LAWS[c->controller], c->k_yaw,
+                    x, yd, phid, c->v_max, u, v, &clipped) ||
+      !FINITE(u[TWR_U1]) || !FINITE(u[TWR_U2]))
     return off(c, v, TWR_FAILED);
-  v[0] = clip((u1 - u2) / 2, c->v_max, &clipped);
-  v[1] = clip((u1 + u2) / 2, c->v_max, &clipped);
   memcpy(c->v_before, v, sizeof c->v_before);
   return clipped ? TWR_SATURATED : TWR_OK;
 }
 
 int twr_controller_step(twr_controller *c, const twr_measurement *m, const casadi_real *yd,
                         const casadi_real *phid, casadi_real *v) {
-  const twr_estimator_pair *pair;
-  const casadi_real *arg[] = {NULL, NULL, NULL, NULL, NULL};
-  casadi_real *res[] = {NULL, NULL};
-  casadi_real y[TWR_N_MEASUREMENTS], z_next[TWR_MAX_ESTIMATOR_STATE];
+  casadi_real y[TWR_N_MEASUREMENTS];
   if (!c->started) return off(c, v, TWR_NOT_STARTED);
-  pair = &ESTIMATORS[c->estimator - 1];
   if (!readings(c, m->gyro_y, m->acc_x, m->acc_z, (casadi_real)m->enc_l, (casadi_real)m->enc_r,
                 y))
     return off(c, v, TWR_BAD_MEASUREMENT);
-  arg[0] = c->z;
-  arg[1] = y;
-  arg[2] = c->v_before;
-  arg[3] = c->p;
-  arg[4] = c->e;
-  res[0] = z_next;
-  res[1] = c->x_hat;
-  if (pair->step(arg, res, NULL, NULL, 0)) return off(c, v, TWR_FAILED);
-  memcpy(c->z, z_next, (size_t)pair->step_sparsity_in(0)[0] * sizeof(casadi_real));
+  if (twr_call_step(&ESTIMATORS[c->estimator - 1], c->z, y, c->v_before, c->p, c->e, c->x_hat))
+    return off(c, v, TWR_FAILED);
   return twr_controller_act(c, c->x_hat, yd, phid, v);
 }
 

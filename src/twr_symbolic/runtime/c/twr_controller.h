@@ -32,29 +32,15 @@ enum {
   TWR_OK = 0,              /* voltages within the limit */
   TWR_SATURATED = 1,       /* a voltage was clipped to +-v_max */
   TWR_FALLEN = 2,          /* the estimated tilt is past the fall angle: motors off */
-  TWR_BAD_MEASUREMENT = 3, /* a reading is not finite or out of range: motors off */
+  TWR_BAD_MEASUREMENT = 3, /* a reading is not finite or beyond the IMU's full scale
+                              (TWR_GYRO_FULL_SCALE, TWR_ACCEL_FULL_SCALE): motors off */
   TWR_NOT_STARTED = 4,     /* twr_controller_start has not succeeded: motors off */
   TWR_BAD_CONFIG = -1,     /* twr_controller_init: the configuration is refused */
   TWR_FAILED = -2          /* a generated function failed */
 };
 
-/* One sample's readings. */
-typedef struct {
-  long enc_l, enc_r;                /* counts, relative to the body */
-  casadi_real gyro_y, acc_x, acc_z; /* rad/s, m/s^2, m/s^2 */
-} twr_measurement;
-
-/* The design: copied into the record by twr_controller_init (the arrays too). */
-typedef struct {
-  int controller;                        /* TWR_LQR (gains K) or TWR_BACKSTEPPING (gains c) */
-  int estimator;                         /* TWR_ESTIMATOR_*; NONE: twr_controller_act only */
-  const casadi_real *p;                  /* TWR_N_PARAMETERS design parameters */
-  const casadi_real *pitch_gains;        /* TWR_N_PITCH_GAINS */
-  const casadi_real *yaw_gains;          /* TWR_N_YAW_GAINS */
-  const casadi_real *estimator_constants; /* e of the estimator (the manifest's), or NULL for NONE */
-  long encoder_counts;                   /* counts per wheel revolution, >= 1 */
-  casadi_real v_max;                     /* [V] > 0 */
-} twr_controller_config;
+/* One sample's readings (twr_measurement) and the design (twr_controller_config) are
+ * records of twr_layout.h: twr_controller_init copies the configuration, arrays too. */
 
 /* The controller's memory; its fields are the library's. */
 typedef struct {
@@ -74,11 +60,12 @@ typedef struct {
  * -DTWR_LINK_<NAME>=0) or TWR_FAILED. */
 int twr_controller_init(twr_controller *c, const twr_controller_config *config);
 
-/* Initialises the estimator from the mean of readings taken at rest (the encoders'
- * mean may be fractional counts). Returns TWR_OK, TWR_BAD_MEASUREMENT, TWR_FAILED, or
+/* Initialises the estimator from the mean of readings taken at rest: imu[TWR_N_IMU]
+ * (TWR_IMU_* order: gyro_y, acc_x, acc_z) and the encoders' means (fractional counts
+ * are fine). Returns TWR_OK, TWR_BAD_MEASUREMENT, TWR_FAILED, or
  * TWR_BAD_CONFIG without an estimator. */
-int twr_controller_start(twr_controller *c, const casadi_real *gyro_y_acc_x_acc_z,
-                         casadi_real enc_l, casadi_real enc_r);
+int twr_controller_start(twr_controller *c, const casadi_real *imu, casadi_real enc_l,
+                         casadi_real enc_r);
 
 /* One sample: the readings, the pitch references yd[TWR_N_PITCH_REFERENCE] and yaw
  * references phid[TWR_N_YAW_REFERENCE] -> v[TWR_N_INPUTS] and a status (TWR_OK,

@@ -9,8 +9,8 @@
  * with), which `twr-symbolic identify` fits.
  *
  * The controller reads the simulated encoders (in counts), gyro and accelerometer
- * (ideal: no bias, no noise) through its estimator; with `none` it acts on the exact
- * state. The CSV's first line, a comment starting with '#', names the robot the
+ * (ideal: no bias, no noise) through its estimator; with `none` it acts on the state
+ * the encoders measure (its wheel angles quantized). The CSV's first line, a comment starting with '#', names the robot the
  * controllers and the plant are for; read it with numpy.genfromtxt(path,
  * delimiter=",", names=True, skip_header=1) or pandas.read_csv(path, comment="#").
  *
@@ -43,7 +43,7 @@ static void usage(FILE *out) {
           "  psi0       initial tilt [rad], |psi0| < %g (default 0.1)\n"
           "  duration   run length [s], at most %g s (default 3)\n"
           "  law        lqr or backstepping (default backstepping)\n"
-          "  estimator  kalman, complementary, ekf or none (the exact state; default kalman)\n"
+          "  estimator  kalman, complementary, ekf or none (the measured state; default kalman)\n"
           "Balances the generated exact plant of %s (%.19s) with the controller library\n"
           "and writes t, the loop state, the voltages and the controller's status as CSV;\n"
           "exit status 0 upright, 1 fell, 2 bad arguments.\n",
@@ -114,12 +114,12 @@ int main(int argc, char **argv) {
   static const casadi_real lqr_yaw[TWR_N_YAW_GAINS] = TWR_LQR_YAW_K;
   static const casadi_real bs_pitch[TWR_N_PITCH_GAINS] = TWR_BACKSTEPPING_PITCH_C;
   static const casadi_real bs_yaw[TWR_N_YAW_GAINS] = TWR_BACKSTEPPING_YAW_C;
-  static const casadi_real complementary_e[] = TWR_COMPLEMENTARY_E;
-  static const casadi_real kalman_e[] = TWR_KALMAN_E;
-  static const casadi_real ekf_e[] = TWR_EKF_E;
+#define CONSTANTS_(NAME, e) static const casadi_real NAME##_E[] = e;
+  TWR_ESTIMATOR_DEFAULTS(CONSTANTS_)
+#define POINTER_(NAME, e) NAME##_E,
+  const casadi_real *constants[TWR_N_ESTIMATORS] = {NULL, TWR_ESTIMATOR_DEFAULTS(POINTER_)};
   static const casadi_real mount[TWR_N_MOUNT] = TWR_SENSOR_MOUNT;
   static const casadi_real no_bias[TWR_N_SENSOR_BIAS] = {0};
-  const casadi_real *constants[TWR_N_ESTIMATORS] = {NULL, complementary_e, kalman_e, ekf_e};
   double psi0 = 0.1, duration = 3.0;
   int law = TWR_BACKSTEPPING, estimator = TWR_ESTIMATOR_KALMAN;
   casadi_real x0[TWR_N_STATE] = {0};
@@ -164,7 +164,7 @@ int main(int argc, char **argv) {
     return 2;
   }
   if (log_path && estimator == TWR_ESTIMATOR_NONE) {
-    fprintf(stderr, "twr_demo: --write-log needs an estimator: on the exact state no sensor is "
+    fprintf(stderr, "twr_demo: --write-log needs an estimator: on the measured state no IMU is "
                     "read\n");
     return 2;
   }
@@ -199,8 +199,8 @@ int main(int argc, char **argv) {
   x0[TWR_X_PSI] = (casadi_real)psi0;
   memset(yd, 0, sizeof yd);
   memset(phid, 0, sizeof phid);
-  done = twr_sim_run(&robot, &config, n, x0, &yd[0][0], &phid[0][0], NULL, &states[0][0],
-                     &voltages[0][0], statuses, log_path ? records : NULL, &fell);
+  done = twr_sim_run(&robot, &config, n, x0, *yd, *phid, NULL, *states, *voltages, statuses,
+                     log_path ? records : NULL, &fell);
   if (done < 0) {
     fprintf(stderr, "twr_demo: the simulation failed (status %ld)\n", done);
     return 2;
@@ -210,7 +210,7 @@ int main(int argc, char **argv) {
     return 2;
   printf("# twr_demo: %s on the %s%s, exact plant, controllers and plant for %s (%s), "
          "psi0 %g rad\n",
-         CONTROLLERS[law], estimator == TWR_ESTIMATOR_NONE ? "exact state" : ESTIMATORS[estimator],
+         CONTROLLERS[law], estimator == TWR_ESTIMATOR_NONE ? "measured state" : ESTIMATORS[estimator],
          estimator == TWR_ESTIMATOR_NONE ? "" : " estimate", TWR_PARAMETER_SOURCE,
          TWR_PARAMETER_HASH, psi0);
   printf("t,%s,%s,status\n", TWR_LOOP_STATE_NAMES, TWR_INPUT_NAMES);
@@ -219,7 +219,8 @@ int main(int argc, char **argv) {
     printf("%.6f", (double)(k * robot.sample_period));
     for (i = 0; i < TWR_N_LOOP_STATE; ++i) printf(",%.17g", (double)states[k][i]);
     if (k < done)
-      printf(",%.17g,%.17g,%d\n", (double)voltages[k][0], (double)voltages[k][1], statuses[k]);
+      printf(",%.17g,%.17g,%d\n", (double)voltages[k][TWR_INPUT_V_L],
+             (double)voltages[k][TWR_INPUT_V_R], statuses[k]);
     else
       printf(",,,\n");
   }

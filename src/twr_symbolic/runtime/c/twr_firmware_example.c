@@ -33,25 +33,25 @@
 #include BOARD /* your board's board_* functions (the tests': a simulated robot) */
 #else
 /* Stand-ins. */
-static volatile long encoder_register[2];
-static volatile casadi_real imu_register[3]; /* gyro_y [rad/s], acc_x, acc_z [m/s^2] */
-static volatile casadi_real duty_register[2];
+static volatile long encoder_left_register, encoder_right_register;
+static volatile casadi_real imu_register[TWR_N_IMU];     /* gyro_y [rad/s], acc_x, acc_z [m/s^2] */
+static volatile casadi_real duty_register[TWR_N_INPUTS];
 static volatile casadi_real battery_register = (casadi_real)12.0;
 
 /* Each wheel's encoder relative to the body [counts], and the IMU converted to SI
  * units in the body frame of twr_controller.h. */
 static void board_read(twr_measurement *m) {
-  m->enc_l = encoder_register[0];
-  m->enc_r = encoder_register[1];
-  m->gyro_y = imu_register[0];
-  m->acc_x = imu_register[1];
-  m->acc_z = imu_register[2];
+  m->enc_l = encoder_left_register;
+  m->enc_r = encoder_right_register;
+  m->gyro_y = imu_register[TWR_IMU_GYRO_Y];
+  m->acc_x = imu_register[TWR_IMU_ACC_X];
+  m->acc_z = imu_register[TWR_IMU_ACC_Z];
 }
 
 /* Signed duty cycles in [-1, 1] of the left and right H-bridges. */
 static void board_drive(casadi_real left, casadi_real right) {
-  duty_register[0] = left;
-  duty_register[1] = right;
+  duty_register[TWR_INPUT_V_L] = left;
+  duty_register[TWR_INPUT_V_R] = right;
 }
 
 static casadi_real board_battery_voltage(void) { return battery_register; }
@@ -91,8 +91,8 @@ static void log_sample(unsigned long k, const twr_measurement *m, const casadi_r
   r = &queue[queued % QUEUE];
   r->k = k;
   r->m = *m;
-  r->v[0] = v[0];
-  r->v[1] = v[1];
+  r->v[TWR_INPUT_V_L] = v[TWR_INPUT_V_L];
+  r->v[TWR_INPUT_V_R] = v[TWR_INPUT_V_R];
   QUEUE_BARRIER(); /* the record first: the main loop reads it once it sees the count */
   ++queued;
 }
@@ -142,18 +142,18 @@ static int controller_init(void) {
 /* The robot held upright and still: the mean of TWR_INITIAL_SAMPLES readings, one per
  * tick, gives the gyro's bias and the tilt. (A real firmware waits for each tick.) */
 static int controller_start(void) {
-  casadi_real imu[3] = {0, 0, 0}, enc_l = 0, enc_r = 0;
+  casadi_real imu[TWR_N_IMU] = {0}, enc_l = 0, enc_r = 0;
   twr_measurement m;
   int i;
   for (i = 0; i < TWR_INITIAL_SAMPLES; ++i) {
     board_read(&m);
-    imu[0] += m.gyro_y;
-    imu[1] += m.acc_x;
-    imu[2] += m.acc_z;
+    imu[TWR_IMU_GYRO_Y] += m.gyro_y;
+    imu[TWR_IMU_ACC_X] += m.acc_x;
+    imu[TWR_IMU_ACC_Z] += m.acc_z;
     enc_l += (casadi_real)m.enc_l;
     enc_r += (casadi_real)m.enc_r;
   }
-  for (i = 0; i < 3; ++i) imu[i] /= TWR_INITIAL_SAMPLES;
+  for (i = 0; i < TWR_N_IMU; ++i) imu[i] /= TWR_INITIAL_SAMPLES;
   return twr_controller_start(&controller, imu, enc_l / TWR_INITIAL_SAMPLES,
                               enc_r / TWR_INITIAL_SAMPLES);
 }
@@ -169,9 +169,9 @@ void timer_interrupt(void) {
   board_read(&m);
   status = twr_controller_step(&controller, &m, yd, phid, v);
   if ((status == TWR_OK || status == TWR_SATURATED) && battery > 0) {
-    board_drive(v[0] / battery, v[1] / battery);
+    board_drive(v[TWR_INPUT_V_L] / battery, v[TWR_INPUT_V_R] / battery);
   } else {
-    v[0] = v[1] = 0; /* motors off on any fault */
+    v[TWR_INPUT_V_L] = v[TWR_INPUT_V_R] = 0; /* motors off on any fault */
     board_drive(0, 0);
   }
 #if LOG

@@ -144,21 +144,12 @@ int twr_log_row(char *out, int size, casadi_real sample_period, const twr_log_re
   s.size = size;
   s.length = out && size > 0 && r && per_second ? 0 : -1;
   if (s.length < 0) return finish(&s);
-  sample_time(&s, r->k, per_second);
-  put(&s, ',');
-  fixed(&s, r->v[0], 6);
-  put(&s, ',');
-  fixed(&s, r->v[1], 6);
-  put(&s, ',');
-  integer(&s, r->m.enc_l);
-  put(&s, ',');
-  integer(&s, r->m.enc_r);
-  put(&s, ',');
-  fixed(&s, r->m.gyro_y, 6);
-  put(&s, ',');
-  fixed(&s, r->m.acc_x, 6);
-  put(&s, ',');
-  fixed(&s, r->m.acc_z, 6);
+/* The columns in the generated order: the time first, each other after a comma. */
+#define TIME_() sample_time(&s, r->k, per_second);
+#define INPUT_(i) put(&s, ','), fixed(&s, r->v[i], 6);
+#define COUNT_(field) put(&s, ','), integer(&s, r->m.field);
+#define IMU_(field) put(&s, ','), fixed(&s, r->m.field, 6);
+  TWR_LOG_ROW(TIME_, INPUT_, COUNT_, IMU_)
   put(&s, '\n');
   return finish(&s);
 }
