@@ -19,9 +19,10 @@ import time
 
 import casadi as ca
 import sympy as sp
-from bench_codegen import arithmetic_operations, section_main
+from bench_codegen import section_main
+from counting import arithmetic_operations
 
-from twr_symbolic.codegen import export
+from twr_symbolic.codegen import export, sx
 from twr_symbolic.design import backstepping
 
 #: The expanded check takes minutes from n = 4 on this chain: measured up to here.
@@ -44,7 +45,7 @@ def one(n: int, expanded_up_to: int = EXPANDED_UP_TO) -> dict:
     designed = time.perf_counter()
     inputs = [ca.SX.sym(str(s)) for s in (*system.states, *result.reference, *result.gains)]
     env = dict(zip((*system.states, *result.reference, *result.gains), inputs))
-    law = ca.Function("law", inputs, [ca.cse(export._convert(result.law, env))])
+    law = ca.Function("law", inputs, [ca.cse(sx.convert(result.law, env))])
     converted = time.perf_counter()
     residual = result.certificate_residual()
     certified = time.perf_counter()

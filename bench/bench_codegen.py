@@ -17,21 +17,20 @@ import subprocess
 import sys
 import tempfile
 import time
-from collections import Counter
 from pathlib import Path
 
 import casadi as ca
 import numpy as np
 import sympy as sp
+from counting import arithmetic_operations
 
 from twr_symbolic import compiler, generated, parameters
-from twr_symbolic.codegen import export
+from twr_symbolic.codegen import export, sx
 from twr_symbolic.design import controllers as design
 from twr_symbolic.model import mechanics, symbols
 from twr_symbolic.model.symbols import PITCH_STATE, YAW_STATE
 
 ROOT = Path(__file__).resolve().parents[1]
-_ARITHMETIC_EXCLUDED = {ca.OP_INPUT, ca.OP_OUTPUT, ca.OP_CONST}
 
 
 def machine() -> str:
@@ -86,12 +85,6 @@ def per_call(name: str, calls: int, repeats: int) -> dict[str, tuple[float, floa
             samples.append((time.perf_counter() - start) / calls)
         result[backend] = spread(samples)
     return result
-
-
-def arithmetic_operations(f: ca.Function) -> int:
-    """Instructions that compute: all but reading inputs, writing outputs and constants."""
-    counts = Counter(f.instruction_id(k) for k in range(f.n_instructions()))
-    return sum(n for op, n in counts.items() if op not in _ARITHMETIC_EXCLUDED)
 
 
 def operation_counts() -> list[tuple[str, int, str]]:
@@ -191,7 +184,7 @@ def straight_from_sympy(form: str) -> ca.Function:
         *(symbols.SYMBOLS[k] for k in parameters.NAMES),
     ]
     env.update(zip(arguments, ca.vertsplit(ca.vertcat(x, v, p))))
-    xdot = [export._convert(e, env) for e in mechanics.derive(form).state_derivative]
+    xdot = [sx.convert(e, env) for e in mechanics.derive(form).state_derivative]
     return ca.Function("straight", [x, v, p], [ca.vertcat(*xdot)])
 
 

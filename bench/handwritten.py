@@ -23,7 +23,7 @@ from pathlib import Path
 
 import casadi as ca
 import numpy as np
-from bench_codegen import arithmetic_operations
+from counting import arithmetic_operations
 
 from twr_symbolic import compiler, generated, layout, runtime
 from twr_symbolic.runtime import cloop

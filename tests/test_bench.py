@@ -46,7 +46,7 @@ def test_linear_laws_need_no_more_than_their_minimum(quick):
 @pytest.mark.slow
 def test_the_hand_written_plant_is_the_generated_one_and_costs_more_than_2_3(quick):
     """The bar is the same plant; the generated one is within the 1.5× target of it."""
-    from bench_codegen import arithmetic_operations
+    from counting import arithmetic_operations
     from handwritten import handwritten_plant, plant_differences
 
     from twr_symbolic import generated

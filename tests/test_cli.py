@@ -167,14 +167,16 @@ def test_an_explicit_bound_allows_a_longer_run(capsys):
 
 
 def test_negative_numbers_in_list_options_reach_the_validator():
-    args = cli._parser().parse_args(cli._glued(["report", "--lqr-q", "-1,-2.5e-3,0,1"]))
+    args = cli.parser.build().parse_args(cli.parser.glued(["report", "--lqr-q", "-1,-2.5e-3,0,1"]))
     assert args.lqr_q == (-1.0, -2.5e-3, 0.0, 1.0)
 
 
 def test_a_missing_matplotlib_is_named_with_its_install_command(monkeypatch, tmp_path, capsys):
-    real = cli.importlib.util.find_spec
+    real = cli.commands.importlib.util.find_spec
     monkeypatch.setattr(
-        cli.importlib.util, "find_spec", lambda name: None if name == "matplotlib" else real(name)
+        cli.commands.importlib.util,
+        "find_spec",
+        lambda name: None if name == "matplotlib" else real(name),
     )
     for argv in (["demo", "--out", str(tmp_path / "demo")], ["simulate", "--plot", str(tmp_path)]):
         assert cli.main(argv) == 2
@@ -232,7 +234,7 @@ def test_the_report_prints_the_parameter_table_with_units(capsys):
 
 
 def _options() -> dict[str, dict[str, argparse.Action]]:
-    parser = cli._parser()
+    parser = cli.parser.build()
     (commands,) = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
     return {
         name: {a.option_strings[0]: a for a in sub._actions if a.option_strings and a.help}

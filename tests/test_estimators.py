@@ -518,7 +518,7 @@ def test_an_ekf_on_the_model_converges_to_the_true_state(ekf, transition, params
 
 def test_an_unobservable_sensor_set_is_refused(kf):
     with pytest.raises(DesignError, match="not observable"):
-        E._require_observable(kf.Ad, kf.C[:3])  # without the encoders θ and φ are unseen
+        E.require_observable(kf.Ad, kf.C[:3])  # without the encoders θ and φ are unseen
     with pytest.raises(DesignError, match="not observable"):
-        E._require_observable(kf.Ad, kf.C[[1, 3, 4]])  # without the gyro: the bias unseen
-    E._require_observable(kf.Ad, kf.C)
+        E.require_observable(kf.Ad, kf.C[[1, 3, 4]])  # without the gyro: the bias unseen
+    E.require_observable(kf.Ad, kf.C)

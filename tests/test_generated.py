@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import re
 import shutil
 import subprocess
 from pathlib import Path
@@ -316,3 +317,48 @@ def test_a_users_parameter_file_gives_its_own_model(tmp_path):
     assert float(u) == pytest.approx(float((-d.lqr_pitch.K @ x)[0]), rel=1e-12)
     recorded = json.loads((out / "manifest.json").read_text())["default_inputs"]
     assert recorded["twr_state_feedback_pitch"]["K"] == d.lqr_pitch.K[0].tolist()
+
+
+def _runtime_functions():
+    """The functions the C runtime calls, as generated, and the generated header."""
+    functions = {name: generated.load(name) for name in layout.runtime_calls()}
+    return functions, (COMMITTED / "c" / f"{compiler.C_NAME}.h").read_text()
+
+
+def _with_sizes(header: str, name: str, function: ca.Function) -> str:
+    """``header`` with ``name``'s work sizes those CasADi's code generator gives ``function``."""
+    generated_header = c.c_sources({name: (function, "")})[f"{compiler.C_NAME}.h"]
+    for size in ("ARG", "RES", "IW", "W"):
+        line = re.search(rf"#define {name}_SZ_{size} \d+", generated_header).group(0)
+        header = re.sub(rf"#define {name}_SZ_{size} \d+", line, header)
+    return header
+
+
+def test_regeneration_refuses_a_function_the_c_runtime_would_call_wrongly():
+    """The generated functions fit the calls of the C runtime; a step built from MX (CasADi
+    gives it work memory and more argument pointers), one with an input missing, and a
+    missing function are each refused, naming it."""
+    functions, header = _runtime_functions()
+    c.check_calls(functions, header)  # what regeneration wrote passes
+    z, y, v, p, e = (ca.MX.sym(n, functions["twr_kalman_step"].nnz_in(i))
+                     for i, n in enumerate(("z", "y", "v", "p", "e")))  # fmt: skip
+    gain = ca.reshape(e[1:50], 7, 7)
+    z_next = ca.mtimes(gain, z) + ca.sin(ca.mtimes(gain.T, z))
+    with_work = ca.Function("twr_kalman_step", [z, y, v, p, e], [z_next, z_next],
+                            ["z", "y", "v", "p", "e"], ["z_next", "x_hat"])  # fmt: skip
+    worked = _with_sizes(header, "twr_kalman_step", with_work)
+    assert re.search(r"twr_kalman_step_SZ_W [1-9]", worked)  # CasADi's code needs w
+    with pytest.raises(c.CallError, match="twr_kalman_step needs 8 arg pointers; the C runtime "
+                       "passes 5"):  # fmt: skip
+        c.check_calls({**functions, "twr_kalman_step": with_work}, worked)
+    only_work = re.sub(r"twr_kalman_step_SZ_W 0", "twr_kalman_step_SZ_W 12", header)
+    with pytest.raises(c.CallError, match=r"twr_kalman_step needs work memory \(iw: 0, w: 12\)"):
+        c.check_calls(functions, only_work)
+    no_voltage = ca.Function("twr_kalman_step", [z, y, p, e], [z, z], ["z", "y", "p", "e"],
+                             ["z_next", "x_hat"])  # fmt: skip
+    with pytest.raises(c.CallError, match=r"has the inputs \(z, y, p, e\); the C runtime calls a "
+                       r"step function with \(z, y, v, p, e\)"):  # fmt: skip
+        c.check_calls({**functions, "twr_kalman_step": no_voltage}, header)
+    del functions["twr_ekf_init"]
+    with pytest.raises(c.CallError, match="calls twr_ekf_init"):
+        c.check_calls(functions, header)

@@ -186,15 +186,22 @@ def test_a_manifest_whose_order_disagrees_with_its_functions_is_refused(tmp_path
 
 
 def test_every_package_ships_in_the_wheel():
-    """pyproject.toml lists the packages by hand: each folder of the source with an
-    __init__.py must be among them (else an installed wheel lacks it)."""
+    """The packages the build finds (pyproject.toml's find) hold every folder of the source
+    with an __init__.py, and the C runtime's sources; no cache folder."""
     import tomllib
 
+    from setuptools import find_namespace_packages
+
     root = Path(__file__).resolve().parents[1]
-    settings = tomllib.loads((root / "pyproject.toml").read_text())["tool"]["setuptools"]
-    listed = set(settings["packages"])
+    found_by = tomllib.loads((root / "pyproject.toml").read_text())["tool"]["setuptools"]
+    rules = found_by["packages"]["find"]
+    shipped = set(
+        find_namespace_packages(
+            str(root / rules["where"][0]), include=rules["include"], exclude=rules["exclude"]
+        )
+    )
     source = root / "src"
-    found = {
+    packages = {
         ".".join(init.parent.relative_to(source).parts) for init in source.rglob("__init__.py")
     }
-    assert found <= listed, sorted(found - listed)
+    assert packages | {"twr_symbolic.runtime.c"} == shipped

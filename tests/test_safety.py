@@ -23,7 +23,7 @@ import pytest
 from battery import PLANTED
 from battery import tree as _tree
 
-from twr_symbolic import cli, compiler, generated
+from twr_symbolic import cli, compiler, generated, outputs
 from twr_symbolic.codegen import regenerate
 from twr_symbolic.runtime import artefacts
 from twr_symbolic.studies import scenarios
@@ -398,7 +398,7 @@ def test_a_run_that_blows_up_is_valid_json_with_a_status(capsys):
     for engine in scenarios.ENGINES:
         run = scenarios.simulate("balance", v_max=1e300, gains=gains, engine=engine)
         assert run.trajectory.status == "diverged"
-        text = cli.outputs.to_json(run.summary())
+        text = outputs.to_json(run.summary())
         assert "NaN" not in text and "Infinity" not in text
         assert json.loads(text)["final_state"][3] is None
 

@@ -35,6 +35,7 @@ __all__ = [
     "ESTIMATE",
     "ESTIMATE_RECORD",
     "ESTIMATORS",
+    "ESTIMATOR_CONSTANTS",
     "FALL_ANGLE",
     "GAIN_SLOT",
     "GENERATED",
@@ -71,6 +72,7 @@ __all__ = [
     "Call",
     "Field",
     "default_folder",
+    "estimator_constant_slices",
     "estimator_functions",
     "foreign_files",
     "is_generated",
@@ -151,6 +153,36 @@ ESTIMATORS: tuple[str, ...] = ("none", "complementary", "kalman", "ekf")
 ESTIMATE: tuple[str, ...] = (*STATE, "gyro_bias")
 #: What the loops record of the estimation each sample: x_hat, and the true gyro bias.
 ESTIMATE_RECORD: tuple[str, ...] = (*(f"{name}_hat" for name in ESTIMATE), "gyro_bias")
+
+
+#: The constants e of each generated estimator, in the order of the vector: (name, shape),
+#: matrices column-major (as CasADi stores them). The complementary filter: h [s] and the
+#: two frequencies [Hz]; the Kalman filter: the h it was designed for and its step's
+#: matrices; the EKF: h, the IMU's mount [m], the noise covariances and the initial
+#: covariance.
+ESTIMATOR_CONSTANTS: dict[str, tuple[tuple[str, tuple[int, ...]], ...]] = {
+    "complementary": (("h", ()), ("crossover", ()), ("rate_cutoff", ())),
+    "kalman": (
+        ("h", ()), ("F", (len(ESTIMATE), len(ESTIMATE))),
+        ("G", (len(ESTIMATE), len(MEASUREMENTS))), ("H", (len(ESTIMATE), len(INPUTS))),
+        ("c", (len(ESTIMATE),)),
+    ),
+    "ekf": (
+        ("h", ()), ("mount", (len(MOUNT),)), ("Q", (len(ESTIMATE), len(ESTIMATE))),
+        ("R", (len(MEASUREMENTS), len(MEASUREMENTS))), ("N", (len(ESTIMATE), len(MEASUREMENTS))),
+        ("P0", (len(ESTIMATE), len(ESTIMATE))),
+    ),
+}  # fmt: skip
+
+
+def estimator_constant_slices(estimator: str) -> dict[str, tuple[slice, tuple[int, ...]]]:
+    """Where each constant of ``estimator`` lies in e: name → (slice, shape)."""
+    slices, start = {}, 0
+    for name, shape in ESTIMATOR_CONSTANTS[estimator]:
+        size = math.prod(shape)
+        slices[name] = (slice(start, start + size), shape)
+        start += size
+    return slices
 
 
 def estimator_functions(estimator: str) -> tuple[str, str]:

@@ -6,7 +6,7 @@
 * For each estimator of ``layout.ESTIMATORS`` the pair ``twr_<name>_init(y, p, e) -> z``
   (from the mean y of readings at rest) and ``twr_<name>_step(z, y, v, p, e) -> (z,
   x_hat)`` (one sample: its readings y, the voltages v applied over the sample before),
-  e the estimator's constants (:data:`twr_symbolic.design.estimators.CONSTANTS`, recorded
+  e the estimator's constants (``layout.ESTIMATOR_CONSTANTS``, recorded
   in the manifest for the design robot and the default sensors).
 
 The complementary filter and the Kalman filter's step and initialisation come from
@@ -24,7 +24,7 @@ from .. import layout
 from ..design import estimators
 from ..model import mechanics, sensors
 from ..model.symbols import INPUTS, STATE, SYMBOLS
-from .export import Argument, Exported, to_casadi
+from .sx import Argument, Exported, to_casadi
 
 __all__ = ["estimator_functions", "sensor_function"]
 
@@ -50,7 +50,7 @@ def _params() -> Argument:
 
 def _constants(estimator: str) -> tuple[Argument, dict]:
     """The slot e of ``estimator`` and its constants as SymPy matrices of its symbols."""
-    slices = estimators.constant_slices(estimator)
+    slices = layout.estimator_constant_slices(estimator)
     size = max(part.stop for part, _ in slices.values())
     entries = sp.symbols(f"e_{estimator}_0:{size}", real=True)
     named = {}
@@ -66,7 +66,7 @@ def _constants(estimator: str) -> tuple[Argument, dict]:
 
 
 def _constants_doc(estimator: str) -> str:
-    shapes = estimators.CONSTANTS[estimator]
+    shapes = layout.ESTIMATOR_CONSTANTS[estimator]
     named = ", ".join(f"{n}{list(s) if s else ''}" for n, s in shapes)
     return f"e = [{named}] (matrices column-major)"
 
@@ -137,7 +137,7 @@ def _kalman() -> dict[str, Exported]:
 def _ekf(plant: ca.Function, sensor: ca.Function, kalman_init: ca.Function) -> dict[str, Exported]:
     """The EKF of :func:`twr_symbolic.design.estimators.extended_kalman_model` in CasADi."""
     init_name, step_name = layout.estimator_functions("ekf")
-    slices = estimators.constant_slices("ekf")
+    slices = layout.estimator_constant_slices("ekf")
     size = max(part.stop for part, _ in slices.values())
     z = ca.SX.sym("z", _N_Z + _N_Z * _N_Z)
     y, v, p = (_named(names) for names in (layout.MEASUREMENTS, layout.INPUTS, layout.PARAMETERS))

@@ -6,7 +6,7 @@ inertia equals its yaw inertia, and give the wheels no inertia about a diameter.
 Here the same robot is built from rigid bodies with ``sympy.physics.mechanics`` and
 its equations come from Kane's method, with the two rolling conditions as
 nonholonomic velocity constraints. The result is M(q) q̈ = f(q, q̇, v) in the same
-symbols as the other forms (``mechanics.EquationsOfMotion``, form ``"rigid"``).
+symbols as the other forms (``lagrangian.EquationsOfMotion``, form ``"rigid"``).
 
 Modelling choices
     Frames. N inertial (N.z up); A the heading frame, N turned by φ about N.z (A.x
@@ -44,9 +44,9 @@ from __future__ import annotations
 import sympy as sp
 from sympy.core.function import AppliedUndef
 
-from . import mechanics
-from .mechanics import EquationsOfMotion, phi, phi_dot, psi, psi_dot, q_dot, theta, theta_dot
-from .symbols import SYMBOLS, v_l, v_r
+from . import lagrangian
+from .lagrangian import EquationsOfMotion, q_dot
+from .symbols import SYMBOLS, phi, phi_dot, psi, psi_dot, theta, theta_dot, v_l, v_r
 
 __all__ = ["derive_rigid"]
 
@@ -127,7 +127,7 @@ def derive_rigid() -> EquationsOfMotion:
                   (wheel_inertia, centres[side]))
         for side in rate
     ]  # fmt: skip
-    alpha, beta = mechanics.motor_constants()
+    alpha, beta = lagrangian.motor_constants()
     loads = [(body_centre, -M * g * N.z)] + [(c, -m * g * N.z) for c in centres.values()]
     for side, v in (("l", v_l), ("r", v_r)):
         torque = alpha * v + beta * (u_ps - rate[side])
@@ -175,5 +175,5 @@ def derive_rigid() -> EquationsOfMotion:
         sp.ImmutableMatrix(mass.applyfunc(sp.factor_terms)),
         sp.ImmutableMatrix(forcing.applyfunc(sp.collect_const)),
         _canonical((q_dot.T * mass * q_dot)[0, 0] / 2),
-        mechanics.energies().potential,
+        lagrangian.energies().potential,
     )

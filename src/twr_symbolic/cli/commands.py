@@ -1,0 +1,315 @@
+"""The ``twr-symbolic`` subcommands: each turns its parsed arguments into a run and its output.
+
+Every command that uses a generated folder knows which robot it holds (:func:`folder`):
+``--params`` names the robot, and a command regenerates the folder exactly when its
+manifest's ``input_hash`` differs from the robot, design options and toolkit asked for.
+The symbolic side is imported only when a command needs it, so that ``simulate``,
+``demo`` and ``robustness`` start without SymPy when nothing is stale.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import sys
+from pathlib import Path
+
+from .. import outputs, parameters
+from ..errors import InputError, number_setting
+from ..layout import (
+    MAX_SAMPLES,
+    STATE,
+    default_folder,
+    is_generated,
+)
+from ..runtime import artefacts
+from ..runtime import loop as runtime
+from ..sensor_settings import SensorSettings
+from ..studies import demo, robots, robustness, scenarios
+
+__all__ = ["COMMANDS"]
+
+
+def _overrides(args: argparse.Namespace) -> dict:
+    """The design options given on the command line (the others stay as recorded)."""
+    names = ("pitch_gains", "yaw_gains", "lqr_q", "lqr_r", "flat_normalization")
+    return {name: getattr(args, name) for name in names if getattr(args, name) is not None}
+
+
+def _folder(args: argparse.Namespace) -> Path:
+    """The generated folder of a command, regenerated first if it is not the robot asked for.
+
+    ``--generated DIR`` names it; else, with ``--params`` or a design option, the
+    default folder (``$TWR_SYMBOLIC_GENERATED``, else ./generated); else the folder
+    found (:func:`twr_symbolic.runtime.artefacts.artefacts`). It is regenerated when
+    its ``input_hash`` is not that of the robot, options and toolkit asked for;
+    without ``--params`` the robot it holds is kept.
+    """
+    from ..codegen import request
+
+    overrides = _overrides(args)
+    folder = args.generated
+    if folder is None:
+        folder = default_folder()
+        if args.params is None and not overrides:
+            try:
+                folder = artefacts.artefacts()
+            except artefacts.GeneratedError:
+                pass  # none anywhere: the default robot, into the default folder
+    elif args.params is None and not is_generated(folder):
+        # A mistyped folder is not silently filled with the default robot.
+        what = (
+            "is a file, not a folder" if Path(folder).is_file() else "holds no generated artefacts"
+        )
+        raise InputError(
+            f"--generated {folder}: {what}; create them with "
+            f"'twr-symbolic regenerate --generated {folder}', or name the robot with --params"
+        )
+    wanted = request.request(args.params, overrides, folder)
+    if not request.is_current(wanted, folder):
+        from ..codegen.regenerate import regenerate
+
+        regenerate(wanted.params, folder, wanted.options, if_stale=True)
+    return Path(folder)
+
+
+def _warn(lines) -> None:
+    for line in lines:
+        print(f"twr-symbolic: warning: {line}", file=sys.stderr)
+
+
+def _loop_options(args: argparse.Namespace, defaults: dict) -> dict:
+    """gyro_noise, encoder_counts (0: exact) and delay, each given or at its default."""
+    chosen = {k: getattr(args, k) for k in defaults if getattr(args, k) is not None}
+    values = {**defaults, **chosen}
+    values["encoder_counts"] = values["encoder_counts"] or None
+    return values
+
+
+_IMU_OPTIONS = {
+    "gyro_noise_density": "gyro_noise_density",
+    "accel_noise_density": "accel_noise_density",
+    "accel_bias": "accel_bias",
+    "gyro_bias": "gyro_initial_bias",
+    "imu_height": "imu_height",
+}
+
+
+def _imu(args: argparse.Namespace) -> SensorSettings:
+    """The simulated sensors an estimator reads, from the options given."""
+    given = {
+        field: getattr(args, o) for o, field in _IMU_OPTIONS.items() if getattr(args, o) is not None
+    }
+    if given and args.estimator == "none":
+        names = ", ".join(
+            "--" + o.replace("_", "-") for o in _IMU_OPTIONS if getattr(args, o) is not None
+        )
+        raise InputError(f"{names}: the simulated IMU is read by an estimator only (--estimator)")
+    if args.estimator != "none" and args.encoder_counts == 0:
+        raise InputError(
+            "--encoder-counts 0 (exact wheel angles) is for the true state; an estimator "
+            "reads encoders of a resolution: counts ≥ 1 (default: 360)"
+        )
+    if args.estimator != "none" and args.gyro_noise is not None:
+        raise InputError(
+            "--gyro-noise is the noise on the true pitch rate without an estimator; with "
+            "--estimator the gyro's noise is --gyro-noise-density"
+        )
+    return SensorSettings(**given)
+
+
+def _report(args: argparse.Namespace) -> None:
+    from .. import report
+    from ..codegen import request
+
+    folder = args.generated if args.generated is not None else default_folder()
+    wanted = request.request(args.params, _overrides(args), folder)
+    design = wanted.design()
+    result = report.build(wanted.params, design)
+    warnings = design.warnings()
+    if args.json:
+        print(outputs.to_json({**result, "warnings": warnings}, indent=2, sort_keys=True))
+    else:
+        print(report.to_text(result))
+    _warn(warnings)
+
+
+def _identify(args: argparse.Namespace) -> None:
+    from ..identification import identify
+
+    guess = parameters.load(args.params)
+    free = None if args.free is None else [n.strip() for n in args.free.split(",") if n.strip()]
+    interval = number_setting("interval", args.interval, 0.0, 1.0, unit="s", low_open=True)
+    analysis, result, log = identify.identify(
+            args.log, guess, free=free, interval=interval,
+        progress=lambda line: print(f"identify: {line}", file=sys.stderr, flush=True),
+    )  # fmt: skip
+    identify.write(args.output, identify.parameter_file(result, args.log))
+    print(identify.report(analysis, result, log, args.log))
+    print(f"wrote {args.output}: make regenerate-model PARAMS={args.output}")
+
+
+def _simulate(args: argparse.Namespace) -> None:
+    if args.plot is not None:
+        _require_matplotlib()
+        outputs.check_folder(args.plot)
+    if args.write_log is not None:
+        if args.estimator == "none":
+            raise InputError("--write-log needs --estimator: a run on the exact state "
+                             "simulates no IMU to log")  # fmt: skip
+        if args.write_log.is_dir():
+            raise InputError(f"--write-log {args.write_log} is a folder, not a file")
+    folder = _folder(args)
+    plant = None if args.plant_params is None else parameters.load(args.plant_params)
+    sensors = runtime.Sensors(
+        seed=args.seed,
+        imu=_imu(args),
+        **_loop_options(args, {"gyro_noise": 0.0, "encoder_counts": 0, "delay": 0}),
+    )
+    max_samples = MAX_SAMPLES
+    if args.max_duration is not None:
+        longest = number_setting("max_duration", args.max_duration, 0.0, unit="s", low_open=True)
+        max_samples = max(1, round(longest / runtime.DEFAULT_SAMPLE_PERIOD))
+    result = scenarios.simulate(
+        args.scenario, args.controller, args.plant, psi0=args.psi0, duration=args.duration,
+        backend=args.backend, engine=args.engine, params=plant, v_max=args.v_max,
+        sensors=sensors, estimator=args.estimator, directory=folder, max_samples=max_samples,
+    )  # fmt: skip
+    summary = {**result.summary(), "artefacts": artefacts.provenance(folder)}
+    if args.write_log is not None:
+        from ..runtime import log as logs
+
+        robot = plant or artefacts.robot(folder)
+        design = artefacts.robot(folder)
+        logs.write(args.write_log, logs.from_run(
+            result.trajectory, result.settings, artefacts.parameter_vector(robot, folder),
+            parameters=f"{design.label} ({design.digest()})", directory=folder,
+            source=f"twr-symbolic simulate: {args.scenario}, {args.plant} plant ({robot.label}), "
+            f"{args.controller} on the {args.estimator} estimate",
+        ))  # fmt: skip
+    if args.plot is not None:
+        from ..studies import figures
+
+        name = f"{args.scenario}_{args.controller}_{args.plant}.png"
+        outputs.write_figure(figures.run_figure(result), args.plot / name)
+    if args.json:
+        print(outputs.to_json(summary, indent=2))
+        _warn(summary["warnings"])
+        return
+    ended = {"ok": "ok", "fell": "fell at {:.3f} s", "diverged": "diverged at {:.3f} s"}
+    status = ended[summary["status"]].format(summary["fell_at"])
+    reads = "" if args.estimator == "none" else f", {args.estimator} estimator"
+    print(f"{args.scenario}, {args.controller}, {args.plant} plant{reads}: {status}")
+    print(f"  {robots.describe(result.robots)}")
+    for key, value in summary["metrics"].items():
+        label, unit, _ = scenarios.METRICS[key]
+        shown = "—" if value is None else f"{value:.6g} {unit}"
+        print(f"  {label:<28} {shown}")
+    state = ", ".join(f"{n} {v:.4g}" for n, v in zip(STATE, summary["final_state"]))
+    print(f"  final state [rad, rad/s]: {state}")
+    x, y = summary["final_position"]
+    print(f"  final position [m]: X {x:.4g}, Y {y:.4g}")
+    if "estimation" in summary:
+        errors = summary["estimation"]
+        shown = ", ".join(
+            f"{name} {errors[name]['rms']:.3g} / {errors[name]['peak']:.3g}" for name in errors
+        )
+        print(f"  estimate's error, RMS / peak [rad, rad/s]: {shown}")
+    if "contact" in summary:
+        c = summary["contact"]
+        friction = (
+            f"friction needed {c['friction_needed']:.2f}"
+            if c["max_friction_use"] < 0.999
+            else f"all the friction there is ({c['friction_needed']:.2g}): a tyre slid"
+        )
+        print(
+            f"  contact: both tyres rolling until {c['rolling_until']:.3f} s, slip up to "
+            f"{c['max_slip']:.2g} m/s, {c['lift_off_samples']} samples with a tyre lifting, "
+            f"{friction}"
+        )
+    _warn(summary["warnings"])
+
+
+def _require_matplotlib(what: str = "--plot") -> None:
+    if importlib.util.find_spec("matplotlib") is None:
+        raise InputError(
+            f"{what} needs matplotlib: pip install 'twr-symbolic[notebooks]' (or matplotlib)"
+        )
+
+
+def _demo(args: argparse.Namespace) -> None:
+    if not args.no_plots:
+        _require_matplotlib("demo (its figures)")
+    outputs.check_folder(args.out)
+    folder = _folder(args)
+    print(demo.run_demo(args.out, args.engine, plots=not args.no_plots, directory=folder), end="")
+
+
+def _robustness(args: argparse.Namespace) -> None:
+    study = robustness.RobustnessSettings()
+    defaults = {
+        "gyro_noise": study.gyro_noise,
+        "encoder_counts": study.encoder_counts,
+        "delay": study.delay,
+    }
+    settings = robustness.RobustnessSettings(
+        runs=args.runs, seed=args.seed, mismatch=args.mismatch, plant=args.plant,
+        estimator=args.estimator, imu=_imu(args), **_loop_options(args, defaults),
+    )  # fmt: skip
+    if args.plot is not None:
+        _require_matplotlib()
+        outputs.check_folder(args.plot)
+    folder = _folder(args)
+    result = robustness.run_study(settings, threads=args.threads, directory=folder)
+    if args.plot is not None:
+        robustness.figures(result, args.plot)
+    if args.json:
+        summary = {**result.to_json(), "artefacts": artefacts.provenance(folder)}
+        print(outputs.to_json(summary, indent=2))
+    else:
+        print(robustness.markdown(result), end="")
+
+
+def _mjcf(args: argparse.Namespace) -> None:
+    from ..physics.mjcf import mjcf
+
+    if args.params is not None:
+        robot = parameters.load(args.params)
+    else:  # as everywhere: the robot of the generated folder found, else the default
+        try:
+            robot = artefacts.robot()
+        except artefacts.GeneratedError:
+            robot = parameters.load(parameters.DEFAULT_PRESET)
+    text = mjcf(
+        robot, slope=args.slope, step_height=args.step_height, step_at=args.step_at,
+        friction=args.friction,
+    )  # fmt: skip
+    if args.output is None:
+        print(text, end="")
+    else:
+        outputs.write_text(args.output, text)
+        print(
+            f"mjcf: wrote {args.output} for {robot.label} ({robot.digest()[7:19]})",
+            file=sys.stderr,
+        )
+
+
+def _regenerate(args: argparse.Namespace) -> None:
+    from ..codegen.regenerate import regenerate
+
+    regenerate(
+        args.params, args.out, _overrides(args),
+        if_stale=args.if_stale, compile_check=not args.no_compile_check,
+    )  # fmt: skip
+
+
+#: Each subcommand's function.
+COMMANDS = {
+    "report": _report,
+    "regenerate": _regenerate,
+    "simulate": _simulate,
+    "demo": _demo,
+    "robustness": _robustness,
+    "mjcf": _mjcf,
+    "identify": _identify,
+}
