@@ -7,6 +7,7 @@ import json
 import re
 import shutil
 import subprocess
+import sys
 from pathlib import Path
 
 import casadi as ca
@@ -362,3 +363,56 @@ def test_regeneration_refuses_a_function_the_c_runtime_would_call_wrongly():
     del functions["twr_ekf_init"]
     with pytest.raises(c.CallError, match="calls twr_ekf_init"):
         c.check_calls(functions, header)
+
+
+def test_touching_any_module_regeneration_imports_makes_the_folder_stale(tmp_path, monkeypatch):
+    """The toolkit's hash covers the modules regeneration imports, found from the import
+    graph (log_format, which writes twr_defaults.h's log lines, among them): a comment
+    added to any of them changes it, and the folder is then stale; a module regeneration
+    does not import (the command line's) leaves it as it is."""
+    package = tmp_path / "twr_symbolic"
+    shutil.copytree(ROOT / "src" / "twr_symbolic", package,
+                    ignore=shutil.ignore_patterns("__pycache__"))  # fmt: skip
+    sources = request.shaping_sources(package)
+    assert {"twr_symbolic.log_format", "twr_symbolic.layout", "twr_symbolic.design.estimators.ekf",
+            "twr_symbolic.model.multibody", "twr_symbolic"} <= set(sources)  # fmt: skip
+    assert not any(
+        name.startswith(("twr_symbolic.cli", "twr_symbolic.runtime")) for name in sources
+    )
+    untouched = request.toolkit_digest(package)
+    assert untouched == request.toolkit_digest()  # the copy hashes as the package
+    for module, path in sources.items():
+        text = path.read_text()
+        path.write_text(text + "\n# touched\n")
+        assert request.toolkit_digest(package) != untouched, module
+        path.write_text(text)
+    commands = package / "cli" / "commands.py"
+    commands.write_text(commands.read_text() + "\n# touched\n")
+    assert request.toolkit_digest(package) == untouched
+    (package / "log_format.py").write_text(
+        (package / "log_format.py").read_text() + "\n# touched\n"
+    )
+    monkeypatch.setattr(request, "toolkit_digest", lambda root=None: request._digest(package))
+    wanted = request.request(None, None, COMMITTED)
+    assert request.stale_because(wanted, COMMITTED).endswith("another version of the toolkit or "
+                                                            "its tools")  # fmt: skip
+
+
+# Regenerates into OUT without the compile check and prints the package's modules loaded.
+LOADED = """
+import sys
+from twr_symbolic.codegen import regenerate
+regenerate.regenerate("paper", sys.argv[1], compile_check=False, log=lambda _: None)
+print(" ".join(sorted(m for m in sys.modules if m.startswith("twr_symbolic"))))
+"""
+
+
+@pytest.mark.slow
+def test_the_hashed_modules_are_every_one_a_regeneration_loads(tmp_path):
+    """The import graph read from the sources holds every module of the package that a
+    regeneration actually loads (measured in a fresh process)."""
+    run = subprocess.run([sys.executable, "-c", LOADED, str(tmp_path / "out")],
+                         capture_output=True, text=True, check=True)  # fmt: skip
+    loaded = set(run.stdout.split())
+    assert "twr_symbolic.log_format" in loaded
+    assert loaded <= set(request.shaping_sources()), sorted(loaded - set(request.shaping_sources()))

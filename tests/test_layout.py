@@ -86,21 +86,33 @@ def test_the_check_for_spelled_out_indices_can_fail(spelled):
 
 
 @pytest.mark.slow
-def test_the_import_contracts_hold_and_can_fail(tmp_path):
-    """lint-imports on the package, and on a copy whose runtime imports SymPy."""
+@pytest.mark.parametrize(
+    ("module", "line", "contract"),
+    [
+        ("runtime/loop.py", "import sympy  # the runtime loading SymPy", "load no SymPy"),
+        ("layout.py", "from . import report  # a floor reaching up", "the floors of the pipeline"),
+        ("codegen/c.py", "from ..runtime import cloop  # a sibling floor", "the floors"),
+        ("model/lumped.py", "import casadi  # CasADi in the symbolic model", "load no CasADi"),
+    ],
+)  # fmt: skip
+def test_the_import_contracts_hold_and_can_fail(tmp_path, module, line, contract):
+    """lint-imports keeps the layers and the two bans on the package, and breaks on a copy
+    with one forbidden import."""
     lint = Path(sys.executable).with_name("lint-imports")
     kept = subprocess.run([lint], cwd=ROOT, capture_output=True, text=True, check=False)
     assert kept.returncode == 0, kept.stdout
-    assert "8 kept, 0 broken" in kept.stdout
-    shutil.copytree(ROOT / "src", tmp_path / "src")
+    assert "3 kept, 0 broken" in kept.stdout
+    shutil.copytree(ROOT / "src", tmp_path / "src", ignore=shutil.ignore_patterns("__pycache__"))
     shutil.copy(ROOT / "pyproject.toml", tmp_path)
-    with open(tmp_path / "src/twr_symbolic/runtime/loop.py", "a") as module:
-        module.write("\nimport sympy  # a forbidden import\n")
+    with open(tmp_path / "src/twr_symbolic" / module, "a") as source:
+        source.write(f"\n{line}\n")
     broken = subprocess.run(
         [lint], cwd=tmp_path, capture_output=True, text=True, check=False,
         env={"PYTHONPATH": str(tmp_path / "src"), "PATH": "/usr/bin:/bin"},
     )  # fmt: skip
-    assert broken.returncode != 0 and "BROKEN" in broken.stdout
+    verdicts = " ".join(broken.stdout.split())  # a long name is wrapped
+    verdict = re.search(rf"{contract}.*? (KEPT|BROKEN)", verdicts)
+    assert broken.returncode != 0 and verdict.group(1) == "BROKEN", verdicts
 
 
 WITHOUT_SYMPY = textwrap.dedent(

@@ -9,6 +9,7 @@ pay for a regeneration (:mod:`twr_symbolic.codegen.regenerate`).
 
 from __future__ import annotations
 
+import ast
 import dataclasses
 import functools
 import hashlib
@@ -30,12 +31,14 @@ from ..design.options import (
 from ..errors import DesignError, InputError
 
 __all__ = [
+    "ENTRY",
     "DesignOptions",
     "Request",
     "is_current",
     "of_manifest",
     "recorded",
     "request",
+    "shaping_sources",
     "stale_because",
     "toolkit_digest",
 ]
@@ -94,28 +97,80 @@ class DesignOptions:
         )
 
 
-#: The files of the package whose content shapes the artefacts (their hash is an input).
-_SHAPING = (
-    "layout.py",
-    "parameters.py",
-    "sensor_settings.py",
-    "model/*.py",
-    "design/*.py",
-    "codegen/*.py",
-)
+#: The module regeneration runs: what it imports, directly or not, shapes the artefacts.
+ENTRY = "twr_symbolic.codegen.regenerate"
+_PACKAGE = Path(__file__).resolve().parents[1]
+
+
+def _module_file(root: Path, module: str) -> Path | None:
+    """The source of ``module`` (``twr_symbolic.…``) under the package folder ``root``."""
+    parts = module.split(".")[1:]
+    package = root.joinpath(*parts, "__init__.py")
+    if package.is_file():
+        return package
+    source = root.joinpath(*parts).with_suffix(".py") if parts else None
+    return source if source is not None and source.is_file() else None
+
+
+def _imports(root: Path, module: str, path: Path) -> set[str]:
+    """The package's modules that ``module`` imports anywhere in its source (at the top or
+    inside a function), with the packages they sit in."""
+    package = module if path.name == "__init__.py" else module.rpartition(".")[0]
+    found = set()
+    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+        if isinstance(node, ast.Import):
+            found |= {alias.name for alias in node.names}
+        elif isinstance(node, ast.ImportFrom):
+            base = package.split(".")
+            base = base[: len(base) - node.level + 1] if node.level else []
+            origin = ".".join([*base, *(node.module.split(".") if node.module else [])])
+            found.add(origin)
+            found |= {f"{origin}.{alias.name}" for alias in node.names}  # submodules
+    modules = set()
+    for name in found:
+        if name.split(".")[0] != "twr_symbolic":
+            continue
+        parts = name.split(".")
+        modules |= {".".join(parts[:i]) for i in range(1, len(parts) + 1)}  # and its packages
+    return {name for name in modules if _module_file(root, name) is not None}
+
+
+def shaping_sources(root: str | os.PathLike | None = None) -> dict[str, Path]:
+    """The package's modules whose source shapes the artefacts, with their files: :data:`ENTRY`
+    and every module it imports, directly or through others, read from the sources.
+
+    ``root`` is the package folder (default: this one's).
+    """
+    root = _PACKAGE if root is None else Path(root)
+    seen, todo = {}, [ENTRY]
+    while todo:
+        module = todo.pop()
+        if module not in seen:
+            seen[module] = _module_file(root, module)
+            todo += sorted(_imports(root, module, seen[module]) - set(seen))
+    return dict(sorted(seen.items()))
+
+
+def toolkit_digest(root: str | os.PathLike | None = None) -> str:
+    """``sha256:…`` of the sources of :func:`shaping_sources`.
+
+    A change to any module regeneration imports (the derivation, the design, the code
+    generation and every module they use) makes every generated folder stale, whatever
+    the version number says. ``root``: the package folder (default: this one's, whose
+    digest a process computes once).
+    """
+    return _own_digest() if root is None else _digest(Path(root))
 
 
 @functools.cache
-def toolkit_digest() -> str:
-    """``sha256:…`` of the package's sources that shape the artefacts.
+def _own_digest() -> str:
+    return _digest(_PACKAGE)
 
-    A change to the derivation, the design or the code generation makes every
-    generated folder stale, whatever the version number says.
-    """
-    package = Path(__file__).resolve().parents[1]
+
+def _digest(root: Path) -> str:
     digest = hashlib.sha256()
-    for path in sorted(p for pattern in _SHAPING for p in package.glob(pattern)):
-        digest.update(str(path.relative_to(package)).encode() + b"\0" + path.read_bytes())
+    for path in shaping_sources(root).values():
+        digest.update(str(path.relative_to(root)).encode() + b"\0" + path.read_bytes())
     return "sha256:" + digest.hexdigest()
 
 
