@@ -217,3 +217,29 @@ def test_every_package_ships_in_the_wheel():
         ".".join(init.parent.relative_to(source).parts) for init in source.rglob("__init__.py")
     }
     assert packages | {"twr_symbolic.runtime.c"} == shipped
+
+
+def _modules(package: Path) -> set[str]:
+    """The modules and subpackages of a package folder (``__main__`` too, ``__init__`` not)."""
+    return {
+        path.stem if path.suffix == ".py" else path.name
+        for path in package.iterdir()
+        if (path.suffix == ".py" and path.stem != "__init__")
+        or (path.is_dir() and (path / "__init__.py").is_file())
+    }
+
+
+PACKAGES = sorted(
+    init.parent for init in (ROOT / "src" / "twr_symbolic").rglob("__init__.py")
+)  # fmt: skip
+
+
+@pytest.mark.parametrize("package", PACKAGES, ids=[p.name for p in PACKAGES])
+def test_each_package_docstring_names_every_module_in_it(package):
+    """The map a reader starts from: a package's docstring names each of its modules as
+    ``name``, so that no module hides."""
+    import ast
+
+    docstring = ast.get_docstring(ast.parse((package / "__init__.py").read_text())) or ""
+    named = set(re.findall(r"``(\w+)``", docstring))
+    assert _modules(package) <= named, sorted(_modules(package) - named)

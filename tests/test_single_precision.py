@@ -17,7 +17,7 @@ import casadi as ca
 import pytest
 from helpers import ARM_INSTALL, require_program
 
-from twr_symbolic import generated
+from twr_symbolic import firmware, generated
 from twr_symbolic.codegen import single_precision
 from twr_symbolic.compiler import SINGLE_PRECISION_FLAGS, STRICT_FLAGS
 from twr_symbolic.runtime.cloop import library_sources, runtime_sources
@@ -28,7 +28,7 @@ C_DIR = generated.artefacts() / "c"
 SOURCES = (C_DIR / "twr_generated.c", *library_sources(),
            runtime_sources() / "twr_firmware_example.c")  # fmt: skip
 FLAGS = [*STRICT_FLAGS, *SINGLE_PRECISION_FLAGS, "-O2", f"-I{C_DIR}", f"-I{runtime_sources()}"]
-CORTEX_M4F = ["-mcpu=cortex-m4", "-mthumb", "-mfpu=fpv4-sp-d16", "-mfloat-abi=hard"]
+CORTEX_M4F = [*firmware.TARGETS[0].flags]  # the Cortex-M4F row of make firmware
 #: What a single-precision object must not call: the soft-double routines of the Arm
 #: run-time ABI and the double math functions.
 DOUBLE_ROUTINES = re.compile(

@@ -203,12 +203,12 @@ def _simulate(args: argparse.Namespace) -> None:
     print(f"  {robots.describe(result.robots)}")
     for key, value in summary["metrics"].items():
         label, unit, _ = scenarios.METRICS[key]
-        shown = "—" if value is None else f"{value:.6g} {unit}"
+        shown = "—" if value is None else f"{_stable(value)} {unit}"
         print(f"  {label:<28} {shown}")
-    state = ", ".join(f"{n} {v:.4g}" for n, v in zip(STATE, summary["final_state"]))
+    state = ", ".join(f"{n} {_stable(v)}" for n, v in zip(STATE, summary["final_state"]))
     print(f"  final state [rad, rad/s]: {state}")
     x, y = summary["final_position"]
-    print(f"  final position [m]: X {x:.4g}, Y {y:.4g}")
+    print(f"  final position [m]: X {_stable(x)}, Y {_stable(y)}")
     if "estimation" in summary:
         errors = summary["estimation"]
         shown = ", ".join(
@@ -228,6 +228,13 @@ def _simulate(args: argparse.Namespace) -> None:
             f"{friction}"
         )
     _warn(summary["warnings"])
+
+
+def _stable(value) -> str:
+    """A number of a run as text, to the digits that do not depend on the C library: four
+    significant ones, and 0 below 1e-9 (the rounding residue of a quantity that is zero);
+    ``--json`` keeps every digit."""
+    return f"{0.0 if abs(value) < 1e-9 else value:.4g}"  # NaN and inf as they are
 
 
 def _require_matplotlib(what: str = "--plot") -> None:

@@ -1,6 +1,11 @@
 """Code generation: the symbolic design as CasADi functions and C, and ``generated/``.
 
-``export``      SymPy → CasADi SX with CSE; each function and law described once
-``c``           C through CasADi's code generator; the layout and defaults headers
-``regenerate``  ``make regenerate-model``: every artefact, atomically, with a manifest
+``sx``                SymPy → CasADi SX with CSE (``to_casadi``)
+``export``            the generated plants, transforms and laws, each described once
+``estimation``        the generated sensors and estimators
+``c``                 C through CasADi's code generator; the layout and defaults headers;
+                      the check that the C runtime can call every function
+``single_precision``  the generated C kept in single precision in a float build
+``request``           which robot and options a folder is for, and the toolkit's hash
+``regenerate``        ``make regenerate-model``: every artefact, atomically, with a manifest
 """

@@ -1,8 +1,10 @@
-"""The design: analysis and controllers, from the model.
+"""The design: analysis, controllers and estimators, from the model.
 
 ``lie``            Lie derivative and bracket, relative degree, involutivity
 ``flatness``       flat output, eq. (23), reference state, feed-forward, flat tracking
 ``lqr``            continuous and sampled LQR (numbers only, no SymPy)
 ``backstepping``   recursive backstepping with Lyapunov certificates
+``options``        the default gains and the design options' checks
 ``controllers``    every design for one parameter set, with the default gains
+``estimators``     the complementary, steady-state Kalman and extended Kalman filters
 """

@@ -1,8 +1,11 @@
-"""Studies over closed-loop runs: scenarios, metrics, robustness, the demo.
+"""Studies over closed-loop runs: scenarios, metrics, robustness, estimation, the demo.
 
 ``scenarios``   the paper's scenarios, region of attraction, equal-peak tuning
 ``metrics``     settling time, errors, voltages
 ``robustness``  Monte Carlo over plant mismatch and sensors, both controllers
+``estimation``  what estimating the state costs, estimator by estimator
+``robots``      which robot a run's controllers and plant are, in every output
+``figures``     the figure of a run
 ``demo``        ``make demo``: the table and the figures
 
 Studies compose runtime runs; what they need of a design (gains, the linear model)
