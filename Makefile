@@ -75,11 +75,15 @@ bench: $(STAMP)
 report: $(STAMP)
 	$(TWR) report $(ROBOT) --generated $(GENERATED)
 
+# The suite on every core (pytest-xdist; the tests that share a module's fixture on one
+# worker), one BLAS thread each so that the workers do not fight over the cores.
+PYTEST := OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 $(PY) -m pytest -n auto --dist loadgroup
+
 test: lint
-	$(PY) -m pytest
+	$(PYTEST)
 
 test-fast: $(STAMP)
-	$(PY) -m pytest -m "not slow"
+	$(PYTEST) -m "not slow"
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check src tests derivation bench

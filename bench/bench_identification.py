@@ -10,7 +10,7 @@ combination's error against the truth; then over 50 seeded repetitions of a 4 s 
 the share whose 95 % interval covers the truth.
 
 Part of ``make bench``; ``python bench/bench_identification.py [--quick]`` prints this
-section alone (``--quick``: a 1 s log, one repetition of 1 s).
+section alone (``--quick``: a 1 s log, which stands for the repetitions too).
 """
 
 from __future__ import annotations
@@ -60,7 +60,10 @@ def measure(quick: bool) -> dict:
         result, truth_ratios, wall = _fit(duration, 3, Path(tmp))
         covered, errors = [], []
         for seed in range(1000, 1000 + repetitions):
-            repeat, repeat_truth, _ = _fit(repeated, seed, Path(tmp))
+            # --quick: the one fit stands for the repetition too (the same figures' code)
+            repeat, repeat_truth, _ = (
+                (result, truth_ratios, wall) if quick else _fit(repeated, seed, Path(tmp))
+            )
             bounds = repeat.ratio_interval()
             covered.append((bounds[:, 0] <= repeat_truth) & (repeat_truth <= bounds[:, 1]))
             errors.append(np.abs(repeat.ratios() / repeat_truth - 1))

@@ -12,9 +12,10 @@
 # # 01 — Equations of motion
 #
 # The two-wheeled robot of the paper (§II), derived from its Lagrangian with
-# `twr_symbolic.mechanics`. Coordinates: θ the mean wheel angle, ψ the body pitch,
-# φ the yaw; the wheels turn at θ_l,r = θ ∓ (W/2R) φ. The axle centre (x, y) rolls
-# without slipping: ẋ = R θ̇ cos φ, ẏ = R θ̇ sin φ — a *nonholonomic* constraint.
+# `twr_symbolic.model.lagrangian` (the energies and forces) and
+# `twr_symbolic.model.mechanics` (the forms). Coordinates: θ the mean wheel angle, ψ the
+# body pitch, φ the yaw; the wheels turn at θ_l,r = θ ∓ (W/2R) φ. The axle centre (x, y)
+# rolls without slipping: ẋ = R θ̇ cos φ, ẏ = R θ̇ sin φ — a *nonholonomic* constraint.
 
 # %%
 import numpy as np

@@ -135,7 +135,7 @@ def outcome(result):
 
 
 def spread(scenario, key):
-    """The largest difference of a metric between the three plants, over both controllers."""
+    """The largest difference of a metric between the generated plants, over both controllers."""
     values = [
         [runs[scenario, c, p].metrics[key] for p in runtime.PLANTS] for c in runtime.CONTROLLERS
     ]
@@ -151,7 +151,7 @@ upright = {
 settling_spread = spread("sine", "settling_time")
 standing = [p for p in runtime.PLANTS if upright[p]]
 plants = (
-    "every run stays upright on all three plants; "
+    f"every run stays upright on all {len(upright)} generated plants; "
     if len(standing) == len(upright)
     else f"every run stays upright on the {' and '.join(standing)} plant; "
     if standing

@@ -20,6 +20,7 @@
 # the derivation, the three forms side by side, and all of them against MuJoCo.
 
 # %%
+import casadi as ca
 import numpy as np
 import sympy as sp
 from IPython.display import Math, display
@@ -27,6 +28,7 @@ from IPython.display import Math, display
 from twr_symbolic import generated, parameters
 from twr_symbolic.model import linearization, mechanics
 from twr_symbolic.model.symbols import SYMBOLS
+from twr_symbolic.runtime.sample import rk4
 
 sp.init_printing()
 
@@ -96,17 +98,17 @@ box = robots["box"]
 p = generated.parameter_vector(box)
 
 
-def integrate(form, x0, duration=1.0, h=2.5e-4):
+def rk4_run(form, p, x0, v, steps, h):
+    """x0 and the states after each of ``steps`` RK4 steps of h of the generated plant
+    ``form`` with the voltages v held (the steps chained by CasADi: one call)."""
     f = generated.load(f"twr_plant_{form}")
-    x, out = np.array(x0, dtype=float), [np.array(x0, dtype=float)]
-    for _ in range(round(duration / h)):
-        k1 = np.array(f(x, [0, 0], p)).ravel()
-        k2 = np.array(f(x + h / 2 * k1, [0, 0], p)).ravel()
-        k3 = np.array(f(x + h / 2 * k2, [0, 0], p)).ravel()
-        k4 = np.array(f(x + h * k3, [0, 0], p)).ravel()
-        x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-        out.append(x)
-    return np.array(out)
+    x = ca.MX.sym("x", len(x0))
+    step = ca.Function("step", [x], [rk4(lambda state: f(state, v, p), x, h)])
+    return np.vstack([x0, np.array(step.mapaccum(steps)(x0)).T])
+
+
+def integrate(form, x0, duration=1.0, h=2.5e-4):
+    return rk4_run(form, p, x0, [0.0, 0.0], round(duration / h), h)
 
 
 x0 = [0.0, 0.6, 0.0, 0.0, 0.0, 6.0]
@@ -152,16 +154,9 @@ def mujoco_run(robot, x0, v):
 
 
 def form_run(form, robot, x0, v, n):
-    f, p = generated.load(f"twr_plant_{form}"), generated.parameter_vector(robot)
-    x, out, h = np.array(x0, dtype=float), [np.array(x0, dtype=float)], H / 4
-    for _ in range(n * 4):
-        k1 = np.array(f(x, v, p)).ravel()
-        k2 = np.array(f(x + h / 2 * k1, v, p)).ravel()
-        k3 = np.array(f(x + h / 2 * k2, v, p)).ravel()
-        k4 = np.array(f(x + h * k3, v, p)).ravel()
-        x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-        out.append(x)
-    return np.array(out)[::4]
+    """The generated plant over n samples of MuJoCo's, in four RK4 steps each."""
+    p = generated.parameter_vector(robot)
+    return rk4_run(form, p, x0, v, n * 4, H / 4)[::4]
 
 
 rates = [2, 3, 5]  # θ̇, ψ̇, φ̇

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import sympy as sp
-from helpers import TALL_ROBOT, tree
+from helpers import TALL_ROBOT, shared_folder, tree
 
 from twr_symbolic import parameters
 from twr_symbolic.codegen.export import yaw_flat_transform
@@ -17,11 +17,26 @@ from twr_symbolic.model import linearization, mechanics, symbols
 from twr_symbolic.model.symbols import PITCH_STATE, YAW_STATE
 
 
+def pytest_collection_modifyitems(config, items):
+    """The tests that share a module's fixture run on one worker (``--dist loadgroup``):
+    that fixture (a fit, a study, a build) is made once, not once per worker."""
+    for item in items:
+        info = getattr(item, "_fixtureinfo", None)
+        shared = sorted(
+            name for name, defs in (info.name2fixturedefs.items() if info else ())
+            if defs and defs[-1].scope == "module"
+        )  # fmt: skip
+        if shared:
+            item.add_marker(pytest.mark.xdist_group(f"{item.module.__name__}:{'+'.join(shared)}"))
+
+
 @pytest.fixture(scope="session", autouse=True)
 def private_cache(tmp_path_factory):
-    """Compile into a throw-away cache, never the user's (notebook kernels inherit it)."""
+    """Compile into a throw-away cache, never the user's (notebook kernels inherit it),
+    one for all the suite's workers: each library is compiled once."""
+    cache = shared_folder(tmp_path_factory, "cache", lambda folder: None)
     with pytest.MonkeyPatch.context() as mp:
-        mp.setenv("TWR_SYMBOLIC_CACHE", str(tmp_path_factory.mktemp("cache")))
+        mp.setenv("TWR_SYMBOLIC_CACHE", str(cache))
         yield
 
 
@@ -45,12 +60,14 @@ def committed_generated():
 
 @pytest.fixture(scope="session")
 def tall_generated(tmp_path_factory) -> Path:
-    """A generated folder for the tall robot, on which backstepping falls on the sine."""
+    """A generated folder for the tall robot, on which backstepping falls on the sine
+    (regenerated once for all the suite's workers; tests copy it before they change it)."""
     from twr_symbolic.codegen.regenerate import regenerate
 
-    out = tmp_path_factory.mktemp("tall") / "generated"
-    regenerate(TALL_ROBOT, out, log=lambda line: None)
-    return out
+    def build(folder: Path) -> None:
+        regenerate(TALL_ROBOT, folder / "generated", log=lambda line: None)
+
+    return shared_folder(tmp_path_factory, "tall", build) / "generated"
 
 
 @pytest.fixture

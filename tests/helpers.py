@@ -18,6 +18,25 @@ from twr_symbolic.sensor_settings import SensorSettings
 TALL_ROBOT = Path(__file__).resolve().parents[1] / "examples" / "tall.toml"
 
 
+def shared_folder(tmp_path_factory, name: str, build) -> Path:
+    """A folder of the session that every worker of the suite (``pytest -n``) shares,
+    filled once by ``build(folder)``: the first worker to ask builds it while it holds
+    a lock, the others wait for it and take it as it is."""
+    import fcntl
+
+    root = tmp_path_factory.getbasetemp()
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        root = root.parent  # the workers' temporary folders share it
+    folder, done = root / name, root / f"{name}.done"
+    with open(root / f"{name}.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if not done.exists():
+            folder.mkdir(exist_ok=True)
+            build(folder)
+            done.touch()
+    return folder
+
+
 def tree(directory: Path) -> dict[str, bytes]:
     """Every file under ``directory`` with its bytes (a symlink as its target)."""
     out = {}

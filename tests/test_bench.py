@@ -7,6 +7,7 @@ each section renders from them.
 from __future__ import annotations
 
 import importlib
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -15,23 +16,66 @@ import pytest
 BENCH = Path(__file__).resolve().parents[1] / "bench"
 
 
+def _benchmarks():
+    """``run_benchmarks``, with the benchmarks' folder on the path for the tests that use
+    their helpers too."""
+    if str(BENCH) not in sys.path:
+        sys.path.insert(0, str(BENCH))
+    return importlib.import_module("run_benchmarks")
+
+
+def _measured(name: str) -> dict:
+    """One benchmark's ``measure(quick=True)`` (its figures), its section rendered from
+    them: what ``run_benchmarks.measure(quick=True)`` gathers, module by module."""
+    (module,) = [m for m in _benchmarks().BENCHMARKS if m.__name__ == name]
+    data = module.measure(True)
+    assert module.section(data).startswith("## ")
+    return {name: data}
+
+
+# One fixture a benchmark, so that the suite's workers share them out.
 @pytest.fixture(scope="module")
-def quick(tmp_path_factory):
-    """``run_benchmarks.measure(quick=True)``: the figures of every benchmark, by module."""
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setenv("TWR_SYMBOLIC_CACHE", str(tmp_path_factory.mktemp("cache")))
-        mp.syspath_prepend(str(BENCH))
-        run_benchmarks = importlib.import_module("run_benchmarks")
-        data = run_benchmarks.measure(quick=True)
-        for module in run_benchmarks.BENCHMARKS:  # every section renders from its figures
-            assert module.section(data[module.__name__]).startswith("## ")
-        yield data
+def codegen():
+    return _measured("bench_codegen")
+
+
+@pytest.fixture(scope="module")
+def closed_loop():
+    return _measured("bench_closed_loop")
+
+
+@pytest.fixture(scope="module")
+def estimation():
+    return _measured("bench_estimation")
+
+
+@pytest.fixture(scope="module")
+def designer():
+    return _measured("bench_backstepping")
+
+
+@pytest.fixture(scope="module")
+def counts():
+    return _measured("bench_firmware")
+
+
+@pytest.fixture(scope="module")
+def identification():
+    return _measured("bench_identification")
+
+
+def test_every_benchmark_has_a_fixture():
+    """Each benchmark of ``make bench`` runs here, in its reduced form."""
+    run_benchmarks = _benchmarks()
+    measured = {"bench_codegen", "bench_closed_loop", "bench_estimation", "bench_backstepping",
+                "bench_firmware", "bench_identification"}  # fmt: skip
+    assert {module.__name__ for module in run_benchmarks.BENCHMARKS} == measured
 
 
 @pytest.mark.slow
-def test_linear_laws_need_no_more_than_their_minimum(quick):
+def test_linear_laws_need_no_more_than_their_minimum(codegen):
     """2n − 1 for n inputs: 4 states + 5 reference terms for pitch, 2 + 3 for yaw."""
-    rows = {name: (ops, minimum) for name, ops, minimum in quick["bench_codegen"]["operations"]}
+    rows = {name: (ops, minimum) for name, ops, minimum in codegen["bench_codegen"]["operations"]}
     for name, minimum in (
         ("twr_lqr_pitch", 17), ("twr_lqr_yaw", 9),
         ("twr_backstepping_pitch_lumped", 17), ("twr_backstepping_yaw_lumped", 9),
@@ -44,7 +88,7 @@ def test_linear_laws_need_no_more_than_their_minimum(quick):
 
 
 @pytest.mark.slow
-def test_the_hand_written_plant_is_the_generated_one_and_costs_more_than_2_3(quick):
+def test_the_hand_written_plant_is_the_generated_one_and_costs_more_than_2_3(codegen):
     """The bar is the same plant; the generated one is within the 1.5× target of it."""
     from counting import arithmetic_operations
     from handwritten import handwritten_plant, plant_differences
@@ -58,21 +102,21 @@ def test_the_hand_written_plant_is_the_generated_one_and_costs_more_than_2_3(qui
     assert normwise < 1e-12
     ratio = arithmetic_operations(ours) / arithmetic_operations(hand)
     assert ratio <= 1.5
-    plant = {label: ratio for label, _, ratio in quick["bench_codegen"]["plant"]}
+    plant = {label: ratio for label, _, ratio in codegen["bench_codegen"]["plant"]}
     assert plant["`twr_plant_exact` (generated, k(p) inlined)"] == pytest.approx(ratio)
     lumped = arithmetic_operations(generated.load("twr_plant_exact_lumped"))
     assert lumped < arithmetic_operations(hand)  # per call, once k is known
 
 
 @pytest.mark.slow
-def test_every_closed_loop_path_ends_in_the_same_state(quick):
-    paths = quick["bench_closed_loop"]["paths"]
+def test_every_closed_loop_path_ends_in_the_same_state(closed_loop):
+    paths = closed_loop["bench_closed_loop"]["paths"]
     assert {name[:3] for name in paths} == {"(a)", "(b)", "(c)", "(d)", "(e)"}
     assert all(entry["state_error"] < 1e-9 for entry in paths.values())
 
 
 @pytest.mark.slow
-def test_the_batch_and_the_floor_agree_run_by_run(quick):
+def test_the_batch_and_the_floor_agree_run_by_run(closed_loop):
     """The same runs fall at the same sample, and the others end in the same state."""
     import bench_closed_loop as bench
     from handwritten import backstepping_coefficients, run_floor
@@ -91,8 +135,8 @@ def test_the_batch_and_the_floor_agree_run_by_run(quick):
 
 
 @pytest.mark.slow
-def test_the_designer_scales_and_every_certificate_holds(quick):
-    rows = quick["bench_backstepping"]["rows"]
+def test_the_designer_scales_and_every_certificate_holds(designer):
+    rows = designer["bench_backstepping"]["rows"]
     assert [row["n"] for row in rows] == [2, 3, 4, 5]
     assert all(row["residual"] == "0" for row in rows)
     # The CSE'd law grows with the order, but stays far below its expanded tree.
@@ -101,12 +145,12 @@ def test_the_designer_scales_and_every_certificate_holds(quick):
 
 
 @pytest.mark.slow
-def test_every_estimator_is_benchmarked_on_a_full_run(quick):
+def test_every_estimator_is_benchmarked_on_a_full_run(estimation):
     """Each estimator's loop keeps the robot up for the whole run it is timed on, and the
     instruction counts are the generated steps'."""
     from twr_symbolic import generated, layout
 
-    data = quick["bench_estimation"]
+    data = estimation["bench_estimation"]
     assert data["upright"] == {name: "ok" for name in layout.ESTIMATORS}
     functions = generated.manifest()["functions"]
     for name in layout.ESTIMATORS[1:]:
@@ -115,7 +159,7 @@ def test_every_estimator_is_benchmarked_on_a_full_run(quick):
 
 
 @pytest.mark.slow
-def test_the_firmware_counts_are_exact_and_add_up(quick):
+def test_the_firmware_counts_are_exact_and_add_up(counts):
     """The markers' own cost is their two instructions (bench_begin's return and the
     call of bench_end); the library's act costs more than the laws it calls, a step with
     an estimator more than act, and every sample of a branch-free law the same."""
@@ -124,7 +168,7 @@ def test_the_firmware_counts_are_exact_and_add_up(quick):
 
     require_program("arm-none-eabi-gcc", ARM_INSTALL)
     require_program("qemu-system-arm", ARM_INSTALL)
-    data = quick["bench_firmware"]
+    data = counts["bench_firmware"]
     counts = data["counts"][LEVELS[0]]
     assert counts["overhead"] == 2
     regions = {name: r["instructions"] for name, r in counts["regions"].items()}
@@ -139,8 +183,8 @@ def test_the_firmware_counts_are_exact_and_add_up(quick):
 
 
 @pytest.mark.slow
-def test_the_identification_benchmark_fits_its_log(quick):
-    """Even on 2 s the fit converges and every interval is a real interval."""
-    data = quick["bench_identification"]
+def test_the_identification_benchmark_fits_its_log(identification):
+    """Even on 1 s the fit converges and every interval is a real interval."""
+    data = identification["bench_identification"]
     assert data["status"] == "Solve_Succeeded" and data["wall"] > 0
     assert all(np.isfinite(data["half_width"])) and sum(data["covered"]) >= len(data["covered"]) - 2

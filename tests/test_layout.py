@@ -243,3 +243,11 @@ def test_each_package_docstring_names_every_module_in_it(package):
     docstring = ast.get_docstring(ast.parse((package / "__init__.py").read_text())) or ""
     named = set(re.findall(r"``(\w+)``", docstring))
     assert _modules(package) <= named, sorted(_modules(package) - named)
+
+
+def test_the_loader_is_where_users_import_it_by_every_name():
+    """``twr_symbolic.generated`` re-exports the loader's public names, all of them."""
+    from twr_symbolic.runtime import artefacts as loader
+
+    assert generated.__all__ == loader.__all__
+    assert all(getattr(generated, name) is getattr(loader, name) for name in loader.__all__)

@@ -19,6 +19,7 @@ from .runtime.artefacts import (
     default_folder,
     foreign_files,
     is_generated,
+    library_sources,
     load,
     lumped_names,
     lumped_source,
@@ -30,6 +31,7 @@ from .runtime.artefacts import (
     provenance,
     recorded,
     robot,
+    runtime_sources,
     shared_library,
 )
 
@@ -48,6 +50,7 @@ __all__ = [
     "default_folder",
     "foreign_files",
     "is_generated",
+    "library_sources",
     "load",
     "lumped_names",
     "lumped_source",
@@ -59,5 +62,6 @@ __all__ = [
     "provenance",
     "recorded",
     "robot",
+    "runtime_sources",
     "shared_library",
 ]

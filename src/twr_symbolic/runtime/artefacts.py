@@ -29,6 +29,7 @@ import hashlib
 import importlib.resources
 import json
 import os
+import re
 import warnings
 from pathlib import Path
 
@@ -70,6 +71,7 @@ __all__ = [
     "default_folder",
     "foreign_files",
     "is_generated",
+    "library_sources",
     "load",
     "lumped_names",
     "lumped_source",
@@ -81,6 +83,7 @@ __all__ = [
     "provenance",
     "recorded",
     "robot",
+    "runtime_sources",
     "shared_library",
 ]
 
@@ -417,15 +420,31 @@ def _external(name: str, library: str) -> ca.Function:
 # --- the compiled C ------------------------------------------------------------------------
 
 
-def shared_library(
-    directory: str | os.PathLike | None = None, extra_sources: tuple[Path, ...] = ()
-) -> Path:
-    """The generated C (plus ``extra_sources``) as a shared library, built once per content hash.
+def runtime_sources() -> Path:
+    """The folder of the hand-written C runtime (the sample, the loop, the controller
+    library, the simulated board, the log writer; the demo and the firmware example)."""
+    return Path(str(importlib.resources.files("twr_symbolic.runtime") / "c"))
+
+
+_MAIN = re.compile(r"^int main\b", re.M)
+
+
+@functools.cache
+def library_sources() -> tuple[Path, ...]:
+    """The C runtime's library: every source of :func:`runtime_sources` but the programs
+    (those that define ``main``: the demo and the firmware example); read once a process."""
+    sources = sorted(runtime_sources().glob("*.c"))
+    return tuple(path for path in sources if not _MAIN.search(path.read_text()))
+
+
+def shared_library(directory: str | os.PathLike | None = None) -> Path:
+    """The generated C with the C runtime's library (:func:`library_sources`) as one shared
+    library, built once per content hash: the C backend loads the generated functions
+    from it, and the C loop runs in it.
 
     The generated sources are checked against the manifest first, then compiled into the
-    private cache (:mod:`twr_symbolic.runtime.cache`). ``extra_sources`` are compiled
-    with the generated folder and their own folder on the include path (the plain-C
-    runtime uses this).
+    private cache (:mod:`twr_symbolic.runtime.cache`), with the generated folder and the
+    runtime's on the include path.
 
     Raises
     ------
@@ -438,7 +457,7 @@ def shared_library(
     """
     root = artefacts(directory)
     c_dir = root / "c"
-    sources = [c_dir / f"{C_NAME}.c", *map(Path, extra_sources)]
+    sources = [c_dir / f"{C_NAME}.c", *library_sources()]
     # Hashing the sources costs more than a short closed-loop run: remember the
     # answer while the sources are unchanged (size and modification time; the
     # headers are written with them).
@@ -455,9 +474,8 @@ def shared_library(
     info = recorded(root)
     for relative in sorted(name for name in info["files"] if name.startswith("c/")):
         _check_file(root, relative, info)
-    includes = sorted({f"-I{c_dir}", *(f"-I{Path(s).parent}" for s in extra_sources)})
-    name = "twr_loop" if extra_sources else C_NAME
-    library = cache.compiled(sources, files, includes, name)
+    includes = [f"-I{c_dir}", f"-I{runtime_sources()}"]
+    library = cache.compiled(sources, files, includes, C_NAME)
     _LIBRARIES[key] = library, _stamp(library)
     return library
 

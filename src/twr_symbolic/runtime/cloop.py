@@ -11,12 +11,9 @@ from __future__ import annotations
 
 import ctypes
 import functools
-import importlib.resources
 import os
-import re
 from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import ThreadPoolExecutor
-from pathlib import Path
 from typing import NamedTuple
 
 import numpy as np
@@ -24,6 +21,7 @@ import numpy as np
 from .. import layout
 from ..errors import SettingsError
 from . import artefacts
+from .artefacts import library_sources, runtime_sources
 from .loop import (
     Estimation,
     LoopSettings,
@@ -62,22 +60,6 @@ def c_record(name: str, fields: Sequence[layout.Field]) -> type[ctypes.Structure
 _Settings = c_record("twr_loop_settings", layout.LOOP_SETTINGS)
 
 
-def runtime_sources() -> Path:
-    """The folder of the hand-written C runtime (the loop, the controller library, the
-    demo and the firmware example)."""
-    return Path(str(importlib.resources.files("twr_symbolic.runtime") / "c"))
-
-
-_MAIN = re.compile(r"^int main\b", re.M)
-
-
-def library_sources() -> tuple[Path, ...]:
-    """The C runtime's library: every source of :func:`runtime_sources` but the programs
-    (those that define ``main``: the demo and the firmware example)."""
-    sources = sorted(runtime_sources().glob("*.c"))
-    return tuple(path for path in sources if not _MAIN.search(path.read_text()))
-
-
 @functools.cache
 def _load(path: str) -> ctypes.CDLL:
     lib = ctypes.CDLL(path)
@@ -99,7 +81,7 @@ def library(directory=None) -> ctypes.CDLL:
     """The C runtime's library (:func:`library_sources`: the loop, the sample, the
     controller library, the simulated board, the log writer) compiled with the generated
     C of ``directory`` (default artefacts)."""
-    path = artefacts.shared_library(directory, library_sources())
+    path = artefacts.shared_library(directory)
     return _load(str(path))
 
 

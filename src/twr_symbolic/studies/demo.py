@@ -1,4 +1,4 @@
-"""``make demo``: every scenario for both controllers on the three plants, figures, metrics.
+"""``make demo``: every scenario for both controllers on every plant, figures, metrics.
 
 Writes, under the output folder (default ``build/demo``): ``metrics.json``,
 ``metrics.md`` (also printed), and the figures ``balance.png``, ``sine.png``

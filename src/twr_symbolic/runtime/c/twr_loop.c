@@ -86,11 +86,7 @@ long twr_loop_run(const twr_loop_settings *st, long n, const casadi_real *x0,
   int status = prepare(st, &c, &side);
   *fell = 0;
   if (status) return status;
-  memset(&out, 0, sizeof out);
-  out.states = states;
-  out.state_stride = TWR_N_LOOP_STATE;
-  out.voltages = voltages;
-  out.voltage_stride = TWR_N_INPUTS;
+  out = twr_sample_trajectory(states, voltages);
   out.estimates = estimates;
   return twr_sample_run(st, &side, n, x0, yd, phid, noise, &out, fell);
 }

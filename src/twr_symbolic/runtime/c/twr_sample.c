@@ -130,6 +130,16 @@ static int fallen(const casadi_real *s) {
   return !(TWR_MATH(fabs)(s[TWR_X_PSI]) <= TWR_FALL_ANGLE); /* NaN counts as a fall */
 }
 
+twr_sample_record twr_sample_trajectory(casadi_real *states, casadi_real *voltages) {
+  twr_sample_record record;
+  memset(&record, 0, sizeof record);
+  record.states = states;
+  record.state_stride = TWR_N_LOOP_STATE;
+  record.voltages = voltages;
+  record.voltage_stride = TWR_N_INPUTS;
+  return record;
+}
+
 long twr_sample_run(const twr_loop_settings *st, const twr_sample_controller *controller,
                     long n, const casadi_real *x0, const casadi_real *yd,
                     const casadi_real *phid, const casadi_real *noise,

@@ -98,6 +98,10 @@ typedef struct {
   int *statuses;
 } twr_sample_record;
 
+/* The record of a whole trajectory: every state into states, every sample's voltages
+ * into voltages (strides of a row), nothing else (the other pointers NULL). */
+twr_sample_record twr_sample_trajectory(casadi_real *states, casadi_real *voltages);
+
 /* Runs n samples from x0 (TWR_N_STATE values) of the robot `settings` describes (plant,
  * p, sample_period, substeps, encoder_counts, delay, mount and sensor_bias) under
  * `controller`. yd: n x TWR_N_PITCH_REFERENCE, phid: n x TWR_N_YAW_REFERENCE references

@@ -87,11 +87,7 @@ long twr_sim_run(const twr_loop_settings *robot, const twr_controller_config *co
   side.start = start;
   side.step = step;
   side.self = &lib;
-  memset(&out, 0, sizeof out);
-  out.states = states;
-  out.state_stride = TWR_N_LOOP_STATE;
-  out.voltages = voltages;
-  out.voltage_stride = TWR_N_INPUTS;
+  out = twr_sample_trajectory(states, voltages);
   out.statuses = statuses;
   return twr_sample_run(robot, &side, n, x0, yd, phid, noise, &out, fell);
 }
