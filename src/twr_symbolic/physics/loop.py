@@ -1,19 +1,19 @@
 """The closed loop with the generated controllers against the MuJoCo plant.
 
-The loop of :func:`twr_symbolic.runtime.loop.run`, sample for sample, with MuJoCo
-between the samples instead of RK4 over a generated plant:
+The sample of :mod:`twr_symbolic.runtime.sample`, with MuJoCo between the samples
+instead of RK4 over a generated plant:
 
-1. the sensors turn the true state into the measured one (encoder quantization of the
-   wheel angles, seeded gyro noise on ψ̇, a delay of ``delay`` samples), with the
-   runtime's own sensor model; or, with an estimator, MuJoCo's own gyro, accelerometer
-   and hinge angles at the IMU site, with the simulated sensors' biases and noise, go
-   through the generated estimator;
-2. the generated laws give u1, u2, mixed into v_l, v_r and clipped to ±v_max (the
-   runtime's controller function);
-3. MuJoCo holds v for the sample period (zero-order hold) in steps of its timestep;
-4. a fall, |ψ| > π/2, ends the run (as does a numerical blow-up: ``"diverged"``).
+1. read: the true state measured (the runtime's measurement: encoder quantization of
+   the wheel angles, seeded gyro noise on ψ̇); or, with an estimator, MuJoCo's own gyro,
+   accelerometer and hinge angles at the IMU site, with the simulated sensors' biases,
+   noise and quantization (the runtime's sensor errors);
+2.–4. the controller's side of the sample (``sample.true_state_sample`` or
+   ``sample.estimated_sample``): the delay line, the generated estimator, the generated
+   laws mixed into v_l, v_r and clipped to ±v_max;
+5. MuJoCo holds v for the sample period (zero-order hold) in steps of its timestep;
+6. a fall, |ψ| > π/2, ends the run (as does a numerical blow-up: ``"diverged"``).
 
-Sensors and controller are one CasADi function per sample, evaluated through a
+The controller's side is one CasADi function per sample, evaluated through a
 preallocated buffer (~1 µs): nearly all the time is MuJoCo's.
 """
 
@@ -36,6 +36,7 @@ __all__ = ["run"]
 _N_STATE, _N_LOOP = len(layout.STATE), len(layout.LOOP_STATE)
 _N_PITCH, _N_YAW = len(layout.PITCH_STATE), len(layout.YAW_STATE)
 _N_YD, _N_PHID = len(layout.PITCH_REFERENCE), len(layout.YAW_REFERENCE)
+_N_U = len(layout.INPUTS)
 
 
 @functools.cache
@@ -133,7 +134,7 @@ def run(
     width = _N_STATE * sensors.delay
     z = np.zeros(_N_STATE + 1 + width + _N_YD + _N_PHID)
     k = np.concatenate([pv, g_pitch, g_yaw])
-    out = np.zeros(2 + width)
+    out = np.zeros(_N_U + width)
     buffer, evaluate = one.buffer()
     buffer.set_arg(0, memoryview(z))
     buffer.set_arg(1, memoryview(k))
@@ -145,7 +146,7 @@ def run(
     history_slot = slice(_N_STATE + 1, _N_STATE + 1 + width)
 
     states = np.full((n + 1, _N_LOOP), np.nan)
-    voltages = np.zeros((n, len(layout.INPUTS)))
+    voltages = np.zeros((n, _N_U))
     plant.set_state(x0)
     states[0, :_N_STATE], states[0, _N_STATE:] = x0, plant.position()
     done, fell = (0, True) if sample.fallen(x0) else (n, False)
@@ -154,9 +155,9 @@ def run(
         z[_N_STATE] = noise[i]
         z[reference_slot] = references[i]
         evaluate()
-        voltages[i] = out[:2]
-        z[history_slot] = out[2:]
-        x = plant.step(out[:2])
+        voltages[i] = out[:_N_U]
+        z[history_slot] = out[_N_U:]
+        x = plant.step(voltages[i])
         states[i + 1, :_N_STATE], states[i + 1, _N_STATE:] = x, plant.position()
         if sample.fallen(x):
             done, fell = i + 1, True
