@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import mpmath
 import numpy as np
 import sympy as sp
 from scipy.linalg import solve_discrete_are
@@ -13,6 +14,7 @@ from ...errors import DesignError
 from ...model.sensors import MEASUREMENT_SYMBOLS, SensorSettings
 from ...model.symbols import INPUTS
 from ...parameters import Parameters
+from .. import riccati
 from .linear import (
     DEFAULT_MODEL_NOISE,
     DEFAULT_VOLTAGE_NOISE,
@@ -144,7 +146,10 @@ def kalman_filter(
     -------
     KalmanFilter
         P from ``scipy.linalg.solve_discrete_are`` on the dual problem, with the
-        cross-covariance: (a, b, q, r, s) = (A_dᵀ, Cᵀ, Q, R + C N + Nᵀ Cᵀ, A_d N).
+        cross-covariance: (a, b, q, r, s) = (A_dᵀ, Cᵀ, Q, R + C N + Nᵀ Cᵀ, A_d N),
+        polished in extended precision (:mod:`twr_symbolic.design.riccati`), and the
+        step's matrices computed at that precision and rounded once, so that the
+        generated constants are the same on every machine.
 
     Raises
     ------
@@ -160,12 +165,14 @@ def kalman_filter(
     m = linear_noise(params, settings, h, q_v, form, q_m)
     require_observable(m.Ad, m.C)
     r = m.R + m.C @ m.N + m.N.T @ m.C.T
-    P = solve_discrete_are(m.Ad.T, m.C.T, m.Q, (r + r.T) / 2, s=m.Ad @ m.N)
-    P = (P + P.T) / 2
+    r = (r + r.T) / 2
+    dual = (m.Ad.T, m.C.T, m.Q, r, m.Ad @ m.N)
+    P_mp = riccati.polished_dare(*dual, solve_discrete_are(*dual[:4], s=dual[4]))
+    P = riccati.as_floats(P_mp)
     if np.linalg.eigvalsh(P).min() <= 0:
         raise DesignError("the Kalman filter's Riccati solution is not positive definite")
     innovation = m.C @ P @ m.C.T + r
-    K = rounded(np.linalg.solve(innovation, (P @ m.C.T + m.N).T).T)
+    K, F, H, c = _step_matrices(P_mp, m, r)
     correction = np.eye(len(m.Ad)) - K @ m.C
     # Joseph's form, with the cross-covariance: symmetric and ⪰ 0 to rounding.
     P_post = (
@@ -175,5 +182,19 @@ def kalman_filter(
     return KalmanFilter(
         sample_period=h, Ad=m.Ad, Bd=m.Bd, C=m.C, D=m.D, y0=m.y0, Q=m.Q, R=m.R, N=m.N,
         R_sensors=m.R_sensors, P=P, P_post=(P_post + P_post.T) / 2, innovation=innovation,
-        K=K, F=correction @ m.Ad, G=K, H=correction @ m.Bd - K @ m.D, c=-K @ m.y0,
+        K=K, F=F, G=K, H=H, c=c,
     )  # fmt: skip
+
+
+def _step_matrices(P, m, r) -> tuple[np.ndarray, ...]:
+    """K (12 digits), F, H and c from the polished P, in ``mpmath`` and rounded once: the
+    same doubles on every machine."""
+    with mpmath.workdps(riccati.DIGITS):
+        C, N, Ad, Bd, D = (mpmath.matrix(x.tolist()) for x in (m.C, m.N, m.Ad, m.Bd, m.D))
+        innovation = C * P * C.T + mpmath.matrix(r.tolist())
+        K = rounded(riccati.as_floats(riccati.solve(innovation.T, (P * C.T + N).T).T))
+        K_mp = mpmath.matrix(K.tolist())
+        correction = mpmath.eye(Ad.rows) - K_mp * C
+        F, H = correction * Ad, correction * Bd - K_mp * D
+        c = -K_mp * mpmath.matrix(m.y0.tolist())
+    return K, riccati.as_floats(F), riccati.as_floats(H), riccati.as_floats(c).ravel()
