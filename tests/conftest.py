@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import sympy as sp
-from helpers import TALL_ROBOT, shared_folder, tree
+from helpers import HOBBY_ROBOT, TALL_ROBOT, shared_folder, tree
 
 from twr_symbolic import parameters
 from twr_symbolic.codegen.export import yaw_flat_transform
@@ -68,6 +68,18 @@ def tall_generated(tmp_path_factory) -> Path:
         regenerate(TALL_ROBOT, folder / "generated", log=lambda line: None)
 
     return shared_folder(tmp_path_factory, "tall", build) / "generated"
+
+
+@pytest.fixture(scope="session")
+def hobby_generated(tmp_path_factory) -> Path:
+    """A generated folder for the hobby robot (examples/hobby.toml: its own period,
+    supply, driver, sensors and motor constants), regenerated once for all workers."""
+    from twr_symbolic.codegen.regenerate import regenerate
+
+    def build(folder: Path) -> None:
+        regenerate(HOBBY_ROBOT, folder / "generated", log=lambda line: None)
+
+    return shared_folder(tmp_path_factory, "hobby", build) / "generated"
 
 
 @pytest.fixture

@@ -16,6 +16,8 @@ from twr_symbolic.sensor_settings import SensorSettings
 
 #: A robot that is not the paper's: a heavier, taller body (the README's example).
 TALL_ROBOT = Path(__file__).resolve().parents[1] / "examples" / "tall.toml"
+#: A robot with its own electronics: 500 Hz, 7.4 V, an 8-bit PWM, 30:1 gear motors.
+HOBBY_ROBOT = TALL_ROBOT.with_name("hobby.toml")
 
 
 def shared_folder(tmp_path_factory, name: str, build) -> Path:
@@ -199,7 +201,7 @@ def loop_readings(run, settings, n):
     start = (
         [y0[0] + (imu.gyro_initial_bias + noise[0, 0]), y0[1] + (acc_bias + noise[0, 1]),
          y0[2] + (acc_bias + noise[0, 2])],
-        np.floor(y0[3] / q + 0.5), np.floor(y0[4] / q + 0.5),
+        int(np.floor(y0[3] / q + 0.5)), int(np.floor(y0[4] / q + 0.5)),
     )  # fmt: skip
     rows, v_before = [], np.zeros(2)
     for i in range(n):
@@ -223,3 +225,60 @@ def c_demo_settings(controller: str = "backstepping", estimator: str = "kalman")
     return runtime.LoopSettings(
         controller=controller, estimator=estimator, sensors=runtime.Sensors(imu=ideal)
     )
+
+
+def simulated_board(x0, yd, phid, settings, gains, directory=None) -> dict:
+    """The controller library on the simulated board (``twr_sim_run``) for the run the
+    other engines take: the design robot's plant, the recorded design of ``directory``,
+    the same noise. {"x", "v", "statuses"}."""
+    import ctypes
+
+    from twr_symbolic import generated, runtime
+    from twr_symbolic.runtime import cloop
+
+    real_p = ctypes.POINTER(ctypes.c_double)
+
+    def pointer(array):
+        return array.ctypes.data_as(real_p)
+
+    settings_record = cloop.c_record("twr_loop_settings", layout.LOOP_SETTINGS)
+    config_record = cloop.c_record("twr_controller_config", layout.CONTROLLER_CONFIG)
+    lib = cloop.library(directory)
+    lib.twr_sim_run.restype = ctypes.c_long
+    n = len(yd)
+    p = generated.parameter_vector(generated.robot(directory), directory)
+    sensors = settings.sensors
+    estimated = settings.estimator != "none"
+    if estimated:
+        chosen, noise, mount, bias = runtime.estimated_inputs(settings, p, n, directory)
+        constants, counts = chosen.constants, sensors.estimated_counts()
+    else:
+        noise = sensors.noise_rows(n, settings.sample_period, "none")
+        constants, counts = np.zeros(1), sensors.encoder_counts
+        mount, bias = np.zeros(len(layout.MOUNT)), np.zeros(len(layout.SENSOR_BIAS))
+    arrays = [np.ascontiguousarray(a, dtype=float) for a in (p, *gains, constants, mount, bias)]
+    p, pitch, yaw, constants, mount, bias = arrays
+    robot = settings_record(
+        plant=layout.PLANTS.index(settings.plant), sample_period=settings.sample_period,
+        substeps=settings.substeps, p=pointer(p), encoder_counts=counts, delay=sensors.delay,
+        mount=pointer(mount), sensor_bias=pointer(bias), v_max=settings.v_max,
+        pwm_steps=settings.driver.pwm_steps, deadband=settings.driver.deadband,
+    )  # fmt: skip
+    config = config_record(
+        controller=layout.CONTROLLERS.index(settings.controller),
+        estimator=layout.ESTIMATORS.index(settings.estimator), p=pointer(p),
+        pitch_gains=pointer(pitch), yaw_gains=pointer(yaw),
+        estimator_constants=pointer(constants) if estimated else None, encoder_counts=counts,
+        sample_period=settings.sample_period, v_max=settings.v_max,
+    )  # fmt: skip
+    states, voltages = np.zeros((n + 1, len(layout.LOOP_STATE))), np.zeros((n, 2))
+    yd, phid, x0 = (np.ascontiguousarray(a, dtype=float) for a in (yd, phid, x0))
+    statuses, fell = np.zeros(n, dtype=ctypes.c_int), ctypes.c_int(0)
+    done = lib.twr_sim_run(
+        ctypes.byref(robot), ctypes.byref(config), ctypes.c_long(n), pointer(x0),
+        pointer(yd), pointer(phid), pointer(np.ascontiguousarray(noise)), pointer(states),
+        pointer(voltages), statuses.ctypes.data_as(ctypes.POINTER(ctypes.c_int)), None,
+        ctypes.byref(fell),
+    )  # fmt: skip
+    assert done == n and not fell.value, (done, n)
+    return {"x": states[:, :6], "v": voltages, "statuses": statuses}

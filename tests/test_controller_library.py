@@ -18,7 +18,8 @@ from twr_symbolic import generated, layout, runtime
 from twr_symbolic.runtime import cloop
 
 H = layout.DEFAULT_SAMPLE_PERIOD
-STATUS = {"ok": 0, "saturated": 1, "fallen": 2, "bad_measurement": 3, "not_started": 4}
+STATUS = {"ok": 0, "saturated": 1, "fallen": 2, "bad_measurement": 3, "not_started": 4,
+          "bad_config": -1, "bad_period": -3, "bad_supply": -4, "bad_encoders": -5}  # fmt: skip
 _real_p = ctypes.POINTER(ctypes.c_double)
 
 
@@ -31,8 +32,8 @@ Config = cloop.c_record("twr_controller_config", layout.CONTROLLER_CONFIG)
 def library():
     lib = cloop.library()  # the runtime's library holds the controller library
     lib.twr_controller_init.argtypes = [ctypes.c_void_p, ctypes.POINTER(Config)]
-    lib.twr_controller_start.argtypes = [ctypes.c_void_p, _real_p, ctypes.c_double,
-                                         ctypes.c_double]  # fmt: skip
+    lib.twr_controller_start.argtypes = [ctypes.c_void_p, _real_p, ctypes.c_long,
+                                         ctypes.c_long]  # fmt: skip
     lib.twr_controller_step.argtypes = [ctypes.c_void_p, ctypes.POINTER(Measurement), _real_p,
                                         _real_p, _real_p]  # fmt: skip
     lib.twr_controller_act.argtypes = [ctypes.c_void_p, _real_p, _real_p, _real_p, _real_p]
@@ -64,8 +65,9 @@ class Controller:
         fields = {
             "controller": layout.CONTROLLERS.index(controller),
             "estimator": layout.ESTIMATORS.index(estimator),
-            "encoder_counts": 360,
-            "v_max": layout.DEFAULT_V_MAX,
+            "sample_period": generated.hardware().sample_period,
+            "encoder_counts": generated.hardware().sensors.encoder_counts,
+            "v_max": generated.hardware().v_max,
             **{name: pointer(array) for name, array in self.arrays.items()},
         }
         fields.update(changed or {})
@@ -122,34 +124,66 @@ def test_faults_turn_the_motors_off_with_their_status(library):
     c = Controller(library)
     upright = [0.0, 0.0, 9.81]
     assert c.step((0, 0), upright)[0] == STATUS["not_started"]
-    assert c.start(upright, 0.0, 0.0) == 0
+    assert c.start(upright, 0, 0) == 0
     status, v = c.step((0, 0), upright)
     assert status == STATUS["ok"] and np.abs(v).max() < 0.1  # upright at rest: nearly nothing
     for bad in ([math.nan, 0.0, 9.81], [0.0, math.inf, 9.81], [0.0, 0.0, 1e3], [50.0, 0.0, 9.81]):
         status, v = c.step((0, 0), bad)
         assert status == STATUS["bad_measurement"] and v.tolist() == [0.0, 0.0]
         assert c.step((0, 0), upright)[0] == STATUS["not_started"]  # restart after a fault
-        assert c.start(upright, 0.0, 0.0) == 0
+        assert c.start(upright, 0, 0) == 0
     # A robot lying on its side: the estimate passes the fall angle, the motors stop.
     on_its_side = [0.0, -9.81, -0.5]  # [gyro_y, acc_x, acc_z]: a tilt of 1.62 rad
-    assert c.start(on_its_side, 0.0, 0.0) == 0
+    assert c.start(on_its_side, 0, 0) == 0
     status, v = c.step((0, 0), on_its_side)
     assert status == STATUS["fallen"] and v.tolist() == [0.0, 0.0]
     # A large tilt saturates the voltages.
     tilted = [0.0, -9.81 * math.sin(0.6), 9.81 * math.cos(0.6)]
-    assert c.start(tilted, 0.0, 0.0) == 0
+    assert c.start(tilted, 0, 0) == 0
     status, v = c.step((0, 0), tilted)
     assert status == STATUS["saturated"] and np.abs(v).max() == layout.DEFAULT_V_MAX
 
 
 @pytest.mark.parametrize(
     "changed",
-    [{"controller": 7}, {"estimator": 9}, {"encoder_counts": 0}, {"v_max": -1.0},
-     {"v_max": math.nan}, {"p": None}, {"estimator_constants": None},
-     {"pitch_gains": pointer(NAN_GAINS)}],
+    [{"controller": 7}, {"estimator": 9}, {"v_max": math.nan}, {"sample_period": math.inf},
+     {"p": None}, {"estimator_constants": None}, {"pitch_gains": pointer(NAN_GAINS)}],
 )  # fmt: skip
 def test_a_bad_configuration_is_refused(library, changed):
-    assert Controller(library, changed=changed).status == -1
+    assert Controller(library, changed=changed).status == STATUS["bad_config"]
+
+
+E_2MS = np.array(generated.manifest()["default_inputs"]["twr_kalman_step"]["e"])
+E_2MS[layout.ESTIMATOR_PERIOD_SLOT] = 2e-3  # constants that say they were designed for 2 ms
+
+
+@pytest.mark.parametrize(
+    "changed, status",
+    [
+        ({"sample_period": 2e-3}, "bad_period"),  # the timer at 500 Hz, a 1 kHz design
+        ({"sample_period": 1e-3 * (1 + 1e-5)}, "bad_period"),
+        ({"estimator_constants": pointer(E_2MS)}, "bad_period"),  # constants for another
+        ({"v_max": 7.4}, "bad_supply"),  # a 2S battery, an 8 V design
+        ({"v_max": -1.0}, "bad_supply"),
+        ({"encoder_counts": 720}, "bad_encoders"),
+        ({"encoder_counts": 0}, "bad_encoders"),
+    ],
+)
+def test_the_library_refuses_a_configuration_for_other_hardware(library, changed, status):
+    """The paper robot's design is for 1 ms, ±8 V and 360 counts (its twr_defaults.h)."""
+    c = Controller(library, changed=changed)
+    assert c.status == STATUS[status]
+    # A refused record never drives the motors, not even through the laws alone.
+    assert c.start([0.0, 0.0, 9.81], 0, 0) == STATUS["bad_config"]
+    status_act, v = c.act(np.zeros(6), np.zeros(5), np.zeros(3))
+    assert status_act == STATUS["bad_config"] and v.tolist() == [0.0, 0.0]
+    status_step, v = c.step((0, 0), [0.0, 0.0, 9.81])
+    assert status_step == STATUS["bad_config"] and v.tolist() == [0.0, 0.0]
+
+
+def test_within_a_millionth_the_period_and_supply_are_the_designs(library):
+    c = Controller(library, changed={"sample_period": 1e-3 * (1 + 5e-7), "v_max": 8 * (1 - 5e-7)})
+    assert c.status == STATUS["ok"]
 
 
 def test_without_an_estimator_the_laws_act_on_a_given_state_as_in_the_c_loop(library):
@@ -166,7 +200,7 @@ def test_without_an_estimator_the_laws_act_on_a_given_state_as_in_the_c_loop(lib
                     runtime.controller_gains("backstepping"))  # fmt: skip
     c = Controller(library, estimator="none")
     assert c.status == 0
-    assert c.start([0.0, 0.0, 9.81], 0.0, 0.0) == -1
+    assert c.start([0.0, 0.0, 9.81], 0, 0) == -1
     assert c.step((0, 0), [0.0, 0.0, 9.81])[0] == STATUS["not_started"]
     for k in range(n):
         status, v = c.act(run.x[k, :6], yd[k], phid[k])

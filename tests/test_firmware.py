@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
 import re
 import struct
@@ -10,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import ARM_INSTALL, loop_readings, require_program
+from helpers import ARM_INSTALL, loop_readings, require_program, shared_folder
 
 from twr_symbolic import firmware, generated, log_format
 from twr_symbolic.identification import identify
@@ -41,8 +42,9 @@ int main(void) {
   config.pitch_gains = pitch;
   config.yaw_gains = yaw;
   config.estimator_constants = e;
-  config.encoder_counts = 360;
-  config.v_max = TWR_DEFAULT_V_MAX;
+  config.sample_period = TWR_SAMPLE_PERIOD;
+  config.encoder_counts = TWR_ENCODER_COUNTS;
+  config.v_max = TWR_V_MAX;
   config.estimator = TWR_ESTIMATOR_EKF; /* not linked: refused */
   if (twr_controller_init(&c, &config) != TWR_BAD_CONFIG) return 5;
   config.estimator = TWR_ESTIMATOR_KALMAN;
@@ -179,32 +181,36 @@ def _replay_data(n: int) -> str:
         f"#define REPLAY_N {n}",
         f"#define REPLAY_CONTROLLER {layout.CONTROLLERS.index('backstepping')}",
         f"#define REPLAY_ESTIMATOR {layout.ESTIMATORS.index('kalman')}",
-        "#define REPLAY_ENCODER_COUNTS 360",
+        "#define REPLAY_ENCODER_COUNTS TWR_ENCODER_COUNTS",
         f"#define REPLAY_P {_array(generated.parameter_vector(generated.robot()))}",
         f"#define REPLAY_PITCH_GAINS {_array(pitch)}",
         f"#define REPLAY_YAW_GAINS {_array(yaw)}",
         f"#define REPLAY_E {_array(e)}",
         f"#define REPLAY_AT_REST {_array(imu0)}",
-        f"#define REPLAY_AT_REST_ENC_L {float(enc_l).hex()}",
-        f"#define REPLAY_AT_REST_ENC_R {float(enc_r).hex()}",
+        f"#define REPLAY_AT_REST_ENC_L {int(enc_l)}L",
+        f"#define REPLAY_AT_REST_ENC_R {int(enc_r)}L",
         f"#define REPLAY_COUNTS {{{counts}}}",
         f"#define REPLAY_IMU {{{imu}}}",
         "",
     ])  # fmt: skip
 
 
-def _programs(tmp_path, program: str, extra_sources=(), real="float", flags=()):
+def _programs(
+    tmp_path, program: str, extra_sources=(), real="float", flags=(), directory=None, image=True
+):
     """``program`` (in tests/c, with ``<stem>_data.h`` in tmp_path) built for the host in
-    ``real`` and, in float, as an image for the emulated target: (host, image or None)."""
-    c_dir, runtime_c = generated.artefacts() / "c", runtime_sources()
+    ``real`` and, in float and with ``image``, as an image for the emulated target: (host,
+    image or None); with the generated C of ``directory`` (default: the generated folder)."""
+    c_dir, runtime_c = generated.artefacts(directory) / "c", runtime_sources()
     include = [f"-I{tmp_path}", f"-I{c_dir}", f"-I{runtime_c}", f"-I{C_TESTS}",
                f"-I{C_TESTS / 'mps2'}"]  # fmt: skip
     sources = [str(C_TESTS / program), str(runtime_c / "twr_controller.c"),
                str(c_dir / "twr_generated.c"), *map(str, extra_sources)]  # fmt: skip
     common = ["-std=c99", "-O2", f"-Dcasadi_real={real}", "-ffp-contract=off", *flags, *include]
-    host = tmp_path / f"{Path(program).stem}_{real}"
+    variant = hashlib.sha256(" ".join(flags).encode()).hexdigest()[:8]  # one binary a build
+    host = tmp_path / f"{Path(program).stem}_{real}_{variant}"
     subprocess.run(["gcc", *common, *sources, "-lm", "-o", str(host)], check=True)
-    if real != "float":
+    if real != "float" or not image:
         return host, None
     cc = require_program("arm-none-eabi-gcc", ARM_INSTALL)
     image = tmp_path / f"{Path(program).stem}.elf"
@@ -242,18 +248,47 @@ def test_the_controller_library_on_an_emulated_cortex_m4f_is_the_hosts_float_bui
     assert on_target == on_host
 
 
-def _closed_loop_data(n: int, x0, encoder_counts: int) -> str:
+@pytest.mark.slow
+def test_a_float_build_reads_a_counter_at_a_hundred_million_as_one_at_zero(tmp_path):
+    """The same 1 000 samples with the encoders' counter 10^8 counts on (277 778 turns of
+    360: a robot that has driven 70 km, or a counter that starts anywhere), and wrapping
+    past LONG_MAX: the wheel angles are whole counts from the nearest whole turn, so the
+    float build's voltages are the same bits as at 0, and within 1e-3 V of the double
+    build's."""
+    (tmp_path / "replay_data.h").write_text(_replay_data(1000))
+    # LONG_MAX is 7 more than a multiple of 360 (a 64-bit host): the counts wrap past it.
+    near_wrap = "(LONG_MAX-LONG_MAX%360L)"
+
+    def voltages(real, offset):
+        host, _ = _programs(tmp_path, "replay.c", real=real, flags=[f"-DREPLAY_OFFSET={offset}"],
+                            image=False)  # fmt: skip
+        lines = _output(host).splitlines()
+        assert len(lines) == 1000 and all(line[0] in "01" for line in lines)
+        return lines, np.array([_values(line[2:], 8 if real == "float" else 16) for line in lines])
+
+    (at_zero, _), (far, single), (wrapped, _) = (
+        voltages("float", offset) for offset in ("0L", "100000080L", near_wrap)
+    )
+    assert far == at_zero and wrapped == at_zero
+    _, double = voltages("double", "100000080L")
+    assert np.abs(single - double).max() < 1e-3
+
+
+def _closed_loop_data(n: int, x0, encoder_counts: int, directory=None) -> str:
     """A backstepping robot on the Kalman filter with the default (noisy, biased)
-    sensors: the design, the robot and the noise rows, as exact C initializers."""
+    sensors: the design (of ``directory``), the robot and the noise rows, as exact C
+    initializers."""
     from twr_symbolic import layout, runtime
     from twr_symbolic.runtime import loop
 
+    robot = generated.hardware(directory)  # the loop at the robot's period, supply, driver
     settings = runtime.LoopSettings(
-        controller="backstepping", estimator="kalman", sensors=runtime.Sensors(seed=3)
-    )
-    p = generated.parameter_vector(generated.robot())
-    chosen, noise, mount, bias = loop.estimated_inputs(settings, p, n)
-    pitch, yaw = runtime.controller_gains("backstepping")
+        controller="backstepping", estimator="kalman", sample_period=robot.sample_period,
+        v_max=robot.v_max, driver=robot.driver, sensors=runtime.Sensors(seed=3, imu=robot.sensors),
+    )  # fmt: skip
+    p = generated.parameter_vector(generated.robot(directory), directory)
+    chosen, noise, mount, bias = loop.estimated_inputs(settings, p, n, directory)
+    pitch, yaw = runtime.controller_gains("backstepping", directory)
     rows = ", ".join(_array(row) for row in noise)
     return "\n".join([
         f"#define LOOP_N {n}",
@@ -263,6 +298,8 @@ def _closed_loop_data(n: int, x0, encoder_counts: int) -> str:
         f"#define LOOP_SAMPLE_PERIOD ((casadi_real){settings.sample_period.hex()})",
         f"#define LOOP_SUBSTEPS {settings.substeps}",
         f"#define LOOP_V_MAX ((casadi_real){float(settings.v_max).hex()})",
+        f"#define LOOP_PWM_STEPS {settings.driver.pwm_steps}L",
+        f"#define LOOP_DEADBAND ((casadi_real){float(settings.driver.deadband).hex()})",
         f"#define LOOP_P {_array(p)}",
         f"#define LOOP_PITCH_GAINS {_array(pitch)}",
         f"#define LOOP_YAW_GAINS {_array(yaw)}",
@@ -280,16 +317,17 @@ def _values(line: str, size: int) -> np.ndarray:
     return np.array([struct.unpack(code, bytes.fromhex(word))[0] for word in line.split()])
 
 
-def _closed_loops(tmp_path, encoder_counts: int):
+def _closed_loops(tmp_path, encoder_counts: int, directory=None):
     """The closed loop's output lines in float on the host and on the emulated target,
     and its rows (every 10th sample: state, voltages) in float and in double."""
     x0 = [0.0, 0.25, 0.0, 0.0, 0.0, 0.0]
-    (tmp_path / "closed_loop_data.h").write_text(_closed_loop_data(3000, x0, encoder_counts))
+    data = _closed_loop_data(3000, x0, encoder_counts, directory)
+    (tmp_path / "closed_loop_data.h").write_text(data)
     portable = ["-DTWR_MATH(name)=twr_##name##f", "-include", "portable_math.h"]
     extra = [path for path in library_sources() if path.name != "twr_controller.c"]
     host, image = _programs(tmp_path, "closed_loop.c", [*extra, C_TESTS / "portable_math.c"],
-                            flags=portable)  # fmt: skip
-    double, _ = _programs(tmp_path, "closed_loop.c", extra, real="double")
+                            flags=portable, directory=directory)  # fmt: skip
+    double, _ = _programs(tmp_path, "closed_loop.c", extra, real="double", directory=directory)
     on_host, on_target = _output(host), _output(image, emulated=True)
     single = np.array([_values(line, 8) for line in on_host.splitlines()[:-1]])
     exact = np.array([_values(line, 16) for line in _output(double).splitlines()[:-1]])
@@ -297,20 +335,53 @@ def _closed_loops(tmp_path, encoder_counts: int):
     return on_host, on_target, single, exact
 
 
+@pytest.fixture(scope="module")
+def fine_encoders(tmp_path_factory):
+    """The paper robot designed for encoders of 2^22 counts (the library refuses a design
+    for other encoders than the robot's): its generated folder."""
+    from twr_symbolic.codegen.regenerate import regenerate
+    from twr_symbolic.hardware import Hardware
+    from twr_symbolic.sensor_settings import SensorSettings
+
+    def build(folder):
+        robot = Hardware(sensors=SensorSettings(encoder_counts=1 << 22))
+        regenerate("paper", folder / "generated", hardware=robot, log=lambda line: None)
+
+    return shared_folder(tmp_path_factory, "fine_encoders", build) / "generated"
+
+
+@pytest.mark.slow
+def test_the_hobby_robots_closed_loop_on_an_emulated_cortex_m4f_is_the_hosts(
+    tmp_path, hobby_generated
+):
+    """The controller library at the hobby robot's 500 Hz, 7.4 V, 360 counts, on the
+    simulated robot through its 8-bit PWM and deadband: the emulated target prints the
+    host's float bits, and both balance as the double build does."""
+    require_program("qemu-system-arm", ARM_INSTALL)
+    on_host, on_target, single, exact = _closed_loops(tmp_path, 360, hobby_generated)
+    assert on_target == on_host
+    assert np.abs(single[:, -2:]).max() <= np.float32(7.4) and abs(single[-1, 1]) < 0.01
+    # Float against double: a rounding that flips an encoder count or a PWM step moves the
+    # run (as with 360 counts below), the tilt by at most about a degree.
+    assert np.abs(single[:, 1] - exact[:, 1]).max() < 0.02
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("encoder_counts", [360, 1 << 22])
 def test_the_whole_closed_loop_on_an_emulated_cortex_m4f_is_the_hosts_float_build(
-    tmp_path, encoder_counts
+    tmp_path, encoder_counts, request
 ):
     """3 s of the controller library (Kalman filter, backstepping) on the simulated
     robot (exact plant, RK4, noisy biased sensors) in float, from a 0.25 rad tilt: the
     emulated Cortex-M4F prints the host's bits (every 10th sample's state and voltages,
     and the last state), with the plant's sines from portable_math.c (the C libraries'
-    sinf differ by an ulp). Against the double loop: with fine encoders (2^22 counts)
-    float stays within 1e-5 rad of tilt; with 360 counts a rounding that flips one
-    count (17 mrad of wheel angle) moves the run by more, still within 0.6 deg."""
+    sinf differ by an ulp). Against the double loop: with fine encoders (2^22 counts, and
+    the Kalman filter designed for them, which trusts them the more) float stays within
+    3e-4 rad of tilt and 0.02 V; with 360 counts a rounding that flips one count (17 mrad
+    of wheel angle) moves the run by more, still within 0.6 deg."""
     require_program("qemu-system-arm", ARM_INSTALL)
-    on_host, on_target, single, exact = _closed_loops(tmp_path, encoder_counts)
+    directory = None if encoder_counts == 360 else request.getfixturevalue("fine_encoders")
+    on_host, on_target, single, exact = _closed_loops(tmp_path, encoder_counts, directory)
     assert len(on_host.splitlines()) == 301
     assert on_target == on_host
     deviation = np.abs(single - exact).max(axis=0)
@@ -318,7 +389,7 @@ def test_the_whole_closed_loop_on_an_emulated_cortex_m4f_is_the_hosts_float_buil
     if encoder_counts == 360:
         tolerance = [0.05, 0.01, 0.5, 0.2, 1e-6, 1e-6, 2e-3, 1e-6, 0.3, 0.3]
     else:
-        tolerance = [2e-4, 1e-5, 5e-4, 2e-4, 1e-6, 1e-6, 1e-5, 1e-6, 5e-4, 5e-4]
+        tolerance = [1e-3, 3e-4, 2e-2, 1e-2, 1e-6, 1e-6, 5e-5, 1e-6, 2e-2, 2e-2]
     assert np.all(deviation <= tolerance), deviation
 
 

@@ -37,11 +37,14 @@ def test_only_the_make_blocks_are_skipped():
         assert all(line.startswith("make ") for line in commands), block.code
 
 
-def test_the_toml_example_is_the_shipped_one():
-    """The robot the README shows is ``examples/tall.toml``, byte for byte."""
+def test_the_toml_examples_are_the_shipped_ones():
+    """The robot the README shows is ``examples/tall.toml``, byte for byte, and the
+    hardware tables it shows are ``examples/hobby.toml``'s."""
     shown = [b.code for b in extract_from_file(README) if b.syntax == "toml"]
     assert (ROOT / "examples" / "tall.toml").read_text() in shown
-    tomllib.loads(shown[0])
+    assert shown[1] in (ROOT / "examples" / "hobby.toml").read_text()
+    for text in shown:
+        tomllib.loads(text)
 
 
 @pytest.fixture(scope="module")

@@ -10,10 +10,11 @@ import ctypes
 
 import numpy as np
 import pytest
-from helpers import MUJOCO_INSTALL, require
+from helpers import MUJOCO_INSTALL, require, simulated_board
 
 from twr_symbolic import generated, layout, runtime
-from twr_symbolic.runtime import cloop
+from twr_symbolic.hardware import Driver
+from twr_symbolic.runtime import cloop, sample
 from twr_symbolic.studies import scenarios
 
 _real_p = ctypes.POINTER(ctypes.c_double)
@@ -25,49 +26,6 @@ DURATION = 1.5
 
 def _pointer(array: np.ndarray):
     return array.ctypes.data_as(_real_p)
-
-
-def _board(x0, yd, phid, settings: runtime.LoopSettings, gains) -> dict:
-    """The controller library on the simulated board (``twr_sim_run``) for the run the
-    other engines take: the design robot's plant, the recorded design, the same noise."""
-    lib = cloop.library()
-    lib.twr_sim_run.restype = ctypes.c_long
-    n = len(yd)
-    p = generated.parameter_vector(generated.robot())
-    sensors = settings.sensors
-    estimated = settings.estimator != "none"
-    if estimated:
-        chosen, noise, mount, bias = runtime.estimated_inputs(settings, p, n)
-        constants, counts = chosen.constants, sensors.estimated_counts()
-    else:
-        noise = sensors.noise_rows(n, settings.sample_period, "none")
-        constants, counts = np.zeros(1), sensors.encoder_counts
-        mount, bias = np.zeros(len(layout.MOUNT)), np.zeros(len(layout.SENSOR_BIAS))
-    arrays = [np.ascontiguousarray(a, dtype=float) for a in (p, *gains, constants, mount, bias)]
-    p, pitch, yaw, constants, mount, bias = arrays
-    robot = Settings(
-        plant=layout.PLANTS.index(settings.plant), sample_period=settings.sample_period,
-        substeps=settings.substeps, p=_pointer(p), encoder_counts=counts, delay=sensors.delay,
-        mount=_pointer(mount), sensor_bias=_pointer(bias),
-    )  # fmt: skip
-    config = Config(
-        controller=layout.CONTROLLERS.index(settings.controller),
-        estimator=layout.ESTIMATORS.index(settings.estimator), p=_pointer(p),
-        pitch_gains=_pointer(pitch), yaw_gains=_pointer(yaw),
-        estimator_constants=_pointer(constants) if estimated else None, encoder_counts=counts,
-        v_max=settings.v_max,
-    )  # fmt: skip
-    states, voltages = np.zeros((n + 1, len(layout.LOOP_STATE))), np.zeros((n, 2))
-    yd, phid, x0 = (np.ascontiguousarray(a, dtype=float) for a in (yd, phid, x0))
-    statuses, fell = np.zeros(n, dtype=ctypes.c_int), ctypes.c_int(0)
-    done = lib.twr_sim_run(
-        ctypes.byref(robot), ctypes.byref(config), ctypes.c_long(n), _pointer(x0),
-        _pointer(yd), _pointer(phid), _pointer(np.ascontiguousarray(noise)), _pointer(states),
-        _pointer(voltages), statuses.ctypes.data_as(ctypes.POINTER(ctypes.c_int)), None,
-        ctypes.byref(fell),
-    )  # fmt: skip
-    assert done == n and not fell.value
-    return {"x": states[:, :6], "v": voltages, "statuses": statuses}
 
 
 def _engines(settings: runtime.LoopSettings, controller: str) -> dict[str, dict]:
@@ -83,21 +41,30 @@ def _engines(settings: runtime.LoopSettings, controller: str) -> dict[str, dict]
         "C loop": cloop.run(x0, yd, phid, settings, robot, gains),
     }
     engines = {name: {"x": run.x, "v": run.v} for name, run in runs.items()}
-    engines["simulated board"] = _board(x0, yd, phid, settings, gains)
+    engines["simulated board"] = simulated_board(x0, yd, phid, settings, gains)
     return engines
 
 
+DRIVER = Driver(pwm_steps=255, deadband=0.05)  # an 8-bit PWM; 5 % of the duty turns nothing
+
+
 @pytest.mark.parametrize(
-    ("controller", "estimator", "sensors"),
+    ("controller", "estimator", "sensors", "driver"),
     [
-        ("lqr", "none", runtime.Sensors(encoder_counts=360, gyro_noise=0.02, delay=2, seed=11)),
-        ("backstepping", "kalman", runtime.Sensors(seed=11)),
-        ("lqr", "ekf", runtime.Sensors(seed=12)),
+        ("lqr", "none", runtime.Sensors(encoder_counts=360, gyro_noise=0.02, delay=2, seed=11),
+         Driver()),
+        ("backstepping", "kalman", runtime.Sensors(seed=11), Driver()),
+        ("lqr", "ekf", runtime.Sensors(seed=12), Driver()),
+        ("backstepping", "kalman", runtime.Sensors(seed=13), DRIVER),
+        ("lqr", "none", runtime.Sensors(encoder_counts=360, delay=1, seed=13), DRIVER),
     ],
-    ids=["true state, delayed", "kalman", "ekf"],
-)
-def test_every_engine_runs_the_same_sample(controller, estimator, sensors):
-    settings = runtime.LoopSettings(controller=controller, estimator=estimator, sensors=sensors)
+    ids=["true state, delayed", "kalman", "ekf", "kalman, PWM and deadband",
+         "true state, PWM and deadband"],
+)  # fmt: skip
+def test_every_engine_runs_the_same_sample(controller, estimator, sensors, driver):
+    settings = runtime.LoopSettings(
+        controller=controller, estimator=estimator, sensors=sensors, driver=driver
+    )
     engines = _engines(settings, controller)
     reference = engines.pop("casadi")
     for name, run in engines.items():
@@ -110,6 +77,34 @@ def test_every_engine_runs_the_same_sample(controller, estimator, sensors):
         scenarios.design_parameters()), runtime.LoopSettings(controller=controller),
         generated.robot(), runtime.controller_gains(controller))  # fmt: skip
     assert np.abs(clean.v - reference["v"]).max() > 1e-3
+
+
+def test_the_driver_applies_the_duty_rounded_to_its_steps_less_its_deadband():
+    """By hand, on an 8 V supply: 1 V is a duty of 0.125, 31.875 of 255 steps, rounded to
+    32; less the deadband 0.05 that is 0.0754902, 0.603922 V. 0.3 V (0.0375, 9.5625 → 10
+    steps, 0.0392) is inside the deadband: nothing."""
+    applied = np.array(sample.driver_function(DRIVER, 8.0)([1.0, -0.3])).ravel()
+    np.testing.assert_allclose(applied, [(32 / 255 - 0.05) * 8, 0.0], rtol=1e-15, atol=1e-15)
+    assert sample.driven(np.array([1.0, -0.3]), Driver(), 8.0).tolist() == [1.0, -0.3]
+
+
+def test_the_deadband_costs_the_loop_and_the_steps_show_in_the_applied_voltage():
+    """Through the driver the plant gets less than commanded: the same balance, on the same
+    noise, ends elsewhere than on an ideal driver; without a deadband, an 8-bit PWM only
+    rounds (the run stays within a few millivolts of the ideal one)."""
+    x0 = np.array([0.0, 0.1, 0, 0, 0, 0])
+    n = 1500
+    yd, phid = np.zeros((n, 5)), np.zeros((n, 3))
+    robot, gains = generated.robot(), runtime.controller_gains("lqr")
+
+    def run(driver):
+        return cloop.run(x0, yd, phid, runtime.LoopSettings(controller="lqr", driver=driver),
+                         robot, gains)  # fmt: skip
+
+    ideal, stepped, dead = run(Driver()), run(Driver(pwm_steps=255)), run(DRIVER)
+    assert all(r.status == "ok" for r in (ideal, stepped, dead))
+    assert 0 < np.abs(stepped.v - ideal.v).max() < 0.1
+    assert np.abs(dead.x[-1] - ideal.x[-1]).max() > 1e-3
 
 
 def test_a_late_reading_reaches_the_library_as_it_would_a_firmware():
@@ -136,8 +131,8 @@ def test_mujocos_sample_is_the_librarys_on_its_own_readings():
     assert tr.status == "ok" and tr.readings is not None
     lib = cloop.library()
     lib.twr_controller_init.argtypes = [ctypes.c_void_p, ctypes.POINTER(Config)]
-    lib.twr_controller_start.argtypes = [ctypes.c_void_p, _real_p, ctypes.c_double,
-                                         ctypes.c_double]  # fmt: skip
+    lib.twr_controller_start.argtypes = [ctypes.c_void_p, _real_p, ctypes.c_long,
+                                         ctypes.c_long]  # fmt: skip
     lib.twr_controller_step.argtypes = [ctypes.c_void_p, ctypes.POINTER(Measurement), _real_p,
                                         _real_p, _real_p]  # fmt: skip
     p = generated.parameter_vector(generated.robot())
@@ -149,6 +144,7 @@ def test_mujocos_sample_is_the_librarys_on_its_own_readings():
                     estimator=layout.ESTIMATORS.index("kalman"), p=_pointer(p),
                     pitch_gains=_pointer(pitch), yaw_gains=_pointer(yaw),
                     estimator_constants=_pointer(e), encoder_counts=counts,
+                    sample_period=settings.sample_period,
                     v_max=settings.v_max)  # fmt: skip
     record = ctypes.create_string_buffer(1 << 16)
     assert lib.twr_controller_init(record, ctypes.byref(config)) == 0
@@ -160,7 +156,7 @@ def test_mujocos_sample_is_the_librarys_on_its_own_readings():
     for name in ("acc_x", "acc_z"):
         imu[name] += bias[layout.IMU.index(name)] + noise[0, layout.NOISE.index(name)]
     start = np.array([imu[name] for name in layout.IMU])
-    assert lib.twr_controller_start(record, _pointer(start), 0.0, 0.0) == 0
+    assert lib.twr_controller_start(record, _pointer(start), 0, 0) == 0
     q = 2 * np.pi / counts
     yd, phid = (np.ascontiguousarray(a) for a in (tr.yd, tr.phid))
     y = {name: tr.readings[:, i] for i, name in enumerate(layout.MEASUREMENTS)}

@@ -50,8 +50,9 @@ static int configure(twr_controller *c, int controller, int estimator) {
   config.pitch_gains = controller == TWR_LQR ? LQR_PITCH : BS_PITCH;
   config.yaw_gains = controller == TWR_LQR ? LQR_YAW : BS_YAW;
   config.estimator_constants = e[estimator];
-  config.encoder_counts = 360;
-  config.v_max = TWR_DEFAULT_V_MAX;
+  config.sample_period = TWR_SAMPLE_PERIOD;
+  config.encoder_counts = TWR_ENCODER_COUNTS;
+  config.v_max = TWR_V_MAX;
   if (twr_controller_init(c, &config) != TWR_OK) return 0;
   return estimator == TWR_ESTIMATOR_NONE || twr_controller_start(c, at_rest, 0, 0) == TWR_OK;
 }

@@ -18,6 +18,7 @@ The package reads like the pipeline; each floor uses only the floors below it
 
 and, shared by all of them, at the bottom: ``log_format`` (the robot log's columns and
 metadata), ``outputs`` (output files, strict JSON), ``compiler`` (the strict C build),
+``hardware`` (the robot's sample period, supply and sensors, from its file),
 ``sensor_settings`` (the sensors' noise, biases and mount), ``parameters`` (numeric
 parameter sets, presets, TOML files), ``errors``, and ``layout`` (the contract between
 generated code and runtime). ``docs/extending.md`` says where a new plant form,

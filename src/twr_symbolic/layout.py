@@ -36,6 +36,7 @@ __all__ = [
     "ESTIMATE_RECORD",
     "ESTIMATORS",
     "ESTIMATOR_CONSTANTS",
+    "ESTIMATOR_PERIOD_SLOT",
     "FALL_ANGLE",
     "GAIN_SLOT",
     "GENERATED",
@@ -175,6 +176,12 @@ ESTIMATOR_CONSTANTS: dict[str, tuple[tuple[str, tuple[int, ...]], ...]] = {
 }  # fmt: skip
 
 
+#: Every estimator's constants start with the sample period they were designed for:
+#: its slot in e (what a loop and the controller library check against their period).
+ESTIMATOR_PERIOD_SLOT = 0
+assert all(c[ESTIMATOR_PERIOD_SLOT] == ("h", ()) for c in ESTIMATOR_CONSTANTS.values())
+
+
 def estimator_constant_slices(estimator: str) -> dict[str, tuple[slice, tuple[int, ...]]]:
     """Where each constant of ``estimator`` lies in e: name → (slice, shape)."""
     slices, start = {}, 0
@@ -248,7 +255,9 @@ LOOP_SETTINGS: tuple[Field, ...] = (
     Field("controller", "int", "TWR_LQR (gains = K) or TWR_BACKSTEPPING (gains = c)"),
     Field("sample_period", "real", "h [s]"),
     Field("substeps", "int", "RK4 steps per sample, >= 1"),
-    Field("v_max", "real", "saturation of each motor voltage [V]"),
+    Field("v_max", "real", "saturation of each motor voltage [V]: the supply"),
+    Field("pwm_steps", "long", "the motor driver's duty steps from 0 to full; 0: continuous"),
+    Field("deadband", "real", "the smallest duty that turns a wheel, in [0, 1)"),
     Field("p", "array", "TWR_N_PARAMETERS plant parameters, in TWR_P_* order"),
     Field("pitch_gains", "array", "TWR_N_PITCH_GAINS"),
     Field("yaw_gains", "array", "TWR_N_YAW_GAINS"),
@@ -270,8 +279,9 @@ CONTROLLER_CONFIG: tuple[Field, ...] = (
     Field("pitch_gains", "array", "TWR_N_PITCH_GAINS"),
     Field("yaw_gains", "array", "TWR_N_YAW_GAINS"),
     Field("estimator_constants", "array", "e of the estimator (the manifest's), or NULL for NONE"),
-    Field("encoder_counts", "long", "counts per wheel revolution, >= 1"),
-    Field("v_max", "real", "[V] > 0"),
+    Field("sample_period", "real", "[s] the period the library runs at: the design's"),
+    Field("encoder_counts", "long", "counts per wheel revolution: the design's"),
+    Field("v_max", "real", "[V] the supply: the design's"),
 )
 #: ``twr_measurement`` in C: one sample's readings as a firmware has them, the encoders
 #: in whole counts relative to the body, the IMU (``IMU``) in SI units.

@@ -33,6 +33,16 @@ A user file is TOML::
 
 The derived parameters (J_w, L, J_psi, J_phi, J_roll, J_wd) are recomputed from the final
 primary values unless the file gives them.
+
+The model takes K_t and J_m on the motor's side of the gearbox and K_b on the wheel's
+(the paper's convention; with n = 1 the sides are the same). A motor's data sheet gives
+both constants at the motor: say so, and the file's K_b is multiplied by n::
+
+    [motor]
+    constants = "motor"       # or "wheel" (at the output shaft), default "paper"
+
+The other tables of a robot file (its sample period, supply and sensors) are
+:mod:`twr_symbolic.hardware`'s.
 """
 
 from __future__ import annotations
@@ -53,9 +63,12 @@ from . import layout
 from .errors import InputError
 
 __all__ = [
+    "DEFAULT_MOTOR_SIDE",
     "DEFAULT_PRESET",
     "DERIVED",
     "DESCRIPTIONS",
+    "HARDWARE_TABLES",
+    "MOTOR_SIDES",
     "NAMES",
     "NONNEGATIVE",
     "PLAUSIBLE",
@@ -66,6 +79,9 @@ __all__ = [
     "digest",
     "from_mapping",
     "load",
+    "model_motor_constants",
+    "motor_side",
+    "read",
 ]
 
 #: Parameter names, in the order of :meth:`Parameters.as_vector`.
@@ -317,6 +333,34 @@ def from_mapping(
     return Parameters(**{name: resolved[name] for name in NAMES}, source=where)
 
 
+#: The robot file's tables besides ``[parameters]``: the robot's electronics and timing,
+#: which :mod:`twr_symbolic.hardware` reads (this module ignores them).
+HARDWARE_TABLES: tuple[str, ...] = ("timing", "supply", "driver", "sensors")
+
+#: On which side of the gearbox a file's motor constants K_t, K_b, J_m are given
+#: (``[motor] constants``), and what that means for the model's values.
+MOTOR_SIDES: dict[str, str] = {
+    "paper": "K_t and J_m at the motor, K_b at the wheel (the model's own convention: "
+    "torque n K_t i, back-EMF K_b (θ̇ − ψ̇), rotor energy ½ n² J_m (θ̇ − ψ̇)²)",
+    "motor": "K_t, K_b and J_m at the motor, as a motor's data sheet gives them: the "
+    "model's K_b is n K_b",
+    "wheel": "K_t, K_b and J_m at the gearbox's output shaft, as a gear motor's data sheet "
+    "gives them: the model's K_t is K_t / n and J_m is J_m / n²",
+}
+DEFAULT_MOTOR_SIDE = "paper"
+
+
+def model_motor_constants(given: Mapping[str, float], n: float, side: str) -> dict[str, float]:
+    """The model's K_t, K_b, J_m (those of them ``given``) from constants given on ``side``
+    (:data:`MOTOR_SIDES`) of a gearbox of ratio n."""
+    scale = {
+        "paper": {},
+        "motor": {"K_b": n},
+        "wheel": {"K_t": 1 / n, "J_m": 1 / n**2},
+    }[side]
+    return {name: value * scale.get(name, 1.0) for name, value in given.items()}
+
+
 def load(spec: str | Path = DEFAULT_PRESET) -> Parameters:
     """Parameters from a preset name (``"paper"``, ``"table-i"``) or a TOML file path.
 
@@ -324,20 +368,26 @@ def load(spec: str | Path = DEFAULT_PRESET) -> Parameters:
     ----------
     spec
         A key of :data:`PRESETS`, or the path of a TOML file with an optional
-        ``preset = "..."`` and a ``[parameters]`` table.
+        ``preset = "..."``, a ``[parameters]`` table and the tables of
+        :data:`HARDWARE_TABLES` (read by :func:`twr_symbolic.hardware.load`).
 
     Raises
     ------
     ParameterError
         With one message naming the file, the field and the rule broken.
     """
+    return read(spec)[0]
+
+
+def read(spec: str | Path = DEFAULT_PRESET) -> tuple[Parameters, dict]:
+    """:func:`load`'s parameters, and the file's whole TOML document (``{}`` for a preset)."""
     if not isinstance(spec, (str, Path)):
         raise ParameterError(
             f"parameters: expected a preset name or a TOML file path, got {spec!r}"
         )
     text = str(spec)
     if isinstance(spec, str) and text in PRESETS:
-        return from_mapping({}, preset=text)
+        return from_mapping({}, preset=text), {}
     path = Path(spec)
     if isinstance(spec, Path) and not path.exists():
         hint = f"; the preset is the string {text!r}" if text in PRESETS else ""
@@ -355,11 +405,13 @@ def load(spec: str | Path = DEFAULT_PRESET) -> Parameters:
         document = tomllib.loads(raw.decode("utf-8"))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise ParameterError(f"{text}: not valid TOML: {exc}") from None
-    unknown = sorted(set(document) - {"preset", "parameters"})
+    known = ("preset", "parameters", "motor", *HARDWARE_TABLES)
+    unknown = sorted(set(document) - set(known))
     if unknown:
+        tables = ", ".join(f"[{name}]" for name in known[1:])
         raise ParameterError(
-            f"{text}: unknown top-level key {unknown[0]!r} "
-            "(expected 'preset' and a [parameters] table)"
+            f"{text}: unknown top-level key {unknown[0]!r} (expected 'preset' and the tables "
+            f"{tables})"
         )
     preset = document.get("preset", DEFAULT_PRESET)
     if not isinstance(preset, str):
@@ -367,7 +419,32 @@ def load(spec: str | Path = DEFAULT_PRESET) -> Parameters:
     table = document.get("parameters", {})
     if not isinstance(table, dict):
         raise ParameterError(f"{text}: 'parameters' must be a table ([parameters])")
-    return from_mapping(table, preset=preset, source=text)
+    side = motor_side(document, text)
+    if side != DEFAULT_MOTOR_SIDE and preset in PRESETS:
+        given = {
+            k: _check_value(k, v, text) for k, v in table.items() if k in ("K_t", "K_b", "J_m")
+        }
+        n = _check_value("n", table.get("n", PRESETS[preset].primary["n"]), text)
+        table = {**table, **model_motor_constants(given, n, side)}
+    return from_mapping(table, preset=preset, source=text), document
+
+
+def motor_side(document: Mapping, where: str) -> str:
+    """The side of the gearbox a robot file gives its motor constants on (``[motor]
+    constants``, one of :data:`MOTOR_SIDES`; default :data:`DEFAULT_MOTOR_SIDE`)."""
+    motor = document.get("motor", {})
+    if not isinstance(motor, dict):
+        raise ParameterError(f"{where}: 'motor' must be a table ([motor])")
+    unknown = sorted(set(motor) - {"constants"})
+    if unknown:
+        raise ParameterError(f"{where}: [motor] has no field {unknown[0]!r} (known: constants)")
+    side = motor.get("constants", DEFAULT_MOTOR_SIDE)
+    if side not in MOTOR_SIDES:
+        raise ParameterError(
+            f"{where}: [motor] constants must be one of {', '.join(map(repr, MOTOR_SIDES))} "
+            f"(the side of the gearbox K_t, K_b and J_m are given on), got {side!r}"
+        )
+    return side
 
 
 def recorded(values: Mapping[str, object], label: str) -> Parameters:

@@ -6,8 +6,9 @@ import json
 
 import numpy as np
 
-from . import __version__, parameters
+from . import __version__, hardware, parameters
 from .design.controllers import ControllerDesign, design_controllers
+from .hardware import Hardware
 from .model import linearization, mechanics
 from .model.mechanics import STATE_NAMES
 from .parameters import Parameters
@@ -38,7 +39,11 @@ def _lqr(design) -> dict:
     return out
 
 
-def build(params: Parameters, design: ControllerDesign | None = None) -> dict:
+def build(
+    params: Parameters,
+    design: ControllerDesign | None = None,
+    robot_hardware: Hardware | None = None,
+) -> dict:
     """The report for ``params`` (what ``twr-symbolic report --json`` prints).
 
     Parameters
@@ -47,6 +52,9 @@ def build(params: Parameters, design: ControllerDesign | None = None) -> dict:
         Parameter set, e.g. ``parameters.load("paper")``.
     design
         The controller designs (default: :func:`design_controllers` with defaults).
+    robot_hardware
+        The robot's sample period, supply and sensors (default: the defaults), under
+        ``hardware`` with the IMU's mount resolved on the body.
 
     Returns
     -------
@@ -58,7 +66,8 @@ def build(params: Parameters, design: ControllerDesign | None = None) -> dict:
         counterparts under ``lqr.yaw`` and ``backstepping.yaw``, the sampled LQR under
         ``lqr.sampled``, with the parameters, state order and version.
     """
-    design = design or design_controllers(params)
+    robot_hardware = (robot_hardware or Hardware()).mounted(params)
+    design = design or design_controllers(params, sample_period=robot_hardware.sample_period)
     linear = design.linear
     flat = design.flat.numeric()
     pitch_error = np.array(
@@ -75,6 +84,14 @@ def build(params: Parameters, design: ControllerDesign | None = None) -> dict:
         "version": __version__,
         "robot": {"source": params.label, "parameter_hash": params.digest()},
         "parameters": params.as_dict(),
+        "hardware": robot_hardware.recorded(),
+        "motor": {
+            "constants": robot_hardware.motor_constants,
+            # eqs. (13)-(17): the wheel's torque per volt and its damping, relative to the body
+            "torque_per_volt": params.n * params.K_t / params.R_m,
+            "back_emf_damping": params.n * params.K_t * params.K_b / params.R_m,
+            "reflected_rotor_inertia": params.n**2 * params.J_m,
+        },
         "state_order": list(STATE_NAMES),
         "pitch": {
             "state": list(STATE_NAMES[:4]),
@@ -126,6 +143,33 @@ def _matrix_lines(name: str, rows: list, state: list[str], width: int = 12) -> l
     return lines
 
 
+def _hardware_lines(recorded: dict) -> list[str]:
+    sensors = recorded["sensors"]
+    rows = [
+        ("sample_period", recorded["sample_period"], "s", "the control loop's period"),
+        ("v_max", recorded["v_max"], "V", "the supply: the most a motor is driven with"),
+        *(
+            (name, recorded["driver"][name], unit, "")
+            for name, unit in hardware.UNITS["driver"].items()
+        ),
+        *((name, sensors[name], unit, "") for name, unit in hardware.UNITS["sensors"].items()),
+    ]
+    return [
+        f"  {name:<22} {value:12.6g} {unit:<16} {what}".rstrip() for name, value, unit, what in rows
+    ]
+
+
+def _motor_lines(motor: dict) -> list[str]:
+    rows = (
+        ("torque per volt", "n K_t / R_m", motor["torque_per_volt"], "N m/V"),
+        ("back-EMF damping", "n K_t K_b / R_m", motor["back_emf_damping"], "N m s/rad (and f_m)"),
+        ("rotor, reflected", "n² J_m", motor["reflected_rotor_inertia"], "kg m^2"),
+    )
+    return [
+        f"  {what:<17} {formula:<16} {value:12.6g} {unit}" for what, formula, value, unit in rows
+    ]
+
+
 def to_text(report: dict) -> str:
     """A readable summary for the terminal."""
     values, robot = report["parameters"], report["robot"]
@@ -139,6 +183,13 @@ def to_text(report: dict) -> str:
             f"  {name:<6} {value:12.6g} {units[name]:<10} {parameters.DESCRIPTIONS[name]}"
             for name, value in values.items()
         ),
+        "",
+        "Hardware (the robot file's [timing], [supply], [driver], [sensors]):",
+        *_hardware_lines(report["hardware"]),
+        "",
+        f"Motors, per wheel, relative to the body (constants given: "
+        f"{parameters.MOTOR_SIDES[report['motor']['constants']]}):",
+        *_motor_lines(report["motor"]),
         "",
         "Linearized at the upright equilibrium (the exact and paper forms agree, and the",
         "controllers are designed on it; the rigid form differs only in the yaw inertia,",

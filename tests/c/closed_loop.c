@@ -31,6 +31,9 @@ int main(void) {
   robot.plant = TWR_PLANT_EXACT;
   robot.sample_period = LOOP_SAMPLE_PERIOD;
   robot.substeps = LOOP_SUBSTEPS;
+  robot.v_max = LOOP_V_MAX;
+  robot.pwm_steps = LOOP_PWM_STEPS;
+  robot.deadband = LOOP_DEADBAND;
   robot.p = p;
   robot.encoder_counts = LOOP_ENCODER_COUNTS;
   robot.mount = mount;
@@ -41,6 +44,7 @@ int main(void) {
   config.pitch_gains = pitch;
   config.yaw_gains = yaw;
   config.estimator_constants = e;
+  config.sample_period = LOOP_SAMPLE_PERIOD;
   config.encoder_counts = LOOP_ENCODER_COUNTS;
   config.v_max = LOOP_V_MAX;
   done = twr_sim_run(&robot, &config, LOOP_N, x0, &yd[0][0], &phid[0][0], &noise[0][0],

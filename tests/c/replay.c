@@ -3,9 +3,18 @@
  * emulated Cortex-M4F (QEMU mps2-an386, output by semihosting), so that the two float
  * builds can be compared bit for bit. replay_data.h (written by the test) holds the
  * design and the readings. */
+#include <limits.h>
+
 #include "bits.h"
 #include "replay_data.h"
 #include "twr_controller.h"
+#include "twr_defaults.h"
+
+/* Added to every count (in unsigned arithmetic: a counter that wraps as a long does). */
+#ifndef REPLAY_OFFSET
+#define REPLAY_OFFSET 0L
+#endif
+#define SHIFTED(count) ((long)((unsigned long)(count) + (unsigned long)(REPLAY_OFFSET)))
 
 int main(void) {
   static const casadi_real p[TWR_N_PARAMETERS] = REPLAY_P;
@@ -26,16 +35,18 @@ int main(void) {
   config.pitch_gains = pitch;
   config.yaw_gains = yaw;
   config.estimator_constants = e;
+  config.sample_period = TWR_SAMPLE_PERIOD;
   config.encoder_counts = REPLAY_ENCODER_COUNTS;
-  config.v_max = TWR_DEFAULT_V_MAX;
+  config.v_max = TWR_V_MAX;
   if (twr_controller_init(&c, &config) != TWR_OK) return 3;
-  if (twr_controller_start(&c, at_rest, REPLAY_AT_REST_ENC_L, REPLAY_AT_REST_ENC_R) != TWR_OK)
+  if (twr_controller_start(&c, at_rest, SHIFTED(REPLAY_AT_REST_ENC_L),
+                           SHIFTED(REPLAY_AT_REST_ENC_R)) != TWR_OK)
     return 4;
   for (k = 0; k < REPLAY_N; ++k) {
     twr_measurement m;
     int status;
-    m.enc_l = counts[k][0];
-    m.enc_r = counts[k][1];
+    m.enc_l = SHIFTED(counts[k][0]);
+    m.enc_r = SHIFTED(counts[k][1]);
     m.gyro_y = imu[k][0];
     m.acc_x = imu[k][1];
     m.acc_z = imu[k][2];

@@ -28,8 +28,9 @@ static void board_init(void) {
   twr_loop_settings settings;
   memset(&settings, 0, sizeof settings);
   settings.plant = TWR_PLANT_EXACT;
-  settings.sample_period = TWR_DEFAULT_SAMPLE_PERIOD;
+  settings.sample_period = TWR_SAMPLE_PERIOD;
   settings.substeps = TWR_DEFAULT_SUBSTEPS;
+  settings.v_max = TWR_V_MAX; /* an ideal driver on the robot's supply */
   settings.p = p;
   settings.encoder_counts = ENCODER_COUNTS;
   settings.mount = mount;

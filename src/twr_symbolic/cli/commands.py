@@ -10,6 +10,7 @@ The symbolic side is imported only when a command needs it, so that ``simulate``
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import importlib.util
 import sys
 from pathlib import Path
@@ -69,7 +70,7 @@ def _folder(args: argparse.Namespace) -> Path:
     if not request.is_current(wanted, folder):
         from ..codegen.regenerate import regenerate
 
-        regenerate(wanted.params, folder, wanted.options, if_stale=True)
+        regenerate(wanted.params, folder, wanted.options, if_stale=True, hardware=wanted.hardware)
     return Path(folder)
 
 
@@ -95,8 +96,9 @@ _IMU_OPTIONS = {
 }
 
 
-def _imu(args: argparse.Namespace) -> SensorSettings:
-    """The simulated sensors an estimator reads, from the options given."""
+def _imu(args: argparse.Namespace, robot: SensorSettings | None = None) -> SensorSettings:
+    """The simulated sensors an estimator reads: the robot's (``robot``, else the
+    defaults) with the options given."""
     given = {
         field: getattr(args, o) for o, field in _IMU_OPTIONS.items() if getattr(args, o) is not None
     }
@@ -115,7 +117,16 @@ def _imu(args: argparse.Namespace) -> SensorSettings:
             "--gyro-noise is the noise on the true pitch rate without an estimator; with "
             "--estimator the gyro's noise is --gyro-noise-density"
         )
-    return SensorSettings(**given)
+    return dataclasses.replace(robot or SensorSettings(), **given)
+
+
+def _timing(args: argparse.Namespace, folder: Path) -> dict:
+    """sample_period and v_max: given, else the robot's (the folder's hardware)."""
+    robot = artefacts.hardware(folder)
+    return {
+        "sample_period": robot.sample_period if args.sample_period is None else args.sample_period,
+        "v_max": robot.v_max if args.v_max is None else args.v_max,
+    }
 
 
 def _report(args: argparse.Namespace) -> None:
@@ -125,8 +136,8 @@ def _report(args: argparse.Namespace) -> None:
     folder = args.generated if args.generated is not None else default_folder()
     wanted = request.request(args.params, _overrides(args), folder)
     design = wanted.design()
-    result = report.build(wanted.params, design)
-    warnings = design.warnings()
+    result = report.build(wanted.params, design, wanted.hardware)
+    warnings = design.warnings(wanted.hardware.v_max)
     if args.json:
         print(outputs.to_json({**result, "warnings": warnings}, indent=2, sort_keys=True))
     else:
@@ -159,21 +170,26 @@ def _simulate(args: argparse.Namespace) -> None:
                              "simulates no IMU to log")  # fmt: skip
         if args.write_log.is_dir():
             raise InputError(f"--write-log {args.write_log} is a folder, not a file")
+    _imu(args)  # its options checked before a regeneration
     folder = _folder(args)
     plant = None if args.plant_params is None else parameters.load(args.plant_params)
     sensors = runtime.Sensors(
         seed=args.seed,
-        imu=_imu(args),
+        imu=_imu(args, artefacts.hardware(folder).sensors),
         **_loop_options(args, {"gyro_noise": 0.0, "encoder_counts": 0, "delay": 0}),
     )
+    timing = _timing(args, folder)
     max_samples = MAX_SAMPLES
     if args.max_duration is not None:
         longest = number_setting("max_duration", args.max_duration, 0.0, unit="s", low_open=True)
-        max_samples = max(1, round(longest / runtime.DEFAULT_SAMPLE_PERIOD))
+        period = number_setting(
+            "sample_period", timing["sample_period"], 0.0, unit="s", low_open=True
+        )
+        max_samples = max(1, round(longest / period))
     result = scenarios.simulate(
         args.scenario, args.controller, args.plant, psi0=args.psi0, duration=args.duration,
-        backend=args.backend, engine=args.engine, params=plant, v_max=args.v_max,
-        sensors=sensors, estimator=args.estimator, directory=folder, max_samples=max_samples,
+        backend=args.backend, engine=args.engine, params=plant, sensors=sensors,
+        estimator=args.estimator, directory=folder, max_samples=max_samples, **timing,
     )  # fmt: skip
     summary = {**result.summary(), "artefacts": artefacts.provenance(folder)}
     if args.write_log is not None:
@@ -201,6 +217,7 @@ def _simulate(args: argparse.Namespace) -> None:
     reads = "" if args.estimator == "none" else f", {args.estimator} estimator"
     print(f"{args.scenario}, {args.controller}, {args.plant} plant{reads}: {status}")
     print(f"  {robots.describe(result.robots)}")
+    print(f"  loop: {_loop_line(summary['loop'])}")
     for key, value in summary["metrics"].items():
         label, unit, _ = scenarios.METRICS[key]
         shown = "—" if value is None else f"{_stable(value)} {unit}"
@@ -228,6 +245,17 @@ def _simulate(args: argparse.Namespace) -> None:
             f"{friction}"
         )
     _warn(summary["warnings"])
+
+
+def _loop_line(loop: dict) -> str:
+    """``h = 1 ms, ±8 V, ideal driver``: the run's period, voltage limit and motor driver."""
+    driver = loop["driver"]
+    if driver["pwm_steps"] == 0 and driver["deadband"] == 0:
+        shown = "ideal driver"
+    else:
+        steps = f"{driver['pwm_steps']} PWM steps" if driver["pwm_steps"] else "continuous PWM"
+        shown = f"driver of {steps}, deadband {100 * driver['deadband']:g} %"
+    return f"h = {1e3 * loop['sample_period']:g} ms, ±{loop['v_max']:g} V, {shown}"
 
 
 def _stable(value) -> str:
@@ -259,14 +287,19 @@ def _robustness(args: argparse.Namespace) -> None:
         "encoder_counts": study.encoder_counts,
         "delay": study.delay,
     }
-    settings = robustness.RobustnessSettings(
+    options = dict(
         runs=args.runs, seed=args.seed, mismatch=args.mismatch, plant=args.plant,
-        estimator=args.estimator, imu=_imu(args), **_loop_options(args, defaults),
+        estimator=args.estimator, **_loop_options(args, defaults),
+        sample_period=args.sample_period, v_max=args.v_max,
     )  # fmt: skip
+    robustness.RobustnessSettings(imu=_imu(args), **options)  # checked before a regeneration
     if args.plot is not None:
         _require_matplotlib()
         outputs.check_folder(args.plot)
     folder = _folder(args)
+    settings = robustness.RobustnessSettings(
+        imu=_imu(args, artefacts.hardware(folder).sensors), **options
+    )
     result = robustness.run_study(settings, threads=args.threads, directory=folder)
     if args.plot is not None:
         robustness.figures(result, args.plot)

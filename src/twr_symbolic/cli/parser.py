@@ -137,7 +137,17 @@ def build() -> argparse.ArgumentParser:
     loop.add_argument(
         "--encoder-counts", type=int, default=None, metavar="N",
         help="counts per wheel revolution, 0 for exact wheel angles "
-        f"(default: 0, robustness {study.encoder_counts})",
+        f"(default: 0, robustness {study.encoder_counts}; with an estimator the robot's)",
+    )  # fmt: skip
+    loop.add_argument(
+        "--sample-period", type=float, default=None, metavar="S",
+        help="the control loop's period [s] (default: the robot's, [timing] sample_period "
+        f"of its file, else {runtime.DEFAULT_SAMPLE_PERIOD:g}; another is a mismatch run)",
+    )  # fmt: skip
+    loop.add_argument(
+        "--v-max", type=float, default=None, metavar="V",
+        help="saturation of each motor voltage [V] (default: the robot's, [supply] v_max of "
+        f"its file, else {runtime.DEFAULT_V_MAX:g}; another is a mismatch run)",
     )  # fmt: skip
     loop.add_argument(
         "--delay", type=int, default=None, metavar="SAMPLES",
@@ -154,27 +164,28 @@ def build() -> argparse.ArgumentParser:
     loop.add_argument(
         "--gyro-noise-density", type=float, default=None, metavar="RAD_PER_S_SQRT_HZ",
         help="with an estimator: the gyro's rate noise density [rad/s/√Hz] "
-        f"(default: {imu.gyro_noise_density:.3g}, MPU-6050)",
+        f"(default: the robot's, else {imu.gyro_noise_density:.3g}, MPU-6050)",
     )  # fmt: skip
     loop.add_argument(
         "--accel-noise-density", type=float, default=None, metavar="M_PER_S2_SQRT_HZ",
         help="with an estimator: the accelerometer's noise density [m/s²/√Hz] "
-        f"(default: {imu.accel_noise_density:.3g}, MPU-6050)",
+        f"(default: the robot's, else {imu.accel_noise_density:.3g}, MPU-6050)",
     )  # fmt: skip
     loop.add_argument(
         "--accel-bias", type=float, default=None, metavar="M_PER_S2",
         help="with an estimator: the accelerometer's offset on x and z [m/s²] "
-        f"(default: {imu.accel_bias:.3g}, 1 mg after calibration; uncalibrated up to 0.49)",
+        f"(default: the robot's, else {imu.accel_bias:.3g}, 1 mg after calibration; "
+        "uncalibrated up to 0.49)",
     )  # fmt: skip
     loop.add_argument(
         "--gyro-bias", type=float, default=None, metavar="RAD_PER_S",
         help="with an estimator: the gyro's bias at the start [rad/s] "
-        f"(default: {imu.gyro_initial_bias:.3g}, 20 °/s)",
+        f"(default: the robot's, else {imu.gyro_initial_bias:.3g}, 20 °/s)",
     )  # fmt: skip
     loop.add_argument(
         "--imu-height", type=float, default=None, metavar="M",
         help="with an estimator: the IMU's height above the axle, in [0, H] [m] "
-        "(default: the body's centre of mass, L)",
+        "(default: the robot's, else the body's centre of mass, L)",
     )  # fmt: skip
     loop.add_argument(
         "--plot", type=Path, default=None, metavar="DIR",
@@ -239,10 +250,6 @@ def build() -> argparse.ArgumentParser:
         "--max-duration", type=float, default=None, metavar="S",
         help=f"the longest run accepted [s] (default: {MAX_SAMPLES} samples, 600 s at 1 kHz; "
         "a run takes ~150 bytes a sample)",
-    )  # fmt: skip
-    sim.add_argument(
-        "--v-max", type=float, default=runtime.DEFAULT_V_MAX, metavar="V",
-        help=f"saturation of each motor voltage [V] (default: {runtime.DEFAULT_V_MAX:g})",
     )  # fmt: skip
     sim.add_argument(
         "--backend", choices=BACKENDS, default="casadi",

@@ -215,7 +215,7 @@ def defaults_header(
     if strings:
         lines += [
             "/* The robot log's fixed parts (twr_log.h writes the rest); TWR_LOG_SENSORS: "
-            "the default sensors. */"
+            "the robot's sensors. */"
         ]
         lines += [f"#define TWR_{name} {c_string(text)}" for name, text in strings.items()]
     for name, (comment, body) in (macros or {}).items():
@@ -364,6 +364,8 @@ def layout_header(
         f"#define TWR_N_ESTIMATE_RECORD {len(layout.ESTIMATE_RECORD)}",
         f"#define TWR_MAX_ESTIMATOR_STATE {estimator_sizes[0]}",
         f"#define TWR_MAX_ESTIMATOR_CONSTANTS {estimator_sizes[1]}",
+        "/* the slot of e holding the sample period the estimator was designed for */",
+        f"#define TWR_E_SAMPLE_PERIOD {layout.ESTIMATOR_PERIOD_SLOT}",
         "",
         enum("TWR_PLANT_", layout.PLANTS, "TWR_N_PLANTS"),
         enum("TWR_", layout.CONTROLLERS, "TWR_N_CONTROLLERS"),

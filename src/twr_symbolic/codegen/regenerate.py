@@ -50,9 +50,9 @@ import numpy as np
 from .. import compiler, layout, log_format, parameters
 from ..design import estimators
 from ..errors import InputError, terminate_raises
+from ..hardware import Hardware
 from ..model.mechanics import FORMS, derive
-from ..sensor_settings import SensorSettings
-from . import c, export
+from . import c, export, single_precision
 from .request import DesignOptions, Request, request, stale_because
 
 __all__ = ["RegenerationError", "RegenerationResult", "regenerate"]
@@ -78,6 +78,7 @@ def regenerate(
     if_stale: bool = False,
     compile_check: bool = True,
     log: Callable[[str], None] | None = None,
+    hardware: Hardware | None = None,
 ) -> RegenerationResult:
     """Derive, design, export and write every artefact into ``out``, atomically.
 
@@ -101,6 +102,9 @@ def regenerate(
         Compile the C with the strict flags before accepting it.
     log
         Receives one line per stage (default: standard error).
+    hardware
+        The robot's sample period, supply and sensors (default: a robot file's tables,
+        else those ``out`` records for its robot, else the defaults).
 
     Raises
     ------
@@ -113,7 +117,7 @@ def regenerate(
     """
     log = log or (lambda line: print(line, file=sys.stderr))
     out = _target(layout.default_folder() if out is None else out)
-    wanted = request(params_source, options, out)
+    wanted = request(params_source, options, out, hardware)
     result = RegenerationResult(directory=out, files=[])
     if if_stale:
         reason = stale_because(wanted, out)
@@ -137,13 +141,14 @@ def regenerate(
         staging = _staging(out)
         try:
             with stage("parameters"):
-                params, options = wanted.params, wanted.options
+                params = wanted.params
+                robot = wanted.hardware.mounted(params)  # the IMU checked to lie in the body
             with stage("equations of motion"):
                 for form in FORMS:
                     derive(form)
             with stage("design"):
-                design = options.design(params)
-                estimator_constants = _estimator_constants(params)
+                design = wanted.design()
+                estimator_constants = _estimator_constants(params, robot)
             with stage("export (CasADi)"):
                 functions = export.all_functions(design)
                 (staging / "casadi").mkdir()
@@ -159,7 +164,7 @@ def regenerate(
                 _write_text(staging / "c" / c.LAYOUT_HEADER, _layout_header(functions))
                 _write_text(
                     staging / "c" / "twr_defaults.h",
-                    _defaults_header(wanted, design, estimator_constants),
+                    _defaults_header(wanted, robot, design, estimator_constants),
                 )
             if compile_check:
                 with stage("C compile check"), tempfile.TemporaryDirectory() as build:
@@ -170,7 +175,7 @@ def regenerate(
                 _write_text(staging / "README.md", _readme(functions))
                 _write_text(staging / "__init__.py", f'"""{_DO_NOT_EDIT}"""\n')
                 _write_text(staging / layout.MARKER, layout.MARKER_TEXT)
-                manifest = _manifest(wanted, design, estimator_constants, functions, staging)
+                manifest = _manifest(wanted, robot, design, estimator_constants, functions, staging)
                 _write_text(staging / "manifest.json", _json(manifest))
             _check_replaceable(out)  # again: the target may have changed meanwhile
             _swap(staging, out)
@@ -326,10 +331,9 @@ def _layout_header(functions) -> str:
     return c.layout_header(layout.PARAMETERS, max_lumped, sizes)
 
 
-def _defaults_header(wanted: Request, design, estimator_constants) -> str:
-    sensors = SensorSettings()
-    height, forward = sensors.mount(wanted.params)
-    mounted = dataclasses.replace(sensors, imu_height=height, imu_forward=forward)
+def _defaults_header(wanted: Request, hardware: Hardware, design, estimator_constants) -> str:
+    mounted = hardware.sensors
+    height, forward = mounted.imu_height, mounted.imu_forward
     robot = f"{wanted.label} ({wanted.params.digest()})"
     return c.defaults_header(
         wanted.params.as_dict(),
@@ -349,6 +353,19 @@ def _defaults_header(wanted: Request, design, estimator_constants) -> str:
             "LOG_COLUMNS": log_format.COLUMN_LINE,
         },
         {
+            "SAMPLE_PERIOD": (
+                "The robot's control loop period [s]: what the sampled designs and the "
+                "estimators' constants are for.",
+                single_precision.constant(hardware.sample_period),
+            ),
+            "V_MAX": (
+                "The robot's supply: the largest voltage a motor is driven with [V].",
+                single_precision.constant(hardware.v_max),
+            ),
+            "ENCODER_COUNTS": (
+                "The robot's encoders: counts per wheel revolution.",
+                f"{mounted.encoder_counts}L",
+            ),
             "ESTIMATOR_DEFAULTS(X)": (
                 "The estimators after NONE, in enumeration order: X(NAME, their constants e "
                 "as an initializer).",
@@ -390,16 +407,20 @@ def _signature(function: ca.Function) -> dict:
     }
 
 
-def _estimator_constants(params) -> dict[str, np.ndarray]:
-    """e of each generated estimator for the design robot and the default sensors."""
+def _estimator_constants(params, hardware: Hardware) -> dict[str, np.ndarray]:
+    """e of each generated estimator for the design robot, its sensors and sample period."""
     return {
-        name: estimators.design_constants(name, params)
+        name: estimators.design_constants(
+            name, params, hardware.sensors, sample_period=hardware.sample_period
+        )
         for name in layout.ESTIMATORS
         if name != "none"
     }
 
 
-def _manifest(wanted: Request, design, estimator_constants, functions, staging: Path) -> dict:
+def _manifest(
+    wanted: Request, hardware: Hardware, design, estimator_constants, functions, staging: Path
+) -> dict:
     inputs = wanted.inputs()
     gains = {
         "lqr": (design.lqr_pitch.K.ravel(), design.lqr_yaw.K.ravel()),
@@ -428,9 +449,9 @@ def _manifest(wanted: Request, design, estimator_constants, functions, staging: 
         "input_hash": wanted.input_hash(),
         "default_inputs": defaults,
         "sensors": {
-            **dataclasses.asdict(SensorSettings()),
-            "mount": list(SensorSettings().mount(wanted.params)),
-            "sample_period": layout.DEFAULT_SAMPLE_PERIOD,
+            **dataclasses.asdict(wanted.hardware.sensors),
+            "mount": [hardware.sensors.imu_height, hardware.sensors.imu_forward],
+            "sample_period": hardware.sample_period,
         },
         "linear_model": {
             key: _floats(getattr(linear, key)) for key in ("pitch_A", "pitch_B", "yaw_A", "yaw_B")

@@ -29,6 +29,8 @@ from ..design.options import (
     check_gains,
 )
 from ..errors import DesignError, InputError
+from ..hardware import Hardware
+from ..hardware import load as load_robot
 
 __all__ = [
     "ENTRY",
@@ -83,12 +85,14 @@ class DesignOptions:
         known = {f.name for f in dataclasses.fields(cls)}
         return cls(**{k: v for k, v in recorded.items() if k in known and v is not None})
 
-    def design(self, params: parameters.Parameters):
-        """The controllers of ``params`` with these options (a ``ControllerDesign``)."""
+    def design(self, params: parameters.Parameters, sample_period: float | None = None):
+        """The controllers of ``params`` with these options (a ``ControllerDesign``), the
+        sampled LQR at ``sample_period`` (default ``layout.DEFAULT_SAMPLE_PERIOD``)."""
         from ..design.controllers import design_controllers
 
         return design_controllers(
             params,
+            sample_period=layout.DEFAULT_SAMPLE_PERIOD if sample_period is None else sample_period,
             pitch_gains=self.pitch_gains,
             yaw_gains=self.yaw_gains,
             Q=None if self.lqr_q is None else [list(self.lqr_q)],
@@ -176,11 +180,13 @@ def _digest(root: Path) -> str:
 
 @dataclass(frozen=True)
 class Request:
-    """What a regeneration is asked for: a robot, its label and the design options."""
+    """What a regeneration is asked for: a robot (its parameters, label and hardware) and
+    the design options."""
 
     params: parameters.Parameters
     label: str
     options: DesignOptions
+    hardware: Hardware = dataclasses.field(default_factory=Hardware)
 
     def inputs(self) -> dict:
         """Everything the artefacts are a function of (hashed into ``input_hash``)."""
@@ -188,6 +194,7 @@ class Request:
             "parameters": self.params.as_dict(),
             "parameter_source": self.label,  # outputs cite it: a new name is a new request
             "design": self.options.recorded(),
+            "hardware": self.hardware.recorded(),
             "tools": {
                 "twr-symbolic": __version__,
                 "sympy": importlib.metadata.version("sympy"),
@@ -201,8 +208,9 @@ class Request:
         return "sha256:" + hashlib.sha256(text.encode()).hexdigest()
 
     def design(self):
-        """The controllers of this robot with these options (a ``ControllerDesign``)."""
-        return self.options.design(self.params)
+        """The controllers of this robot with these options (a ``ControllerDesign``), at
+        its sample period."""
+        return self.options.design(self.params, self.hardware.sample_period)
 
     def describe(self) -> str:
         """``<label> (<parameter hash, 12 digits>)``: how outputs name this robot."""
@@ -224,13 +232,16 @@ def request(
     params_source: str | os.PathLike | parameters.Parameters | None = None,
     options: DesignOptions | Mapping | None = None,
     out: str | os.PathLike | None = None,
+    hardware: Hardware | None = None,
 ) -> Request:
     """The robot and options a regeneration into ``out`` is for.
 
     Without ``params_source``, the robot ``out`` already holds (as its manifest records
     it), else the default preset: a generated folder keeps its robot unless another is
-    named. ``options`` is a :class:`DesignOptions`, or a mapping of the options to
-    change over those ``out`` records (else the defaults).
+    named. A robot file's hardware tables come with it (a preset's or a
+    :class:`~twr_symbolic.parameters.Parameters`' is the default hardware);
+    ``hardware`` replaces it. ``options`` is a :class:`DesignOptions`, or a
+    mapping of the options to change over those ``out`` records (else the defaults).
     """
     out = Path(out or layout.default_folder())
     found = recorded(out)
@@ -244,16 +255,19 @@ def request(
             "holds is unknown; name it (--params, or PARAMS= for make) to regenerate"
         )
     if params_source is None and kept is not None:
-        params, label = kept.params, kept.label
+        params, label, held = kept.params, kept.label, kept.hardware
+    elif isinstance(params_source, parameters.Parameters):
+        params, label, held = params_source, params_source.label, Hardware()
     else:
-        if not isinstance(params_source, parameters.Parameters):
-            source = parameters.DEFAULT_PRESET if params_source is None else params_source
-            params_source = parameters.load(source)
-        params, label = params_source, params_source.label
+        source = parameters.DEFAULT_PRESET if params_source is None else params_source
+        params, held = load_robot(source)
+        label = params.label
+    if hardware is None:
+        hardware = held
     if not isinstance(options, DesignOptions):
         base = DesignOptions() if kept is None else kept.options
         options = dataclasses.replace(base, **dict(options or {}))
-    return Request(params, label, options)
+    return Request(params, label, options, hardware)
 
 
 def of_manifest(manifest: Mapping) -> Request:
@@ -268,6 +282,7 @@ def of_manifest(manifest: Mapping) -> Request:
         parameters.recorded(manifest["parameters"], label),
         label,
         DesignOptions.from_recorded(options) if isinstance(options, Mapping) else DesignOptions(),
+        Hardware.from_recorded(manifest.get("hardware")),
     )
 
 
@@ -288,6 +303,9 @@ def stale_because(wanted: Request, out: str | os.PathLike) -> str | None:
         return f"{out} holds these values under the name {held}, not {wanted.label}"
     if found.get("design") != inputs["design"]:
         return f"{out} holds {held} with other design options"
+    if found.get("hardware", Hardware().recorded()) != inputs["hardware"]:
+        asked = wanted.hardware.describe()
+        return f"{out} holds {held} for other hardware (asked for {asked})"
     return f"{out} holds {held} made by another version of the toolkit or its tools"
 
 

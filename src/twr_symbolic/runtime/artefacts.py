@@ -39,6 +39,7 @@ import numpy as np
 from .. import layout
 from ..compiler import C_NAME
 from ..errors import InputError
+from ..hardware import Hardware
 from ..layout import (
     DO_NOT_EDIT,
     GENERATED,
@@ -70,6 +71,7 @@ __all__ = [
     "cache_directory",
     "default_folder",
     "foreign_files",
+    "hardware",
     "is_generated",
     "library_sources",
     "load",
@@ -362,6 +364,12 @@ def robot(directory: str | os.PathLike | None = None) -> Parameters:
     """
     info = recorded(directory)
     return recorded_parameters(info["parameters"], info["parameter_source"])
+
+
+def hardware(directory: str | os.PathLike | None = None) -> Hardware:
+    """The robot's sample period, supply and sensors these artefacts were designed for
+    (a manifest from before they were recorded: the defaults)."""
+    return Hardware.from_recorded(recorded(directory).get("hardware"))
 
 
 def names(directory: str | os.PathLike | None = None) -> list[str]:

@@ -104,6 +104,8 @@ def _c_settings(settings: LoopSettings, p, g_pitch, g_yaw, estimated=None) -> _S
         "sample_period": settings.sample_period,
         "substeps": settings.substeps,
         "v_max": settings.v_max,
+        "pwm_steps": settings.driver.pwm_steps,
+        "deadband": settings.driver.deadband,
         "p": _pointer(p),
         "pitch_gains": _pointer(g_pitch),
         "yaw_gains": _pointer(g_yaw),

@@ -106,13 +106,14 @@ def estimation(settings: LoopSettings, directory=None, *, p=None, constants=None
         raise SettingsError(f"{artefacts.artefacts(directory)} holds no {step}; regenerate")
     e = np.array(recorded_e if constants is None else constants, dtype=float)
     e = checked_array(f"{settings.estimator} constants", e, (len(recorded_e),))
+    h = layout.ESTIMATOR_PERIOD_SLOT
     if settings.estimator == "complementary":  # its h is the loop's
         e = e.copy()
-        e[0] = settings.sample_period
-    elif not np.isclose(e[0], settings.sample_period, rtol=1e-12, atol=0):
+        e[h] = settings.sample_period
+    elif not np.isclose(e[h], settings.sample_period, rtol=1e-12, atol=0):
         raise SettingsError(
             f"the {settings.estimator} estimator was designed for a sample period of "
-            f"{e[0]:g} s, not the loop's {settings.sample_period:g} s: design its "
+            f"{e[h]:g} s, not the loop's {settings.sample_period:g} s: design its "
             "constants for this one (twr_symbolic.design.estimators.design_constants)"
         )
     return Estimation(p, e)

@@ -44,6 +44,7 @@ from . import artefacts, sample
 from .inputs import controller_gains, estimated_inputs, estimation, run_inputs, sensor_mount
 from .sample import rk4
 from .settings import (
+    Driver,
     Estimation,
     LoopSettings,
     Sensors,
@@ -61,6 +62,7 @@ __all__ = [
     "MAX_DELAY",
     "MAX_SAMPLES",
     "PLANTS",
+    "Driver",
     "Estimation",
     "LoopSettings",
     "SensorSettings",
@@ -84,13 +86,13 @@ _N_U, _N_Y, _N_NOISE = len(layout.INPUTS), len(layout.MEASUREMENTS), len(layout.
 
 @functools.cache
 def _true_state_graph(
-    plant, controller, h, substeps, v_max, encoder_counts, delay, n, backend, directory
+    plant, controller, h, substeps, v_max, encoder_counts, delay, n, backend, directory, driver
 ) -> tuple[ca.Function, ca.Function]:
     """(measure, the n-sample loop): a sample maps s = [x, X, Y, the line of the last
     ``delay`` measurements] to the next s and the voltages v."""
     control = sample.true_state_sample(controller, v_max, encoder_counts, delay, backend,
                                        directory)  # fmt: skip
-    step = sample.step(plant, h, substeps, backend, directory)
+    step = sample.step(plant, h, substeps, backend, directory, driver, v_max)
     s = ca.MX.sym("s", _N_LOOP + _N_STATE * delay)
     yd, phid, noise = ca.MX.sym("yd", _N_YD), ca.MX.sym("phid", _N_PHID), ca.MX.sym("noise")
     p = ca.MX.sym("p", len(artefacts.parameter_order(directory)))
@@ -103,8 +105,9 @@ def _true_state_graph(
 
 @functools.cache
 def _estimated_graph(
-    plant, controller, estimator, h, substeps, v_max, encoder_counts, delay, n, backend, directory
-) -> tuple[ca.Function, ca.Function]:
+    plant, controller, estimator, h, substeps, v_max, encoder_counts, delay, n, backend, directory,
+    driver,
+) -> tuple[ca.Function, ca.Function]:  # fmt: skip
     """(initial, the n-sample loop) of a loop with ``estimator``.
 
     A sample maps s = [x, X, Y, v of the sample before, the true gyro bias, the
@@ -113,9 +116,9 @@ def _estimated_graph(
     ``initial`` gives the estimator's z_0 and the first reading.
     """
     control = sample.estimated_sample(controller, estimator, v_max, delay, backend, directory)
-    step = sample.step(plant, h, substeps, backend, directory)
+    step = sample.step(plant, h, substeps, backend, directory, driver, v_max)
     read = sample.reading(encoder_counts, backend, directory)
-    f = sample.plant(plant, backend, directory)
+    f = sample.plant(plant, backend, directory, driver, v_max)  # the robot moves as driven
     start = sample.estimator_start(estimator, encoder_counts, backend, directory)
     n_z, n_e = control.nnz_in(0), control.nnz_in(7)
     n_p = len(artefacts.parameter_order(directory))
@@ -196,6 +199,7 @@ def run(
     measure, loop = _true_state_graph(
         settings.plant, settings.controller, float(settings.sample_period), settings.substeps,
         float(settings.v_max), sensors.encoder_counts, sensors.delay, n, backend, directory,
+        settings.driver,
     )  # fmt: skip
     s0 = np.concatenate([x0, np.zeros(_N_LOOP - _N_STATE)])  # the axle starts at X = Y = 0
     # Before the first `delay` samples the controller sees the first measurement.
@@ -230,7 +234,9 @@ def readings(trajectory: Trajectory, settings: LoopSettings, p, directory=None) 
     n, h, sensors = len(trajectory.v), settings.sample_period, settings.sensors
     noise = sensors.noise_rows(n, h, settings.estimator)
     read = sample.reading(sensors.estimated_counts(), "casadi", directory).map(n)
-    plant = sample.plant(settings.plant, "casadi", directory).map(n)
+    plant = sample.plant(
+        settings.plant, "casadi", directory, settings.driver, float(settings.v_max)
+    ).map(n)
     x = trajectory.x[:n].T
     v_before = np.column_stack([np.zeros(_N_U), trajectory.v[: n - 1].T])
     p = np.asarray(p, dtype=float)
@@ -247,7 +253,7 @@ def _run_estimated(x0, yd, phid, settings, p, gains, backend, directory, given):
     initial, loop = _estimated_graph(
         settings.plant, settings.controller, settings.estimator, float(settings.sample_period),
         settings.substeps, float(settings.v_max), sensors.estimated_counts(), sensors.delay, n,
-        backend, directory,
+        backend, directory, settings.driver,
     )  # fmt: skip
     p_est, e = chosen.p, chosen.constants
     gyro_bias, acc_bias = bias[0], bias[1:]

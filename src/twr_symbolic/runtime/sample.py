@@ -17,8 +17,8 @@ sample before:
 4. **act**: the pitch and yaw laws on x̂ (or on the measured state) give u1, u2, mixed
    into v_l = (u1 − u2)/2, v_r = (u1 + u2)/2, each clipped to ±v_max (:func:`controller`);
 5. **hold**: v_k is held while the plant moves on by h (the generated plant in RK4
-   substeps, :func:`step`; or a physics engine), and the gyro's bias walks
-   (:func:`walked_bias`);
+   substeps, :func:`step`; or a physics engine), through the motor driver's PWM steps
+   and deadband (:func:`driven`), and the gyro's bias walks (:func:`walked_bias`);
 6. **fall**: |ψ| > π/2 of the true state, or a state that is not finite, ends the run
    (:func:`fallen`).
 
@@ -39,10 +39,13 @@ import casadi as ca
 import numpy as np
 
 from .. import layout
+from ..hardware import Driver
 from . import artefacts
 
 __all__ = [
     "controller",
+    "driven",
+    "driver_function",
     "estimated_sample",
     "estimator_start",
     "fallen",
@@ -67,6 +70,7 @@ _Y = {name: i for i, name in enumerate(layout.MEASUREMENTS)}
 _NOISE = {name: i for i, name in enumerate(layout.NOISE)}
 _ACC = [_NOISE["acc_x"], _NOISE["acc_z"]]  # the accelerometer's axes of a noise row
 _PSI = _X["psi"]
+_IDEAL = Driver()
 
 
 # --- 1. read -----------------------------------------------------------------------------
@@ -243,28 +247,59 @@ def estimated_sample(
 # --- 5. hold, 6. fall -----------------------------------------------------------------------
 
 
+def driven(v, driver: Driver, v_max: float):
+    """The voltages the motors get for the commanded ``v`` (numbers or CasADi) through the
+    ``driver`` on a supply of ``v_max``: the duty v / v_max rounded to the nearest of its
+    PWM steps, less its deadband (:class:`~twr_symbolic.hardware.Driver`); ``v`` itself
+    through an ideal driver. The C loops' ``twr_robot_drive`` is the same formula."""
+    if driver.ideal:
+        return v
+    duty = v / v_max
+    if driver.pwm_steps:
+        duty = ca.floor(duty * driver.pwm_steps + 0.5) / driver.pwm_steps
+    if driver.deadband:
+        d = driver.deadband
+        duty = ca.if_else(duty > d, duty - d, ca.if_else(duty < -d, duty + d, 0))
+    return duty * v_max
+
+
 @functools.cache
-def plant(form: str, backend: str, directory) -> ca.Function:
-    """(x, v, p) → xdot of the generated lumped plant pair of ``form`` (k from p each call)."""
+def driver_function(driver: Driver, v_max: float) -> ca.Function:
+    """v → the voltages the motors get (:func:`driven`), as a CasADi function."""
+    v = ca.MX.sym("v", _N_U)
+    return ca.Function("twr_driven", [v], [driven(v, driver, v_max)])
+
+
+@functools.cache
+def plant(
+    form: str, backend: str, directory, driver: Driver = _IDEAL, v_max: float = 1.0
+) -> ca.Function:
+    """(x, v, p) → xdot of the generated lumped plant pair of ``form`` (k from p each call),
+    the commanded v through the ``driver`` (on a supply of ``v_max``)."""
     lumped, f = (
         artefacts.load(name, backend, directory)
         for name in layout.lumped_names(layout.plant_function(form))
     )
     x, v = ca.MX.sym("x", _N_STATE), ca.MX.sym("v", _N_U)
     p = ca.MX.sym("p", len(artefacts.parameter_order(directory)))
-    return ca.Function("twr_plant", [x, v, p], [f(x, v, lumped(p))])
+    return ca.Function("twr_plant", [x, v, p], [f(x, driven(v, driver, v_max), lumped(p))])
 
 
 @functools.cache
-def step(form: str, h: float, substeps: int, backend: str, directory) -> ca.Function:
-    """(s = [x, X, Y], v, p) → s after one sample period of RK4 substeps, v held, with
-    the planar position ẋ = R θ̇ cos φ, ẏ = R θ̇ sin φ."""
+def step(
+    form: str, h: float, substeps: int, backend: str, directory, driver: Driver = _IDEAL,
+    v_max: float = 1.0,
+) -> ca.Function:  # fmt: skip
+    """(s = [x, X, Y], v, p) → s after one sample period of RK4 substeps, v held (through
+    the ``driver``, on a supply of ``v_max``), with the planar position ẋ = R θ̇ cos φ,
+    ẏ = R θ̇ sin φ."""
     lumped, f = (
         artefacts.load(name, backend, directory)
         for name in layout.lumped_names(layout.plant_function(form))
     )
     order = artefacts.parameter_order(directory)
-    s, v = ca.MX.sym("s", _N_LOOP), ca.MX.sym("v", _N_U)
+    s, v_commanded = ca.MX.sym("s", _N_LOOP), ca.MX.sym("v", _N_U)
+    v = driven(v_commanded, driver, v_max)
     p = ca.MX.sym("p", len(order))
     k = lumped(p)  # as the C loop does: the same k at every stage
     radius = p[order.index("R")]
@@ -277,7 +312,7 @@ def step(form: str, h: float, substeps: int, backend: str, directory) -> ca.Func
     state = s
     for _ in range(substeps):
         state = rk4(rate, state, h / substeps)
-    return ca.Function("twr_step", [s, v, p], [state])
+    return ca.Function("twr_step", [s, v_commanded, p], [state])
 
 
 def rk4(rate, state, dt):

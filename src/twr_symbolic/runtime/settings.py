@@ -21,6 +21,7 @@ import numpy as np
 
 from .. import layout
 from ..errors import SettingsError, integer_setting, number_setting
+from ..hardware import Driver
 from ..layout import (
     CONTROLLERS,
     DEFAULT_SAMPLE_PERIOD,
@@ -36,6 +37,7 @@ from ..layout import (
 from ..sensor_settings import SensorSettings
 
 __all__ = [
+    "Driver",
     "Estimation",
     "LoopSettings",
     "SensorSettings",
@@ -131,7 +133,10 @@ class LoopSettings:
     """The plant, the controller and the loop's timing and limits.
 
     ``plant`` is a generated form (:data:`PLANTS`) or a physics engine's model
-    (:data:`PHYSICS_PLANTS`, which :func:`twr_symbolic.physics.run` runs).
+    (:data:`PHYSICS_PLANTS`, which :func:`twr_symbolic.physics.run` runs). The voltages
+    the controller commands (clipped to ±``v_max``, the supply) reach the plant through
+    the motor ``driver`` (:class:`~twr_symbolic.hardware.Driver`: its PWM steps and
+    deadband; ideal by default); the estimator is given the commanded ones, as on a robot.
     """
 
     plant: str = "exact"
@@ -141,6 +146,7 @@ class LoopSettings:
     v_max: float = DEFAULT_V_MAX
     sensors: Sensors = field(default_factory=Sensors)
     estimator: str = "none"
+    driver: Driver = field(default_factory=Driver)
 
     def __post_init__(self):
         if self.plant not in (*PLANTS, *PHYSICS_PLANTS):
@@ -161,6 +167,8 @@ class LoopSettings:
             raise SettingsError(
                 f"unknown estimator {self.estimator!r} (expected one of {', '.join(ESTIMATORS)})"
             )
+        if not isinstance(self.driver, Driver):
+            raise SettingsError(f"driver must be a Driver, got {self.driver!r}")
         if self.estimator != "none" and self.sensors.gyro_noise:
             self.sensors.noise_rows(0, self.sample_period, self.estimator)  # its message
 

@@ -133,8 +133,9 @@ class Result:
     contact: dict | None = None  # a physics engine's plant: what the tyres did
 
     def summary(self) -> dict:
-        """What ``--json`` prints: the robots, ``status``, ``fell_at``, ``metrics``, the
-        final state, ``warnings`` (a plant that is not the design's robot) and, with an
+        """What ``--json`` prints: the robots, the ``loop`` (its period, voltage limit and
+        motor driver), ``status``, ``fell_at``, ``metrics``, the final state, ``warnings``
+        (a plant or hardware that is not the design's) and, with an
         estimator, ``estimation``: the RMS and peak of each estimate's error."""
         tr = self.trajectory
         estimation = metrics.estimation_errors(tr)
@@ -144,6 +145,14 @@ class Result:
             "plant": self.settings.plant,
             "estimator": self.settings.estimator,
             "robots": self.robots,
+            "loop": {
+                "sample_period": self.settings.sample_period,
+                "v_max": self.settings.v_max,
+                "driver": {
+                    "pwm_steps": self.settings.driver.pwm_steps,
+                    "deadband": self.settings.driver.deadband,
+                },
+            },
             "warnings": robots.warnings(self.robots),
             "status": tr.status,
             "fell_at": tr.fell_at,
@@ -236,10 +245,11 @@ def simulate(
     engine: str = "python",
     params: Mapping[str, float] | None = None,
     gains: tuple[Sequence[float], Sequence[float]] | None = None,
-    sample_period: float = runtime.DEFAULT_SAMPLE_PERIOD,
+    sample_period: float | None = None,
     substeps: int = runtime.DEFAULT_SUBSTEPS,
-    v_max: float = runtime.DEFAULT_V_MAX,
+    v_max: float | None = None,
     sensors: runtime.Sensors | None = None,
+    driver: runtime.Driver | None = None,
     estimator: str = "none",
     estimation: runtime.Estimation | None = None,
     directory=None,
@@ -265,23 +275,32 @@ def simulate(
         were generated for.
     gains
         (pitch, yaw) gains; default: the recorded defaults of ``controller``.
+    sample_period, v_max, driver
+        The loop's period [s], the voltage limit [V] (the supply) and the motor driver
+        (its PWM steps and deadband); default: the robot's, those the artefacts were
+        designed for (:func:`twr_symbolic.runtime.artefacts.hardware`).
     sensors, estimator
         What the controller reads: the true state (``"none"``, with the sensors'
         quantization, noise and delay) or an estimator's estimate from the simulated
-        sensors (:data:`layout.ESTIMATORS`); ``estimation`` its parameters and
-        constants (default: as recorded, :func:`runtime.estimation`).
+        sensors (:data:`layout.ESTIMATORS`; default: the robot's IMU and encoders);
+        ``estimation`` its parameters and constants (default: as recorded,
+        :func:`runtime.estimation`). A period, limit or IMU other than the design's is
+        a mismatch run, and its result says so.
     max_samples
         The longest run accepted, in samples (default ``runtime.MAX_SAMPLES``).
     """
+    designed = artefacts.hardware(directory)
     settings = LoopSettings(
         plant=plant,
         controller=controller,
-        sample_period=sample_period,
+        sample_period=designed.sample_period if sample_period is None else sample_period,
         substeps=substeps,
-        v_max=v_max,
-        sensors=sensors or runtime.Sensors(),
+        v_max=designed.v_max if v_max is None else v_max,
+        sensors=sensors or runtime.Sensors(imu=designed.sensors),
         estimator=estimator,
+        driver=designed.driver if driver is None else driver,
     )
+    sample_period = settings.sample_period
     _check_scenario(scenario)
     if scenario in CONTACT_SCENARIOS and plant not in layout.PHYSICS_PLANTS:
         raise SettingsError(
@@ -320,7 +339,7 @@ def simulate(
     tracked, scale = _tracked(scenario, trajectory, psi0, directory)
     return Result(
         scenario, settings, trajectory, _metrics(trajectory, tracked, scale), tracked,
-        robots.of_run(directory, params), contact,
+        robots.of_run(directory, params, settings), contact,
     )  # fmt: skip
 
 

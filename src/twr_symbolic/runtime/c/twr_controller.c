@@ -2,10 +2,12 @@
  * generated layout's (twr_layout.h); in a float build everything stays float. */
 #include "twr_controller.h"
 
+#include <limits.h>
 #include <math.h>
 #include <string.h>
 
 #include "twr_calls.h"
+#include "twr_defaults.h"
 
 static const twr_lumped_pair PITCH_LAWS[TWR_N_CONTROLLERS] = TWR_PITCH_LAW_TABLE;
 static const twr_lumped_pair YAW_LAWS[TWR_N_CONTROLLERS] = TWR_YAW_LAW_TABLE;
@@ -14,6 +16,8 @@ static const twr_estimator_pair ESTIMATORS[TWR_N_ESTIMATORS - 1] = TWR_ESTIMATOR
 /* Not NaN and not infinite (either makes v - v a NaN); a macro, so that a size-optimised
  * build does not call it. */
 #define FINITE(v) ((v) - (v) == 0)
+/* a within 1e-6 of b > 0, relative (a timer's period and a supply are set, not measured) */
+#define CLOSE(a, b) (TWR_MATH(fabs)((a) - (b)) <= (casadi_real)1e-6 * (b))
 #if defined(__FINITE_MATH_ONLY__) && __FINITE_MATH_ONLY__
 #error "twr_controller.c needs NaN and infinity: build it without -ffast-math / -ffinite-math-only"
 #endif
@@ -22,12 +26,15 @@ int twr_controller_init(twr_controller *c, const twr_controller_config *config) 
   const twr_estimator_pair *pair = NULL;
   long n_e = 0;
   int i;
-  if (c) c->started = 0; /* a refused configuration leaves a record that will not run */
+  if (c) c->configured = c->started = 0; /* a refused configuration will not run */
   if (!c || !config || config->controller < 0 || config->controller >= TWR_N_CONTROLLERS ||
       config->estimator < 0 || config->estimator >= TWR_N_ESTIMATORS || !config->p ||
-      !config->pitch_gains || !config->yaw_gains || config->encoder_counts < 1 ||
-      !(config->v_max > 0) || !FINITE(config->v_max))
+      !config->pitch_gains || !config->yaw_gains || !FINITE(config->sample_period) ||
+      !FINITE(config->v_max))
     return TWR_BAD_CONFIG;
+  if (!CLOSE(config->sample_period, TWR_SAMPLE_PERIOD)) return TWR_BAD_PERIOD;
+  if (!CLOSE(config->v_max, TWR_V_MAX)) return TWR_BAD_SUPPLY;
+  if (config->encoder_counts != TWR_ENCODER_COUNTS) return TWR_BAD_ENCODERS;
   if (config->estimator != TWR_ESTIMATOR_NONE) {
     pair = &ESTIMATORS[config->estimator - 1];
     if (!pair->step || !config->estimator_constants) return TWR_BAD_CONFIG; /* not linked */
@@ -35,6 +42,8 @@ int twr_controller_init(twr_controller *c, const twr_controller_config *config) 
     if ((long)pair->step_sparsity_in(TWR_ARG_STEP_Z)[0] > TWR_MAX_ESTIMATOR_STATE ||
         n_e > TWR_MAX_ESTIMATOR_CONSTANTS)
       return TWR_BAD_CONFIG;
+    if (!CLOSE(config->estimator_constants[TWR_E_SAMPLE_PERIOD], config->sample_period))
+      return TWR_BAD_PERIOD; /* constants designed for another period */
   }
   for (i = 0; i < TWR_N_PARAMETERS; ++i)
     if (!FINITE(config->p[i])) return TWR_BAD_CONFIG;
@@ -54,29 +63,47 @@ int twr_controller_init(twr_controller *c, const twr_controller_config *config) 
   if (twr_call_lumped(&PITCH_LAWS[c->controller], config->pitch_gains, c->k_pitch) ||
       twr_call_lumped(&YAW_LAWS[c->controller], config->yaw_gains, c->k_yaw))
     return TWR_FAILED;
+  c->configured = 1;
   return TWR_OK;
+}
+
+/* Counts since `base`, in whole counts: modular, so a counter that wraps as a long does
+ * still gives the right difference (unsigned arithmetic has no overflow). */
+static long since(long count, long base) {
+  unsigned long d = (unsigned long)count - (unsigned long)base;
+  return d <= (unsigned long)LONG_MAX ? (long)d : -(long)(~d) - 1;
+}
+
+/* The whole turn of `count` nearest to it (a multiple of the counts a turn): what the
+ * wheel angles are measured from after a start. */
+static long nearest_turn(long count, long per_turn) {
+  long r = count % per_turn;
+  if (r < 0) r += per_turn;
+  if (r > per_turn / 2) r -= per_turn;
+  return (long)((unsigned long)count - (unsigned long)r);
 }
 
 /* y in the layout's order from the readings; 0 if a reading is not one. */
 static int readings(const twr_controller *c, casadi_real gyro_y, casadi_real acc_x,
-                    casadi_real acc_z, casadi_real enc_l, casadi_real enc_r, casadi_real *y) {
-  if (!FINITE(gyro_y) || !FINITE(acc_x) || !FINITE(acc_z) || !FINITE(enc_l) || !FINITE(enc_r) ||
+                    casadi_real acc_z, long enc_l, long enc_r, casadi_real *y) {
+  if (!FINITE(gyro_y) || !FINITE(acc_x) || !FINITE(acc_z) ||
       TWR_MATH(fabs)(gyro_y) > TWR_GYRO_FULL_SCALE || TWR_MATH(fabs)(acc_x) > TWR_ACCEL_FULL_SCALE ||
       TWR_MATH(fabs)(acc_z) > TWR_ACCEL_FULL_SCALE)
     return 0;
   y[TWR_Y_GYRO_Y] = gyro_y;
   y[TWR_Y_ACC_X] = acc_x;
   y[TWR_Y_ACC_Z] = acc_z;
-  y[TWR_Y_ENC_L] = enc_l * c->quantum;
-  y[TWR_Y_ENC_R] = enc_r * c->quantum;
+  y[TWR_Y_ENC_L] = (casadi_real)since(enc_l, c->base_l) * c->quantum;
+  y[TWR_Y_ENC_R] = (casadi_real)since(enc_r, c->base_r) * c->quantum;
   return 1;
 }
 
-int twr_controller_start(twr_controller *c, const casadi_real *imu, casadi_real enc_l,
-                         casadi_real enc_r) {
+int twr_controller_start(twr_controller *c, const casadi_real *imu, long enc_l, long enc_r) {
   casadi_real y[TWR_N_MEASUREMENTS];
   c->started = 0;
-  if (c->estimator == TWR_ESTIMATOR_NONE) return TWR_BAD_CONFIG;
+  if (!c->configured || c->estimator == TWR_ESTIMATOR_NONE) return TWR_BAD_CONFIG;
+  c->base_l = nearest_turn(enc_l, TWR_ENCODER_COUNTS);
+  c->base_r = nearest_turn(enc_r, TWR_ENCODER_COUNTS);
   if (!readings(c, imu[TWR_IMU_GYRO_Y], imu[TWR_IMU_ACC_X], imu[TWR_IMU_ACC_Z], enc_l, enc_r, y))
     return TWR_BAD_MEASUREMENT;
   if (twr_call_init(&ESTIMATORS[c->estimator - 1], y, c->p, c->e, c->z)) return TWR_FAILED;
@@ -97,6 +124,7 @@ int twr_controller_act(twr_controller *c, const casadi_real *x, const casadi_rea
                        const casadi_real *phid, casadi_real *v) {
   casadi_real u[TWR_N_LAW_OUTPUTS] = {0};
   int clipped = 0;
+  if (!c->configured) return off(c, v, TWR_BAD_CONFIG);
   if (!FINITE(x[TWR_X_PSI])) return off(c, v, TWR_FAILED);
   if (!(TWR_MATH(fabs)(x[TWR_X_PSI]) <= TWR_FALL_ANGLE)) return off(c, v, TWR_FALLEN);
   if (twr_call_laws(&PITCH_LAWS[c->controller], c->k_pitch, &YAW_LAWS[c->controller], c->k_yaw,
@@ -110,9 +138,9 @@ int twr_controller_act(twr_controller *c, const casadi_real *x, const casadi_rea
 int twr_controller_step(twr_controller *c, const twr_measurement *m, const casadi_real *yd,
                         const casadi_real *phid, casadi_real *v) {
   casadi_real y[TWR_N_MEASUREMENTS];
+  if (!c->configured) return off(c, v, TWR_BAD_CONFIG);
   if (!c->started) return off(c, v, TWR_NOT_STARTED);
-  if (!readings(c, m->gyro_y, m->acc_x, m->acc_z, (casadi_real)m->enc_l, (casadi_real)m->enc_r,
-                y))
+  if (!readings(c, m->gyro_y, m->acc_x, m->acc_z, m->enc_l, m->enc_r, y))
     return off(c, v, TWR_BAD_MEASUREMENT);
   if (twr_call_step(&ESTIMATORS[c->estimator - 1], c->z, y, c->v_before, c->p, c->e, c->x_hat))
     return off(c, v, TWR_FAILED);

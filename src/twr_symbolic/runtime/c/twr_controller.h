@@ -13,7 +13,8 @@
  * positive rolling forward. The voltages are [v_l, v_r] in volts, within +-v_max: a
  * PWM duty of v / V_battery on an H-bridge, its sign the direction.
  *
- * At 1 kHz from a timer interrupt: twr_controller_init once at start-up,
+ * From a timer interrupt every TWR_SAMPLE_PERIOD seconds (the robot file's [timing];
+ * the library refuses another period): twr_controller_init once at start-up,
  * twr_controller_start with the mean of the readings over a short time at rest (the
  * gyro's bias and the tilt), then twr_controller_step at every tick, reading the
  * sensors just before (the voltages of the previous step still applied). */
@@ -35,8 +36,16 @@ enum {
   TWR_BAD_MEASUREMENT = 3, /* a reading is not finite or beyond the IMU's full scale
                               (TWR_GYRO_FULL_SCALE, TWR_ACCEL_FULL_SCALE): motors off */
   TWR_NOT_STARTED = 4,     /* twr_controller_start has not succeeded: motors off */
-  TWR_BAD_CONFIG = -1,     /* twr_controller_init: the configuration is refused */
-  TWR_FAILED = -2          /* a generated function failed */
+  TWR_BAD_CONFIG = -1,     /* twr_controller_init: the configuration is refused; then
+                              twr_controller_act and _step return it, motors off */
+  TWR_FAILED = -2,         /* a generated function failed */
+  /* twr_controller_init: a configuration for other hardware than the design's (the robot
+   * file's, in twr_defaults.h), refused like TWR_BAD_CONFIG: */
+  TWR_BAD_PERIOD = -3,     /* sample_period is not TWR_SAMPLE_PERIOD, or not the period the
+                              estimator's constants were designed for (their
+                              slot TWR_E_SAMPLE_PERIOD) */
+  TWR_BAD_SUPPLY = -4,     /* v_max is not TWR_V_MAX */
+  TWR_BAD_ENCODERS = -5    /* encoder_counts is not TWR_ENCODER_COUNTS */
 };
 
 /* One sample's readings (twr_measurement) and the design (twr_controller_config) are
@@ -44,28 +53,33 @@ enum {
 
 /* The controller's memory; its fields are the library's. */
 typedef struct {
-  int controller, estimator, started;
+  int configured, controller, estimator, started;
   casadi_real p[TWR_N_PARAMETERS];
   casadi_real e[TWR_MAX_ESTIMATOR_CONSTANTS];
   casadi_real k_pitch[TWR_MAX_LUMPED], k_yaw[TWR_MAX_LUMPED];
   casadi_real z[TWR_MAX_ESTIMATOR_STATE];
   casadi_real x_hat[TWR_N_ESTIMATE];
   casadi_real v_before[TWR_N_INPUTS];
+  long base_l, base_r; /* the whole turns at the start: angles are measured from them */
   casadi_real quantum, v_max;
 } twr_controller;
 
-/* Checks and copies the configuration (every number finite), computes the laws'
- * coefficients once.
+/* Checks and copies the configuration (every number finite, and the hardware the
+ * design is for: within 1e-6 of the design's period and supply, its encoders exactly),
+ * computes the laws' coefficients once.
  * Returns TWR_OK, TWR_BAD_CONFIG (also for an estimator the image was built without,
- * -DTWR_LINK_<NAME>=0) or TWR_FAILED. */
+ * -DTWR_LINK_<NAME>=0), TWR_BAD_PERIOD, TWR_BAD_SUPPLY, TWR_BAD_ENCODERS or TWR_FAILED. */
 int twr_controller_init(twr_controller *c, const twr_controller_config *config);
 
 /* Initialises the estimator from the mean of readings taken at rest: imu[TWR_N_IMU]
- * (TWR_IMU_* order: gyro_y, acc_x, acc_z) and the encoders' means (fractional counts
- * are fine). Returns TWR_OK, TWR_BAD_MEASUREMENT, TWR_FAILED, or
- * TWR_BAD_CONFIG without an estimator. */
-int twr_controller_start(twr_controller *c, const casadi_real *imu, casadi_real enc_l,
-                         casadi_real enc_r);
+ * (TWR_IMU_* order: gyro_y, acc_x, acc_z) and the encoders' counts (at rest they do not
+ * change). From then on each wheel's angle is its counts since the whole turn nearest
+ * to these, taken in whole counts before any floating point (a long's difference, which
+ * a counter that wraps as a long does keeps): a float build reads a counter at 10^8 as
+ * one at the same place within a turn of 0. The estimate's theta and phi, and the
+ * references, are from there. Returns TWR_OK, TWR_BAD_MEASUREMENT, TWR_FAILED, or
+ * TWR_BAD_CONFIG without an estimator (or without an accepted configuration). */
+int twr_controller_start(twr_controller *c, const casadi_real *imu, long enc_l, long enc_r);
 
 /* One sample: the readings, the pitch references yd[TWR_N_PITCH_REFERENCE] and yaw
  * references phid[TWR_N_YAW_REFERENCE] -> v[TWR_N_INPUTS] and a status (TWR_OK,
@@ -77,7 +91,7 @@ int twr_controller_step(twr_controller *c, const twr_measurement *m, const casad
 /* The laws and the mixing alone, on a state x[TWR_N_STATE] (TWR_X_* order) the caller
  * has from elsewhere; what twr_controller_step does after its estimator. Returns
  * TWR_OK, TWR_SATURATED, or with v = 0: TWR_FALLEN, TWR_FAILED (also for a tilt that is
- * not a number). */
+ * not a number), TWR_BAD_CONFIG (no configuration was accepted). */
 int twr_controller_act(twr_controller *c, const casadi_real *x, const casadi_real *yd,
                        const casadi_real *phid, casadi_real *v);
 

@@ -47,7 +47,7 @@ static void usage(FILE *out) {
           "Balances the generated exact plant of %s (%.19s) with the controller library\n"
           "and writes t, the loop state, the voltages and the controller's status as CSV;\n"
           "exit status 0 upright, 1 fell, 2 bad arguments.\n",
-          (double)TWR_FALL_ANGLE, MAX_SAMPLES * (double)TWR_DEFAULT_SAMPLE_PERIOD,
+          (double)TWR_FALL_ANGLE, MAX_SAMPLES * (double)TWR_SAMPLE_PERIOD,
           TWR_PARAMETER_SOURCE, TWR_PARAMETER_HASH);
 }
 
@@ -175,10 +175,11 @@ int main(int argc, char **argv) {
   }
   memset(&robot, 0, sizeof robot);
   robot.plant = TWR_PLANT_EXACT;
-  robot.sample_period = TWR_DEFAULT_SAMPLE_PERIOD;
+  robot.sample_period = TWR_SAMPLE_PERIOD;
   robot.substeps = TWR_DEFAULT_SUBSTEPS;
+  robot.v_max = TWR_V_MAX;
   robot.p = p;
-  robot.encoder_counts = 360;
+  robot.encoder_counts = TWR_ENCODER_COUNTS;
   robot.mount = mount;
   robot.sensor_bias = no_bias;
   config.controller = law;
@@ -187,8 +188,9 @@ int main(int argc, char **argv) {
   config.pitch_gains = law == TWR_LQR ? lqr_pitch : bs_pitch;
   config.yaw_gains = law == TWR_LQR ? lqr_yaw : bs_yaw;
   config.estimator_constants = constants[estimator];
+  config.sample_period = robot.sample_period;
   config.encoder_counts = robot.encoder_counts;
-  config.v_max = TWR_DEFAULT_V_MAX;
+  config.v_max = TWR_V_MAX;
 
   if (!(duration >= robot.sample_period && duration <= MAX_SAMPLES * robot.sample_period)) {
     fprintf(stderr, "twr_demo: duration must lie in [%g, %g] s, got %g\n",

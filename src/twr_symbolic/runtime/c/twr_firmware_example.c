@@ -15,7 +15,7 @@
 #include "twr_log.h"
 
 #ifndef ENCODER_COUNTS
-#define ENCODER_COUNTS 360 /* counts per wheel revolution of your encoders */
+#define ENCODER_COUNTS TWR_ENCODER_COUNTS /* counts per wheel revolution: the robot file's */
 #endif
 /* The estimator: KALMAN, COMPLEMENTARY or EKF (one the library links). */
 #ifndef ESTIMATOR
@@ -99,9 +99,9 @@ static void log_sample(unsigned long k, const twr_measurement *m, const casadi_r
 
 static void log_start(void) {
   char header[1024];
-  /* NULL: the default sensors' noise and mount; give your IMU's as JSON here. */
-  int length = twr_log_header(header, sizeof header, TWR_DEFAULT_SAMPLE_PERIOD, ENCODER_COUNTS,
-                              TWR_DEFAULT_V_MAX, NULL, "twr_firmware_example");
+  /* NULL: the robot file's sensors (TWR_LOG_SENSORS); or give your IMU's as JSON here. */
+  int length = twr_log_header(header, sizeof header, TWR_SAMPLE_PERIOD, ENCODER_COUNTS,
+                              TWR_V_MAX, NULL, "twr_firmware_example");
   if (length > 0) board_serial_write(header, length);
 }
 
@@ -111,7 +111,7 @@ static void log_send(void) {
   while (sent != queued) {
     int length;
     QUEUE_BARRIER(); /* read the record after the count that announced it */
-    length = twr_log_row(row, sizeof row, TWR_DEFAULT_SAMPLE_PERIOD, &queue[sent % QUEUE]);
+    length = twr_log_row(row, sizeof row, TWR_SAMPLE_PERIOD, &queue[sent % QUEUE]);
     if (length > 0) board_serial_write(row, length);
     QUEUE_BARRIER(); /* done with the record before its slot is given back */
     ++sent;
@@ -134,15 +134,17 @@ static int controller_init(void) {
   config.pitch_gains = pitch;
   config.yaw_gains = yaw;
   config.estimator_constants = e;
+  config.sample_period = TWR_SAMPLE_PERIOD;
   config.encoder_counts = ENCODER_COUNTS;
-  config.v_max = TWR_DEFAULT_V_MAX;
+  config.v_max = TWR_V_MAX;
   return twr_controller_init(&controller, &config);
 }
 
 /* The robot held upright and still: the mean of TWR_INITIAL_SAMPLES readings, one per
- * tick, gives the gyro's bias and the tilt. (A real firmware waits for each tick.) */
+ * tick, gives the gyro's bias and the tilt; the wheels' angles are measured from the
+ * counts at rest. (A real firmware waits for each tick.) */
 static int controller_start(void) {
-  casadi_real imu[TWR_N_IMU] = {0}, enc_l = 0, enc_r = 0;
+  casadi_real imu[TWR_N_IMU] = {0};
   twr_measurement m;
   int i;
   for (i = 0; i < TWR_INITIAL_SAMPLES; ++i) {
@@ -150,16 +152,14 @@ static int controller_start(void) {
     imu[TWR_IMU_GYRO_Y] += m.gyro_y;
     imu[TWR_IMU_ACC_X] += m.acc_x;
     imu[TWR_IMU_ACC_Z] += m.acc_z;
-    enc_l += (casadi_real)m.enc_l;
-    enc_r += (casadi_real)m.enc_r;
   }
   for (i = 0; i < TWR_N_IMU; ++i) imu[i] /= TWR_INITIAL_SAMPLES;
-  return twr_controller_start(&controller, imu, enc_l / TWR_INITIAL_SAMPLES,
-                              enc_r / TWR_INITIAL_SAMPLES);
+  return twr_controller_start(&controller, imu, m.enc_l, m.enc_r);
 }
 
-/* The 1 kHz timer interrupt (TWR_DEFAULT_SAMPLE_PERIOD): the voltages the library
- * returns, over the battery's, are the duty cycles. Motors off on any fault. */
+/* The timer interrupt, every TWR_SAMPLE_PERIOD s (the robot file's [timing]): the
+ * voltages the library returns, over the battery's, are the duty cycles. Motors off on
+ * any fault. */
 void timer_interrupt(void) {
   static const casadi_real yd[TWR_N_PITCH_REFERENCE] = {0}; /* stand still */
   static const casadi_real phid[TWR_N_YAW_REFERENCE] = {0};

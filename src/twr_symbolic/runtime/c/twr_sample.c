@@ -48,11 +48,15 @@ static int rk4_step(const twr_robot *robot, casadi_real dt, const casadi_real *v
 
 int twr_robot_init(twr_robot *robot, const twr_loop_settings *st) {
   if (!robot || !st || !st->p || st->plant < 0 || st->plant >= TWR_N_PLANTS ||
-      st->substeps < 1 || st->encoder_counts < 0)
+      st->substeps < 1 || st->encoder_counts < 0 || st->pwm_steps < 0 || !(st->v_max > 0) ||
+      !(st->deadband >= 0 && st->deadband < 1))
     return TWR_INVALID_SETTINGS;
   robot->plant = st->plant;
   robot->substeps = st->substeps;
   robot->encoder_counts = st->encoder_counts;
+  robot->pwm_steps = st->pwm_steps;
+  robot->v_max = st->v_max;
+  robot->deadband = st->deadband;
   robot->dt = st->sample_period / st->substeps;
   memcpy(robot->p, st->p, sizeof robot->p);
   if (st->mount)
@@ -62,10 +66,28 @@ int twr_robot_init(twr_robot *robot, const twr_loop_settings *st) {
   return twr_call_lumped(&PLANTS[st->plant], st->p, robot->k) ? TWR_FUNCTION_FAILED : 0;
 }
 
-int twr_robot_advance(const twr_robot *robot, const casadi_real *v, casadi_real *s) {
+void twr_robot_drive(const twr_robot *robot, const casadi_real *v, casadi_real *applied) {
   int i;
+  for (i = 0; i < TWR_N_INPUTS; ++i) {
+    casadi_real duty = v[i] / robot->v_max, d = robot->deadband;
+    if (robot->pwm_steps == 0 && d == 0) { /* ideal: exactly what was commanded */
+      applied[i] = v[i];
+      continue;
+    }
+    if (robot->pwm_steps)
+      duty = TWR_MATH(floor)(duty * (casadi_real)robot->pwm_steps + (casadi_real)0.5) /
+             (casadi_real)robot->pwm_steps;
+    if (d != 0) duty = duty > d ? duty - d : duty < -d ? duty + d : 0;
+    applied[i] = duty * robot->v_max;
+  }
+}
+
+int twr_robot_advance(const twr_robot *robot, const casadi_real *v, casadi_real *s) {
+  casadi_real applied[TWR_N_INPUTS];
+  int i;
+  twr_robot_drive(robot, v, applied);
   for (i = 0; i < robot->substeps; ++i)
-    if (rk4_step(robot, robot->dt, v, s)) return TWR_FUNCTION_FAILED;
+    if (rk4_step(robot, robot->dt, applied, s)) return TWR_FUNCTION_FAILED;
   return 0;
 }
 
@@ -91,12 +113,14 @@ void twr_robot_measure(const twr_robot *robot, const casadi_real *x, casadi_real
 int twr_robot_read(const twr_robot *robot, const casadi_real *s, const casadi_real *v,
                    const casadi_real *error, casadi_real *y) {
   static const casadi_real none[TWR_N_IMU] = {0};
-  casadi_real held[TWR_N_STATE], xdot[TWR_N_STATE] = {0};
+  casadi_real held[TWR_N_STATE], xdot[TWR_N_STATE] = {0}, applied[TWR_N_INPUTS];
   int status = 0, i;
   if (!error) error = none;
   memcpy(held, s, sizeof held);
-  if (v)
-    status = plant_rate(robot, s, v, xdot);
+  if (v) {
+    twr_robot_drive(robot, v, applied);
+    status = plant_rate(robot, s, applied, xdot);
+  }
   else /* held still: no rates, no accelerations */
     held[TWR_X_THETA_DOT] = held[TWR_X_PSI_DOT] = held[TWR_X_PHI_DOT] = 0;
   status |= twr_call_sensors(held, xdot, robot->p, robot->mount, y);

@@ -40,21 +40,30 @@ enum { TWR_INVALID_SETTINGS = -1, TWR_FUNCTION_FAILED = -2 };
 typedef struct {
   int plant, substeps;
   long encoder_counts; /* 0: the encoders are not quantized */
-  casadi_real dt;
+  long pwm_steps;      /* the motor driver's duty steps; 0: continuous */
+  casadi_real dt, v_max, deadband;
   casadi_real p[TWR_N_PARAMETERS], mount[TWR_N_MOUNT];
   casadi_real k[TWR_MAX_LUMPED]; /* the plant's lumped parameters */
 } twr_robot;
 
-/* From the settings' plant, p, sample_period, substeps, encoder_counts and mount.
+/* From the settings' plant, p, sample_period, substeps, encoder_counts, mount and the
+ * motor driver (v_max, pwm_steps, deadband).
  * Returns 0, TWR_INVALID_SETTINGS or TWR_FUNCTION_FAILED. */
 int twr_robot_init(twr_robot *robot, const twr_loop_settings *settings);
 
-/* One sample with v[TWR_N_INPUTS] held: s (TWR_N_LOOP_STATE values [x, X, Y]) moves on
- * by the sample period. Returns 0 or TWR_FUNCTION_FAILED. */
+/* The voltages the motors get, applied[TWR_N_INPUTS], for the commanded v: the duty
+ * v / v_max rounded to the nearest of the driver's pwm_steps, less its deadband; v itself
+ * through an ideal driver (as runtime.sample.driven). */
+void twr_robot_drive(const twr_robot *robot, const casadi_real *v, casadi_real *applied);
+
+/* One sample with v[TWR_N_INPUTS] commanded and held (through the driver): s
+ * (TWR_N_LOOP_STATE values [x, X, Y]) moves on by the sample period. Returns 0 or
+ * TWR_FUNCTION_FAILED. */
 int twr_robot_advance(const twr_robot *robot, const casadi_real *v, casadi_real *s);
 
 /* The readings y[TWR_N_MEASUREMENTS] (TWR_Y_* order, the encoders quantized) at the state
- * s with v held (the accelerometer reads the plant's accelerations under v), or with
+ * s with v commanded (the accelerometer reads the plant's accelerations under v, through
+ * the driver), or with
  * v = NULL of the robot held still at s's angles; error (TWR_N_IMU values, TWR_IMU_*
  * order; NULL: none) is added to the IMU's readings. Returns 0 or TWR_FUNCTION_FAILED. */
 int twr_robot_read(const twr_robot *robot, const casadi_real *s, const casadi_real *v,

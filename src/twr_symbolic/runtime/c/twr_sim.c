@@ -33,8 +33,7 @@ static int start(void *self, const casadi_real *y) {
   imu[TWR_IMU_GYRO_Y] = y[TWR_Y_GYRO_Y];
   imu[TWR_IMU_ACC_X] = y[TWR_Y_ACC_X];
   imu[TWR_IMU_ACC_Z] = y[TWR_Y_ACC_Z];
-  if (bad || twr_controller_start(&lib->controller, imu, (casadi_real)left,
-                                  (casadi_real)right) != TWR_OK)
+  if (bad || twr_controller_start(&lib->controller, imu, left, right) != TWR_OK)
     return TWR_INVALID_SETTINGS;
   return 0;
 }

@@ -74,9 +74,11 @@ def markdown(result: StudyResult) -> str:
 
 def _designed(result: StudyResult) -> str:
     designed = result.robots["designed_for"]
+    differences = result.robots.get("hardware")
+    other = f"; the loops differ from its hardware: {'; '.join(differences)}" if differences else ""
     return (
         f"controllers designed for {designed['source']} ({designed['parameter_hash'][7:19]}); "
-        "each plant that robot, perturbed"
+        f"each plant that robot, perturbed{other}"
     )
 
 
@@ -91,7 +93,8 @@ def _title(s: RobustnessSettings) -> str:
         sensing = f"{s.estimator} estimator on the simulated IMU and {counts} counts/rev encoders"
     return (
         f"{s.runs} samples (seed {s.seed}), ±{100 * s.mismatch:g} % plant mismatch, "
-        f"{sensing}, delay {s.delay} sample{'' if s.delay == 1 else 's'}, {s.plant} plant"
+        f"{sensing}, delay {s.delay} sample{'' if s.delay == 1 else 's'}, {s.plant} plant, "
+        f"h = {1e3 * s.sample_period:g} ms, ±{s.v_max:g} V"
     )
 
 

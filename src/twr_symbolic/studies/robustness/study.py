@@ -52,8 +52,10 @@ import numpy as np
 
 from ... import layout, parameters
 from ...errors import SettingsError, integer_setting, number_setting
+from ...hardware import Hardware
+from ...layout import DEFAULT_SAMPLE_PERIOD, DEFAULT_V_MAX
 from ...physics import ModelError
-from ...runtime import cloop
+from ...runtime import artefacts, cloop
 from ...runtime import loop as runtime
 from ...runtime.loop import CONTROLLERS, PLANTS, LoopSettings, Sensors, Trajectory
 from ...sensor_settings import SensorSettings
@@ -116,7 +118,10 @@ class RobustnessSettings:
         (``"none"``, with ``gyro_noise``) or an estimate from the simulated sensors
         (``imu``; ``gyro_noise`` is then not used).
     imu
-        The simulated sensors of an estimator (default: ``SensorSettings()``).
+        The simulated sensors of an estimator (default ``None``: the robot's, those the
+        artefacts were designed for).
+    sample_period, v_max
+        The loops' period [s] and voltage limit [V] (default ``None``: the robot's).
     """
 
     runs: int = 200
@@ -130,9 +135,18 @@ class RobustnessSettings:
     plant: str = "exact"
     gains: Mapping[str, tuple] | None = None
     estimator: str = "none"
-    imu: SensorSettings = dataclasses.field(default_factory=SensorSettings)
+    imu: SensorSettings | None = None
+    sample_period: float | None = None
+    v_max: float | None = None
 
     def __post_init__(self):
+        if self.imu is not None and not isinstance(self.imu, SensorSettings):
+            raise SettingsError(f"imu must be a SensorSettings, got {self.imu!r}")
+        if self.sample_period is not None or self.v_max is not None:
+            LoopSettings(
+                sample_period=self.sample_period or DEFAULT_SAMPLE_PERIOD,
+                v_max=self.v_max or DEFAULT_V_MAX,
+            )  # their messages
         integer_setting("runs", self.runs, 1, MAX_RUNS)
         integer_setting("seed", self.seed, 0, 2**64 - 1)
         number_setting("mismatch", self.mismatch, 0.0, 0.99)  # δ ≥ 1 could zero a mass
@@ -159,7 +173,19 @@ class RobustnessSettings:
     def sensors(self, seed: int) -> Sensors:
         """The sensor model of one sample (its noise drawn from ``seed``)."""
         gyro_noise = float(self.gyro_noise) if self.estimator == "none" else 0.0
-        return Sensors(self.encoder_counts, gyro_noise, self.delay, seed, self.imu)
+        imu = SensorSettings() if self.imu is None else self.imu
+        return Sensors(self.encoder_counts, gyro_noise, self.delay, seed, imu)
+
+    def on_hardware(self, designed: Hardware) -> RobustnessSettings:
+        """These settings with what they leave open (``None``) at the robot's ``designed``."""
+        return dataclasses.replace(
+            self,
+            imu=designed.sensors if self.imu is None else self.imu,
+            sample_period=designed.sample_period
+            if self.sample_period is None
+            else self.sample_period,
+            v_max=designed.v_max if self.v_max is None else self.v_max,
+        )
 
 
 @dataclass(frozen=True)
@@ -265,7 +291,9 @@ def run_study(
     StudyResult
         Records ordered by scenario, then sample, then controller.
     """
-    settings = settings or RobustnessSettings()
+    robot = artefacts.hardware(directory)
+    settings = (settings or RobustnessSettings()).on_hardware(robot)
+    driver = robot.driver  # each sample's motors are the robot's
     if threads is not None:
         integer_setting("threads", threads, 1, 1024)
     nominal = scenarios.design_parameters(directory)  # the model the controllers assume
@@ -279,6 +307,9 @@ def run_study(
         (i, c): LoopSettings(
             plant=settings.plant,
             controller=c,
+            sample_period=settings.sample_period,
+            v_max=settings.v_max,
+            driver=driver,
             sensors=settings.sensors(seed),
             estimator=settings.estimator,
         )
@@ -289,7 +320,7 @@ def run_study(
     records, left_out = [], set()
     for scenario in settings.scenarios:
         psi0 = scenarios.DEFAULT_PSI0 if scenario == "balance" else 0.0
-        h = runtime.DEFAULT_SAMPLE_PERIOD
+        h = settings.sample_period
         n = round(scenarios.DURATION[scenario] / h)
         # The references are the design model's: the controllers plan with it.
         yd, phid = scenarios.references(scenario, np.arange(n) * h, nominal, directory)
@@ -320,6 +351,7 @@ def run_study(
     order = tuple(nominal)
     nominal_vector = np.array(list(nominal.values()), dtype=float)
     designed = robots.of_run(directory)
+    designed["hardware"] = robots.hardware_differences(directory, next(iter(loops.values())))
     return StudyResult(
         settings, order, nominal_vector, plants, tuple(seeds), tuple(records), designed,
         tuple(sorted(left_out)),
