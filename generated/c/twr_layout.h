@@ -97,6 +97,8 @@
 #define TWR_N_ESTIMATE_RECORD 8
 #define TWR_MAX_ESTIMATOR_STATE 56
 #define TWR_MAX_ESTIMATOR_CONSTANTS 161
+/* the slot of e holding the sample period the estimator was designed for */
+#define TWR_E_SAMPLE_PERIOD 0
 
 enum { TWR_PLANT_LINEAR = 0, TWR_PLANT_PAPER = 1, TWR_PLANT_EXACT = 2, TWR_PLANT_RIGID = 3, TWR_N_PLANTS = 4 };
 enum { TWR_LQR = 0, TWR_BACKSTEPPING = 1, TWR_N_CONTROLLERS = 2 };
@@ -164,7 +166,9 @@ typedef struct {
   int controller; /* TWR_LQR (gains = K) or TWR_BACKSTEPPING (gains = c) */
   casadi_real sample_period; /* h [s] */
   int substeps; /* RK4 steps per sample, >= 1 */
-  casadi_real v_max; /* saturation of each motor voltage [V] */
+  casadi_real v_max; /* saturation of each motor voltage [V]: the supply */
+  long pwm_steps; /* the motor driver's duty steps from 0 to full; 0: continuous */
+  casadi_real deadband; /* the smallest duty that turns a wheel, in [0, 1) */
   const casadi_real * p; /* TWR_N_PARAMETERS plant parameters, in TWR_P_* order */
   const casadi_real * pitch_gains; /* TWR_N_PITCH_GAINS */
   const casadi_real * yaw_gains; /* TWR_N_YAW_GAINS */
@@ -185,8 +189,9 @@ typedef struct {
   const casadi_real * pitch_gains; /* TWR_N_PITCH_GAINS */
   const casadi_real * yaw_gains; /* TWR_N_YAW_GAINS */
   const casadi_real * estimator_constants; /* e of the estimator (the manifest's), or NULL for NONE */
-  long encoder_counts; /* counts per wheel revolution, >= 1 */
-  casadi_real v_max; /* [V] > 0 */
+  casadi_real sample_period; /* [s] the period the library runs at: the design's */
+  long encoder_counts; /* counts per wheel revolution: the design's */
+  casadi_real v_max; /* [V] the supply: the design's */
 } twr_controller_config;
 
 /* One sample's readings, as a firmware gives them to the library. */
