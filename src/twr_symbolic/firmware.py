@@ -10,7 +10,7 @@ The report: each function's code size (``nm -S``), own stack frame (GCC's
 ``-fstack-usage``) and worst-case stack (its deepest call chain in GCC's
 ``-fcallgraph-info``, the calls through the library's tables resolved to the functions
 they can reach), and the flash and RAM of a product image: ``twr_firmware_example.c``
-(start-up and a 1 kHz interrupt) linked with the library for the Cortex-M4F.
+(start-up and the timer interrupt) linked with the library for the Cortex-M4F.
 
 ``python -m twr_symbolic.firmware [--out DIR] [--generated DIR] [--estimators LIST]``.
 """
@@ -238,7 +238,7 @@ def build(out: Path, generated_c: Path, runtime_c: Path, estimators=DEFAULT_ESTI
                             runtime_c, flags, estimators[0], log=True)  # fmt: skip
             lines.append(
                 f"Linked with {_EXAMPLE} (on the {estimators[0]} estimator; its start-up and "
-                "1 kHz interrupt, without a vector table or C start-up code) and the C library: "
+                "timer interrupt, without a vector table or C start-up code) and the C library: "
                 f"{flash} B of flash (code, constants, initial data), {ram} B of RAM "
                 "(the controller's record included), besides the stack. Writing the robot's "
                 f"log as well (LOG=1): {logged[0]} B of flash, {logged[1]} B of RAM."

@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import layout, outputs
+from ..hardware import Hardware
 from ..runtime import artefacts
 from ..runtime import loop as runtime
 from . import figures as figure
@@ -142,13 +143,18 @@ def _contact_lines(contact: list[dict], missing: str | None) -> list[str]:
     return [*lines, ""]
 
 
-def markdown(rows: list[dict], compared: dict, robot: str = "", contact=None, missing=None) -> str:
+def markdown(
+    rows: list[dict], compared: dict, robot: str = "", contact=None, missing=None, loop=None
+) -> str:
     """The metrics table, the contact table (``None``: not run; ``missing``: why MuJoCo
-    was left out), the equal-peak comparison and what each metric means."""
+    was left out), the equal-peak comparison and what each metric means; ``loop`` the
+    hardware the runs had (default: the paper robot's 1 kHz and ±8 V)."""
     header = "| scenario | controller | plant | status | " + " | ".join(c[1] for c in _COLUMNS)
     shown = "/".join(dict.fromkeys(row["plant"] for row in rows))
+    loop = loop or Hardware()
+    timing = f"±{loop.v_max:g} V, {1 / loop.sample_period:g} Hz"
     lines = [
-        f"# Closed-loop results (default gains, ±8 V, 1 kHz, {shown} plants)",
+        f"# Closed-loop results (default gains, {timing}, {shown} plants)",
         "",
         *([f"The robot: {robot}.", ""] if robot else []),
         header + " |",
@@ -225,7 +231,9 @@ def run_demo(
     compared = comparison(engine, directory)
     designed = robots.of_run(directory)
     missing = physics_missing(directory)
-    text = markdown(rows, compared, robots.describe(designed), contact, missing)
+    text = markdown(
+        rows, compared, robots.describe(designed), contact, missing, artefacts.hardware(directory)
+    )
     outputs.write_text(out / "metrics.md", text)
     results = {
         "robots": designed,
