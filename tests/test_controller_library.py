@@ -15,7 +15,8 @@ import pytest
 from helpers import loop_readings
 
 from twr_symbolic import generated, layout, runtime
-from twr_symbolic.runtime import cloop
+from twr_symbolic.hardware import Driver
+from twr_symbolic.runtime import cloop, sample
 
 H = layout.DEFAULT_SAMPLE_PERIOD
 STATUS = {"ok": 0, "saturated": 1, "fallen": 2, "bad_measurement": 3, "not_started": 4,
@@ -210,3 +211,23 @@ def test_without_an_estimator_the_laws_act_on_a_given_state_as_in_the_c_loop(lib
     assert status == STATUS["fallen"] and v.tolist() == [0.0, 0.0]
     status, v = c.act([0, math.nan, 0, 0, 0, 0], yd[0], phid[0])
     assert status == -2 and v.tolist() == [0.0, 0.0]  # failed: a tilt that is not a number
+
+
+def test_the_deadband_compensation_gives_the_driver_what_makes_it_apply_the_laws_voltage(library):
+    """With the configuration's deadband d, act moves a nonzero voltage out by d v_max (and
+    clips it): through a driver that loses d of the duty (the loops' formula), the motors
+    get what the laws asked, except where the compensation clips."""
+    x = np.array([0.0, 0.02, 0.0, 0.1, 0.0, 0.0])
+    yd, phid = np.zeros(5), np.zeros(3)
+    d, v_max = 0.05, generated.hardware().v_max
+    plain, made_up = (Controller(library, "none", "lqr", changed={"deadband": b}) for b in (0, d))
+    status, asked = plain.act(x, yd, phid)
+    status_made_up, commanded = made_up.act(x, yd, phid)
+    assert status == status_made_up == STATUS["ok"] and np.all(np.abs(asked) > 0.1)
+    np.testing.assert_allclose(commanded, asked + np.sign(asked) * d * v_max, rtol=0, atol=1e-15)
+    applied = np.array(sample.driven(commanded, Driver(deadband=d), v_max)).ravel()
+    np.testing.assert_allclose(applied, asked, rtol=0, atol=1e-12)
+    # A voltage within d v_max of the limit is clipped to it.
+    status, v = made_up.act(np.array([0.0, 0.5, 0.0, 0.0, 0.0, 0.0]), yd, phid)
+    assert status == STATUS["saturated"] and np.abs(v).max() == v_max
+    assert Controller(library, changed={"deadband": 1.0}).status == STATUS["bad_config"]

@@ -45,6 +45,7 @@ int main(void) {
   config.sample_period = TWR_SAMPLE_PERIOD;
   config.encoder_counts = TWR_ENCODER_COUNTS;
   config.v_max = TWR_V_MAX;
+  config.deadband = 0;
   config.estimator = TWR_ESTIMATOR_EKF; /* not linked: refused */
   if (twr_controller_init(&c, &config) != TWR_BAD_CONFIG) return 5;
   config.estimator = TWR_ESTIMATOR_KALMAN;

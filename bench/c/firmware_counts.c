@@ -53,6 +53,7 @@ static int configure(twr_controller *c, int controller, int estimator) {
   config.sample_period = TWR_SAMPLE_PERIOD;
   config.encoder_counts = TWR_ENCODER_COUNTS;
   config.v_max = TWR_V_MAX;
+  config.deadband = 0;
   if (twr_controller_init(c, &config) != TWR_OK) return 0;
   return estimator == TWR_ESTIMATOR_NONE || twr_controller_start(c, at_rest, 0, 0) == TWR_OK;
 }

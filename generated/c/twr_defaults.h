@@ -32,6 +32,11 @@
 #define TWR_V_MAX ((casadi_real)8.0)
 /* The robot's encoders: counts per wheel revolution. */
 #define TWR_ENCODER_COUNTS 360L
+/* The robot's motor driver: its duty steps from 0 to full (0: continuous) ... */
+#define TWR_PWM_STEPS 0L
+/* ... and its deadband, the smallest duty that turns a wheel (the controller library's
+ * deadband to make up for). */
+#define TWR_DEADBAND ((casadi_real)0.0)
 /* The estimators after NONE, in enumeration order: X(NAME, their constants e as an
  * initializer). */
 #define TWR_ESTIMATOR_DEFAULTS(X) X(COMPLEMENTARY, TWR_COMPLEMENTARY_E) X(KALMAN, TWR_KALMAN_E) X(EKF, TWR_EKF_E)

@@ -192,6 +192,7 @@ typedef struct {
   casadi_real sample_period; /* [s] the period the library runs at: the design's */
   long encoder_counts; /* counts per wheel revolution: the design's */
   casadi_real v_max; /* [V] the supply: the design's */
+  casadi_real deadband; /* the motor driver's deadband to make up for, a duty in [0, 1); 0: none */
 } twr_controller_config;
 
 /* One sample's readings, as a firmware gives them to the library. */

@@ -282,6 +282,9 @@ CONTROLLER_CONFIG: tuple[Field, ...] = (
     Field("sample_period", "real", "[s] the period the library runs at: the design's"),
     Field("encoder_counts", "long", "counts per wheel revolution: the design's"),
     Field("v_max", "real", "[V] the supply: the design's"),
+    Field(
+        "deadband", "real", "the motor driver's deadband to make up for, a duty in [0, 1); 0: none"
+    ),
 )
 #: ``twr_measurement`` in C: one sample's readings as a firmware has them, the encoders
 #: in whole counts relative to the body, the IMU (``IMU``) in SI units.

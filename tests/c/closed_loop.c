@@ -47,6 +47,7 @@ int main(void) {
   config.sample_period = LOOP_SAMPLE_PERIOD;
   config.encoder_counts = LOOP_ENCODER_COUNTS;
   config.v_max = LOOP_V_MAX;
+  config.deadband = 0;
   done = twr_sim_run(&robot, &config, LOOP_N, x0, &yd[0][0], &phid[0][0], &noise[0][0],
                      &states[0][0], &voltages[0][0], NULL, NULL, &fell);
   if (done != LOOP_N || fell) return 5;

@@ -38,6 +38,7 @@ int main(void) {
   config.sample_period = TWR_SAMPLE_PERIOD;
   config.encoder_counts = REPLAY_ENCODER_COUNTS;
   config.v_max = TWR_V_MAX;
+  config.deadband = 0;
   if (twr_controller_init(&c, &config) != TWR_OK) return 3;
   if (twr_controller_start(&c, at_rest, SHIFTED(REPLAY_AT_REST_ENC_L),
                            SHIFTED(REPLAY_AT_REST_ENC_R)) != TWR_OK)

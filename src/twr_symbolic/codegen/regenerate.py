@@ -366,6 +366,15 @@ def _defaults_header(wanted: Request, hardware: Hardware, design, estimator_cons
                 "The robot's encoders: counts per wheel revolution.",
                 f"{mounted.encoder_counts}L",
             ),
+            "PWM_STEPS": (
+                "The robot's motor driver: its duty steps from 0 to full (0: continuous) ...",
+                f"{hardware.driver.pwm_steps}L",
+            ),
+            "DEADBAND": (
+                "... and its deadband, the smallest duty that turns a wheel (the controller "
+                "library's deadband to make up for).",
+                single_precision.constant(hardware.driver.deadband),
+            ),
             "ESTIMATOR_DEFAULTS(X)": (
                 "The estimators after NONE, in enumeration order: X(NAME, their constants e "
                 "as an initializer).",

@@ -30,7 +30,7 @@ int twr_controller_init(twr_controller *c, const twr_controller_config *config) 
   if (!c || !config || config->controller < 0 || config->controller >= TWR_N_CONTROLLERS ||
       config->estimator < 0 || config->estimator >= TWR_N_ESTIMATORS || !config->p ||
       !config->pitch_gains || !config->yaw_gains || !FINITE(config->sample_period) ||
-      !FINITE(config->v_max))
+      !FINITE(config->v_max) || !(config->deadband >= 0 && config->deadband < 1))
     return TWR_BAD_CONFIG;
   if (!CLOSE(config->sample_period, TWR_SAMPLE_PERIOD)) return TWR_BAD_PERIOD;
   if (!CLOSE(config->v_max, TWR_V_MAX)) return TWR_BAD_SUPPLY;
@@ -60,6 +60,7 @@ int twr_controller_init(twr_controller *c, const twr_controller_config *config) 
   if (n_e) memcpy(c->e, config->estimator_constants, (size_t)n_e * sizeof(casadi_real));
   c->quantum = TWR_TWO_PI / (casadi_real)config->encoder_counts;
   c->v_max = config->v_max;
+  c->deadband = config->deadband;
   if (twr_call_lumped(&PITCH_LAWS[c->controller], config->pitch_gains, c->k_pitch) ||
       twr_call_lumped(&YAW_LAWS[c->controller], config->yaw_gains, c->k_yaw))
     return TWR_FAILED;
@@ -131,7 +132,15 @@ int twr_controller_act(twr_controller *c, const casadi_real *x, const casadi_rea
                     x, yd, phid, c->v_max, u, v, &clipped) ||
       !FINITE(u[TWR_U1]) || !FINITE(u[TWR_U2]))
     return off(c, v, TWR_FAILED);
-  memcpy(c->v_before, v, sizeof c->v_before);
+  memcpy(c->v_before, v, sizeof c->v_before); /* what the motors get, the deadband lost */
+  if (c->deadband > 0) {
+    casadi_real shift = c->deadband * c->v_max;
+    int i;
+    for (i = 0; i < TWR_N_INPUTS; ++i) {
+      if (v[i] > 0) v[i] = v[i] + shift < c->v_max ? v[i] + shift : c->v_max;
+      if (v[i] < 0) v[i] = v[i] - shift > -c->v_max ? v[i] - shift : -c->v_max;
+    }
+  }
   return clipped ? TWR_SATURATED : TWR_OK;
 }
 

@@ -61,7 +61,7 @@ typedef struct {
   casadi_real x_hat[TWR_N_ESTIMATE];
   casadi_real v_before[TWR_N_INPUTS];
   long base_l, base_r; /* the whole turns at the start: angles are measured from them */
-  casadi_real quantum, v_max;
+  casadi_real quantum, v_max, deadband;
 } twr_controller;
 
 /* Checks and copies the configuration (every number finite, and the hardware the
@@ -89,7 +89,10 @@ int twr_controller_step(twr_controller *c, const twr_measurement *m, const casad
                         const casadi_real *phid, casadi_real *v);
 
 /* The laws and the mixing alone, on a state x[TWR_N_STATE] (TWR_X_* order) the caller
- * has from elsewhere; what twr_controller_step does after its estimator. Returns
+ * has from elsewhere; what twr_controller_step does after its estimator. With the
+ * configuration's deadband d (a duty), a nonzero voltage is moved out by d v_max (then
+ * clipped to +-v_max), so that a driver that loses d of the duty applies what the laws
+ * asked; the estimator is told the voltage the laws asked for. Returns
  * TWR_OK, TWR_SATURATED, or with v = 0: TWR_FALLEN, TWR_FAILED (also for a tilt that is
  * not a number), TWR_BAD_CONFIG (no configuration was accepted). */
 int twr_controller_act(twr_controller *c, const casadi_real *x, const casadi_real *yd,

@@ -178,6 +178,8 @@ int main(int argc, char **argv) {
   robot.sample_period = TWR_SAMPLE_PERIOD;
   robot.substeps = TWR_DEFAULT_SUBSTEPS;
   robot.v_max = TWR_V_MAX;
+  robot.pwm_steps = TWR_PWM_STEPS; /* the robot's motor driver */
+  robot.deadband = TWR_DEADBAND;
   robot.p = p;
   robot.encoder_counts = TWR_ENCODER_COUNTS;
   robot.mount = mount;
@@ -191,6 +193,7 @@ int main(int argc, char **argv) {
   config.sample_period = robot.sample_period;
   config.encoder_counts = robot.encoder_counts;
   config.v_max = TWR_V_MAX;
+  config.deadband = TWR_DEADBAND;
 
   if (!(duration >= robot.sample_period && duration <= MAX_SAMPLES * robot.sample_period)) {
     fprintf(stderr, "twr_demo: duration must lie in [%g, %g] s, got %g\n",

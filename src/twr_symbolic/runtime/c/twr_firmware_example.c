@@ -137,6 +137,7 @@ static int controller_init(void) {
   config.sample_period = TWR_SAMPLE_PERIOD;
   config.encoder_counts = ENCODER_COUNTS;
   config.v_max = TWR_V_MAX;
+  config.deadband = TWR_DEADBAND; /* make up for the driver's (the robot file's [driver]) */
   return twr_controller_init(&controller, &config);
 }
 
