@@ -7,6 +7,7 @@ The robot is ``examples/hobby.toml``: a 1.1 kg body on 30:1 gear motors, an MPU-
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import re
 import subprocess
@@ -278,3 +279,15 @@ def test_a_bad_motor_table_is_refused(tmp_path):
     path.write_text("[motor]\nside = 'motor'\n")
     with pytest.raises(parameters.ParameterError, match=r"\[motor\] has no field 'side'"):
         parameters.load(path)
+
+
+@pytest.mark.parametrize("robot", [HOBBY, "paper"])
+def test_the_hardware_tables_read_back_as_the_same_hardware(robot):
+    """What identify writes after the fitted parameters: the guess's tables, read back."""
+    import tomllib
+
+    _, original = hardware.load(robot)
+    text = original.tables()
+    assert (text == "") == (robot == "paper")
+    again = hardware.from_document(tomllib.loads(text), "written")
+    assert again == dataclasses.replace(original, motor_constants="paper")

@@ -172,6 +172,24 @@ class Hardware:
             driver=Driver(**recorded.get("driver", {})),
         )
 
+    def tables(self) -> str:
+        """The robot file's tables of this hardware (``""`` for the defaults): what
+        :func:`from_document` reads back as the same ``Hardware`` (the motor constants'
+        side aside: a file that holds the model's values is on its side, ``"paper"``)."""
+        if dataclasses.replace(self, motor_constants=parameters.DEFAULT_MOTOR_SIDE) == Hardware():
+            return ""
+        values = {
+            "timing": {"sample_period": self.sample_period},
+            "supply": {"v_max": self.v_max},
+            "driver": dataclasses.asdict(self.driver),
+            "sensors": dataclasses.asdict(self.sensors),
+        }
+        lines = []
+        for section, fields in values.items():
+            lines += ["", f"[{section}]"]
+            lines += [f"{name} = {value!r}" for name, value in fields.items() if value is not None]
+        return "\n".join(lines) + "\n"
+
     def describe(self) -> str:
         """``h 1 ms, ±8 V, IMU at 0.072 m, 360 counts``: how outputs name it."""
         height = self.sensors.imu_height

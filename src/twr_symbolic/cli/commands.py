@@ -15,7 +15,7 @@ import importlib.util
 import sys
 from pathlib import Path
 
-from .. import outputs, parameters
+from .. import hardware, outputs, parameters
 from ..errors import InputError, number_setting
 from ..layout import (
     MAX_SAMPLES,
@@ -148,14 +148,14 @@ def _report(args: argparse.Namespace) -> None:
 def _identify(args: argparse.Namespace) -> None:
     from ..identification import identify
 
-    guess = parameters.load(args.params)
+    guess, robot_hardware = hardware.load(args.params)
     free = None if args.free is None else [n.strip() for n in args.free.split(",") if n.strip()]
     interval = number_setting("interval", args.interval, 0.0, 1.0, unit="s", low_open=True)
     analysis, result, log = identify.identify(
             args.log, guess, free=free, interval=interval,
         progress=lambda line: print(f"identify: {line}", file=sys.stderr, flush=True),
     )  # fmt: skip
-    identify.write(args.output, identify.parameter_file(result, args.log))
+    identify.write(args.output, identify.parameter_file(result, args.log, robot_hardware))
     print(identify.report(analysis, result, log, args.log))
     print(f"wrote {args.output}: make regenerate-model PARAMS={args.output}")
 

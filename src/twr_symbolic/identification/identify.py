@@ -18,6 +18,7 @@ import numpy as np
 
 from .. import layout, parameters
 from ..errors import InputError
+from ..hardware import Hardware
 from ..model.identifiability import Identifiability, identifiability
 from ..runtime import log as logs
 from .fit import Fit, fit
@@ -203,11 +204,12 @@ def unexcited(result: Fit) -> list[str]:
             if _relative(interval[i], result.estimate[i]) > 1]  # fmt: skip
 
 
-def parameter_file(result: Fit, log_path) -> str:
+def parameter_file(result: Fit, log_path, robot_hardware: Hardware | None = None) -> str:
     """The fitted robot as a parameter file: every value given (so none is derived),
     the parameters the log does not excite at the guess's values (a fit leaves them
     anywhere along the direction it cannot see; :func:`identify` holds them there and
-    fits the others again)."""
+    fits the others again), and the guess's hardware tables (its period, supply, driver
+    and sensors: :meth:`~twr_symbolic.hardware.Hardware.tables`)."""
     unseen = unexcited(result)
     fitted = [name for name in result.names if name not in unseen]
     held = [*result.held, *unseen]
@@ -224,7 +226,8 @@ def parameter_file(result: Fit, log_path) -> str:
     for name in parameters.NAMES:  # a derived value not fitted is derived again
         if name not in parameters.DERIVED or name in result.names:
             lines.append(f"{name} = {values[name]!r}")
-    return "\n".join(lines) + "\n"
+    tables = "" if robot_hardware is None else robot_hardware.tables()
+    return "\n".join(lines) + "\n" + tables
 
 
 def write(path: str | Path, text: str) -> Path:
