@@ -113,8 +113,9 @@ def estimation(settings: LoopSettings, directory=None, *, p=None, constants=None
     elif not np.isclose(e[h], settings.sample_period, rtol=1e-12, atol=0):
         raise SettingsError(
             f"the {settings.estimator} estimator was designed for a sample period of "
-            f"{e[h]:g} s, not the loop's {settings.sample_period:g} s: design its "
-            "constants for this one (twr_symbolic.design.estimators.design_constants)"
+            f"{e[h]:g} s, not the loop's {settings.sample_period:g} s: regenerate for "
+            "that period (the robot file's [timing] sample_period), or design its "
+            "constants for it (twr_symbolic.design.estimators.design_constants)"
         )
     return Estimation(p, e)
 
