@@ -93,6 +93,9 @@ def test_bad_logs_get_one_clear_message(tmp_path):
         "the times must step by the sample period 0.002 s": lambda lines: [
             line.replace("0.001", "0.002") if line.startswith("# sample_period") else line
             for line in lines],
+        "the time goes backwards (or stands still) from sample 4 to 5": lambda lines: [
+            *lines[:header + 5], "0.001" + lines[header + 5][lines[header + 5].index(","):],
+            *lines[header + 6:]],
         "encoder counts must be whole": lambda lines: [
             *lines[:header + 1], lines[header + 1].replace(",", ",", 2).split(",")[0] + ","
             + ",".join([*lines[header + 1].split(",")[1:3], "0.5",
@@ -104,15 +107,25 @@ def test_bad_logs_get_one_clear_message(tmp_path):
 
 def test_a_log_that_does_not_excite_is_refused(tmp_path):
     log = _log(1.0, "sine")
-    still = logs.Log(**{**log.__dict__, "v": np.zeros_like(log.v),
-                        "counts": np.zeros_like(log.counts)})  # fmt: skip
-    logs.write(tmp_path / "still.csv", still)
-    with pytest.raises(identify.InputError, match="does not excite"):
-        identify.identify(tmp_path / "still.csv", parameters.load(GUESS))
-    stuck = logs.Log(**{**log.__dict__, "v": np.full_like(log.v, log.v_max)})
-    logs.write(tmp_path / "stuck.csv", stuck)
-    with pytest.raises(identify.InputError, match="at ±v_max in 100% of the samples"):
-        identify.identify(tmp_path / "stuck.csv", parameters.load(GUESS))
+    cases = {
+        "the voltages never change (v_l 0 V, v_r 0 V throughout)": {
+            "v": np.zeros_like(log.v), "counts": np.zeros_like(log.counts)},
+        # Pushed by hand, the motors held at a constant voltage:
+        "the voltages never change (v_l 1.5 V, v_r 1.5 V throughout)": {
+            "v": np.full_like(log.v, 1.5)},
+        "the robot does not move (the encoders span 0 counts)": {
+            "counts": np.zeros_like(log.counts)},
+        "at ±v_max in 100% of the samples": {"v": np.full_like(log.v, log.v_max)},
+        # On its side: gravity along the body's x axis, the wheels turning freely.
+        "the robot lies on the floor (tilted over 69° by its accelerometer in 100% of the "
+        "samples)": {"imu": np.column_stack([log.imu[:, 0], np.full(log.n, -9.81),
+                                             np.full(log.n, 0.3)])},
+    }  # fmt: skip
+    for expected, edits in cases.items():
+        logs.write(tmp_path / "bad.csv", logs.Log(**{**log.__dict__, **edits}))
+        with pytest.raises(identify.InputError) as caught:
+            identify.identify(tmp_path / "bad.csv", parameters.load(GUESS))
+        assert expected in str(caught.value), (expected, str(caught.value))
 
 
 # --- what a log determines ------------------------------------------------------------

@@ -36,6 +36,11 @@ class SettingsError(InputError):
     """A simulation or study setting out of its range (duration, delay, noise, ...)."""
 
 
+class NotConverged(RuntimeError):
+    """A fit that stopped before it converged (its iteration or time limit, or no step
+    that improves it): the command says what it reached, and exits with status 3."""
+
+
 class Interrupted(BaseException):
     """SIGTERM (or another terminating signal) received; ``signal`` is its number.
 

@@ -67,6 +67,7 @@ __all__ = [
     "DEFAULT_PRESET",
     "DERIVED",
     "DESCRIPTIONS",
+    "FIT_TABLE",
     "HARDWARE_TABLES",
     "MOTOR_SIDES",
     "NAMES",
@@ -336,6 +337,9 @@ def from_mapping(
 #: The robot file's tables besides ``[parameters]``: the robot's electronics and timing,
 #: which :mod:`twr_symbolic.hardware` reads (this module ignores them).
 HARDWARE_TABLES: tuple[str, ...] = ("timing", "supply", "driver", "sensors")
+#: The table ``identify`` writes its statistics to (estimates, intervals, the log it
+#: fitted); a robot file's reader ignores it.
+FIT_TABLE = "fit"
 
 #: On which side of the gearbox a file's motor constants K_t, K_b, J_m are given
 #: (``[motor] constants``), and what that means for the model's values.
@@ -405,7 +409,7 @@ def read(spec: str | Path = DEFAULT_PRESET) -> tuple[Parameters, dict]:
         document = tomllib.loads(raw.decode("utf-8"))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise ParameterError(f"{text}: not valid TOML: {exc}") from None
-    known = ("preset", "parameters", "motor", *HARDWARE_TABLES)
+    known = ("preset", "parameters", "motor", *HARDWARE_TABLES, FIT_TABLE)
     unknown = sorted(set(document) - set(known))
     if unknown:
         tables = ", ".join(f"[{name}]" for name in known[1:])

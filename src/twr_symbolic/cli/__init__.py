@@ -17,7 +17,7 @@ import os
 import sys
 
 from ..compiler import CompileError
-from ..errors import InputError, Interrupted, terminate_raises
+from ..errors import InputError, Interrupted, NotConverged, terminate_raises
 from . import commands, parser
 
 __all__ = ["main"]
@@ -27,7 +27,8 @@ def main(argv: list[str] | None = None) -> int:
     """Run the command line; returns the exit status.
 
     0 on success; 2 for input the user can fix (one line on standard error naming
-    the culprit); 1 when the generated C fails to build; 130 on Ctrl-C and 128 + n
+    the culprit); 1 when the generated C fails to build; 3 when a fit did not
+    converge (``identify``: it says where it stopped); 130 on Ctrl-C and 128 + n
     on another terminating signal n, with one line; a closed output pipe ends the
     command quietly. Any other exception is a bug and keeps its traceback.
     """
@@ -41,6 +42,9 @@ def main(argv: list[str] | None = None) -> int:
     except CompileError as exc:
         _error(str(exc))
         return 1
+    except NotConverged as exc:
+        _error(str(exc))
+        return 3
     except KeyboardInterrupt:
         _error("interrupted", prefix="")
         return 130

@@ -12,11 +12,12 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import importlib.util
+import math
 import sys
 from pathlib import Path
 
 from .. import hardware, outputs, parameters
-from ..errors import InputError, number_setting
+from ..errors import InputError, NotConverged, SettingsError, number_setting
 from ..layout import (
     MAX_SAMPLES,
     STATE,
@@ -152,12 +153,41 @@ def _identify(args: argparse.Namespace) -> None:
     free = None if args.free is None else [n.strip() for n in args.free.split(",") if n.strip()]
     interval = number_setting("interval", args.interval, 0.0, 1.0, unit="s", low_open=True)
     analysis, result, log = identify.identify(
-            args.log, guess, free=free, interval=interval,
+        args.log, guess, free=free, interval=interval, held_std=_held_std(args.held_std),
+        max_time=args.max_time,
         progress=lambda line: print(f"identify: {line}", file=sys.stderr, flush=True),
     )  # fmt: skip
-    identify.write(args.output, identify.parameter_file(result, args.log, robot_hardware))
     print(identify.report(analysis, result, log, args.log))
-    print(f"wrote {args.output}: make regenerate-model PARAMS={args.output}")
+    if result.converged or args.write_anyway:
+        text = identify.parameter_file(result, args.log, robot_hardware, analysis, log)
+        identify.write(args.output, text)
+        print(f"wrote {args.output}: make regenerate-model PARAMS={args.output}")
+    if not result.converged:
+        written = f"wrote {args.output} anyway" if args.write_anyway else "wrote nothing"
+        raise NotConverged(
+            f"the fit did not converge ({result.status}, {result.iterations} iterations, "
+            f"{result.seconds:.1f} s, objective {result.objective:.6g}): {written}"
+            + ("" if args.write_anyway else " (--write-anyway writes where it stopped)")
+        )
+
+
+def _held_std(text: str | None) -> dict[str, float]:
+    """``f_m=0.3,J_roll=0.1`` → {name: relative standard deviation}."""
+    if not text:
+        return {}
+    out = {}
+    for item in (part.strip() for part in text.split(",") if part.strip()):
+        name, sep, value = item.partition("=")
+        try:
+            out[name.strip()] = float(value) if sep else float("nan")
+        except ValueError:
+            out[name.strip()] = float("nan")
+        if not sep or not math.isfinite(out[name.strip()]) or out[name.strip()] <= 0:
+            raise SettingsError(
+                f"--held-std takes NAME=REL pairs (a held parameter and its relative "
+                f"standard deviation, e.g. f_m=0.3 for ±30 %), got {item!r}"
+            )
+    return out
 
 
 def _simulate(args: argparse.Namespace) -> None:

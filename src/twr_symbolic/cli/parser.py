@@ -286,6 +286,21 @@ def build() -> argparse.ArgumentParser:
         "--interval", type=float, default=0.02, metavar="S",
         help="the multiple-shooting interval [s] (default: 0.02)",
     )  # fmt: skip
+    ide.add_argument(
+        "--held-std", default=None, metavar="NAME=REL,...",
+        help="the relative standard deviation of held parameters' values, e.g. f_m=0.3 "
+        "(default: none; the intervals then hold given the held values)",
+    )  # fmt: skip
+    ide.add_argument(
+        "--max-time", type=float, default=None, metavar="S",
+        help="stop the fit after this many seconds [s] (default: no limit); a fit stopped "
+        "before it converged writes nothing and exits 3",
+    )  # fmt: skip
+    ide.add_argument(
+        "--write-anyway", action="store_true",
+        help="write the file even when the fit did not converge (default: off; the exit "
+        "status is 3 all the same)",
+    )  # fmt: skip
 
     dem = commands.add_parser(
         "demo", parents=[robot, folder],

@@ -1,4 +1,4 @@
-"""Fit a robot's parameters to its log: multiple-shooting output error, CasADi + IPOPT.
+"""Fit a robot's parameters to its log: multiple-shooting output error, Gauss-Newton.
 
 The model is the generated plant (``twr_plant_<form>``, x, v, p → ẋ) and sensors
 (``twr_sensors``): from the state at the start of each shooting interval the plant is
@@ -8,26 +8,34 @@ before, as the log's rows were read) are compared with the logged ones, each wei
 by its sensor's noise (the encoders' by their quantization). The unknowns are the free
 physical parameters (in logarithms, so they stay positive), the gyro's and the
 accelerometer's offsets, and the state at each interval start; continuity joins the
-intervals. What a log determines are the lumped parameters' ratios to K_t n / R_m
-(:mod:`twr_symbolic.model.identifiability`); the fit reports them with their intervals
-too. (Fitting those ratios directly, without the physical structure, ran into local
-minima where the coupling of pitch and yaw vanished.)
+intervals (:mod:`twr_symbolic.identification.shooting`). What a log determines are the
+lumped parameters' ratios to K_t n / R_m (:mod:`twr_symbolic.model.identifiability`);
+the fit reports them with their intervals too. (Fitting those ratios directly, without
+the physical structure, ran into local minima where the coupling of pitch and yaw
+vanished.)
 
 Why multiple shooting: an unstable plant (an inverted pendulum, even balanced) makes a
 simulation over the whole log diverge for a wrong guess, and a prediction-error method
 would need the estimator's model to be right first. Short intervals keep each
-prediction near the data, and IPOPT handles the continuity constraints. IPOPT's Hessian
-is Gauss-Newton's, JᵀJ of the weighted residuals, without the second derivatives of the
-residuals and of the continuity constraints: a least-squares fit's own curvature near a
-fit that explains the log, and 3–5 times cheaper per solve than the exact Hessian
-through the plant's RK4 steps (same optimum: the estimates agree to 1.5e-8 on a 6 s
-log, in 14 iterations instead of 35).
+prediction near the data. Why Gauss-Newton
+(:mod:`twr_symbolic.identification.gauss_newton`) rather than a general NLP solver: an
+output-error fit is a least-squares problem whose curvature JᵀJ needs first
+derivatives only; its Jacobian is one dense block per interval, chained sample by
+sample from the plant's own Jacobians, and its KKT system is banded: an iteration on a
+30 s log at 1 kHz costs about a second on two cores, where IPOPT on the same problem
+(CasADi's derivatives of the whole interval, its sparse solver) took 5–10 times as
+long per iteration and could not be stopped cleanly. The states are fitted to the
+guess's parameters first (a few iterations with the parameters held), which keeps the
+first parameter steps from following states read off the sensors alone.
 
 The confidence intervals come from the curvature at the optimum: with P the inverse of
 the Gauss-Newton Hessian JᵀJ of the weighted residuals under the continuity constraints
-(the KKT matrix, solved sparse), the estimates' covariance is P Jᵀ E[r rᵀ] J P, the
-IMU's share from its residuals (white noise), the encoders' from their quantization
-(not white: it holds while a wheel turns less than a count).
+(the KKT matrix), the estimates' covariance is P Jᵀ E[r rᵀ] J P, the IMU's share from
+its residuals (white noise), the encoders' from their quantization (not white: it holds
+while a wheel turns less than a count). A parameter held at the guess moves the
+estimates as well: their sensitivity to each held parameter (the same KKT matrix, the
+held parameter's columns on the right) widens the intervals by the held value's stated
+uncertainty.
 """
 
 from __future__ import annotations
@@ -35,18 +43,17 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
-import scipy.sparse as sparse
-import scipy.sparse.linalg as sparse_linalg
 
 from .. import layout, parameters
 from ..errors import InputError
 from ..runtime import artefacts
 from ..runtime.log import Log
-from ..runtime.loop import rk4
+from . import gauss_newton
+from .shooting import OFFSETS, Shooting
 
 __all__ = ["OFFSETS", "ZERO_GUESS", "Fit", "fit", "reference_index"]
 
@@ -54,9 +61,9 @@ __all__ = ["OFFSETS", "ZERO_GUESS", "Fit", "fit", "reference_index"]
 ZERO_GUESS = 1e-3
 #: The lattice of the encoders' quantization-grid shifts for the intervals, per wheel.
 QUANTIZATION_GRID = 14
-#: The sensor offsets the fit estimates besides the parameters.
-OFFSETS = ("gyro_bias", "acc_x_offset", "acc_z_offset")
-_N_X, _N_U = len(layout.STATE), len(layout.INPUTS)
+#: Gauss-Newton iterations on the states alone, the parameters held at the guess.
+HOLD_ITERATIONS = 4
+_N_X = len(layout.STATE)
 _N_Y = len(layout.MEASUREMENTS)
 _Y = {name: i for i, name in enumerate(layout.MEASUREMENTS)}
 
@@ -70,7 +77,8 @@ class Fit:
     form
         The plant form.
     names, estimate, std
-        The fitted physical parameters, their estimates and standard deviations (SI).
+        The fitted physical parameters, their estimates and standard deviations (SI),
+        the held parameters' stated uncertainty included (``held_std``).
     values
         Every parameter (name → value): the guess with the estimates in.
     guess
@@ -92,10 +100,25 @@ class Fit:
     correlation
         The estimates' correlation matrix.
     iterations, seconds, status
-        IPOPT's iterations, the wall time of the fit, IPOPT's return status.
+        Gauss-Newton's iterations, the wall time of the fit, and how it ended
+        (``"converged"`` or why not: :mod:`twr_symbolic.identification.gauss_newton`).
     held
         Parameters a first fit found the log does not excite, held at the guess for
         this one (:func:`twr_symbolic.identification.identify.identify`).
+    held_names, held_sensitivity
+        The parameters held at the guess that move the estimates, and
+        d log(estimate) / d log(held value) (estimates × held).
+    held_std
+        The held parameters' stated relative uncertainty (name → standard deviation of
+        the value over the value), which the intervals include.
+    objective
+        ½ Σ r² of the weighted residuals at the estimate.
+    starts
+        When the fit was started again from elsewhere: (where from, objective) of each
+        start, the best (this fit's) first.
+    linear
+        For each estimate, whether it was fitted as itself (a parameter guessed 0,
+        which may be 0: its interval is normal, cut at 0) rather than in logarithm.
     """
 
     form: str
@@ -117,6 +140,17 @@ class Fit:
     seconds: float
     status: str
     held: tuple[str, ...] = ()
+    held_names: tuple[str, ...] = ()
+    held_sensitivity: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+    held_std: Mapping[str, float] = field(default_factory=dict)
+    objective: float = math.nan
+    starts: tuple[tuple[str, float], ...] = ()
+    linear: tuple[bool, ...] = ()
+
+    @property
+    def converged(self) -> bool:
+        """Whether the iterations met their tolerances."""
+        return self.status == gauss_newton.CONVERGED
 
     @property
     def ratio_indices(self) -> list[int]:
@@ -128,12 +162,17 @@ class Fit:
         return self.k[self.ratio_indices] / self.k[self.reference]
 
     def interval(self, level: float = 0.95) -> np.ndarray:
-        """(n, 2) intervals of the estimates at ``level`` (normal in their logarithm, as
-        they are fitted: always positive)."""
-        spread = _z(level) * self.std / self.estimate
-        with np.errstate(over="ignore"):
-            return np.column_stack([self.estimate * np.exp(-spread),
-                                    self.estimate * np.exp(spread)])  # fmt: skip
+        """(n, 2) intervals of the estimates at ``level``, normal in their logarithm as
+        they are fitted (always positive), or normal and cut at 0 (:attr:`linear`)."""
+        z = _z(level)
+        with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
+            spread = z * self.std / self.estimate
+            logarithmic = np.column_stack([self.estimate * np.exp(-spread),
+                                           self.estimate * np.exp(spread)])  # fmt: skip
+        linear = np.column_stack([np.maximum(self.estimate - z * self.std, 0.0),
+                                  self.estimate + z * self.std])  # fmt: skip
+        mask = np.zeros(len(self.names), bool) if not self.linear else np.array(self.linear)
+        return np.where(mask[:, None], linear, logarithmic)
 
     def ratio_interval(self, level: float = 0.95) -> np.ndarray:
         """(n, 2) intervals of :meth:`ratios` at ``level`` (normal in their logarithm)."""
@@ -142,39 +181,21 @@ class Fit:
         with np.errstate(over="ignore"):
             return np.column_stack([ratio * np.exp(-spread), ratio * np.exp(spread)])
 
+    def conditional(self, threshold: float = 0.01) -> dict[str, list[tuple[str, float]]]:
+        """For each estimate, the held parameters it depends on: (name, d log estimate /
+        d log held) where that exceeds ``threshold`` in magnitude."""
+        out = {}
+        for i, name in enumerate(self.names):
+            row = self.held_sensitivity[i] if len(self.held_names) else []
+            out[name] = [(held, float(value)) for held, value in zip(self.held_names, row)
+                         if abs(value) > threshold]  # fmt: skip
+        return out
+
 
 def _z(level: float) -> float:
     from scipy.stats import norm
 
     return float(norm.ppf(0.5 + level / 2))
-
-
-def _interval_function(plant: ca.Function, sensors: ca.Function, h: float, samples: int,
-                       n_p: int) -> ca.Function:  # fmt: skip
-    """(x0, p, mount, offsets, v_before, V (2×S)) → (x_end, Y (5×S)): one interval."""
-    x0, p = ca.SX.sym("x0", _N_X), ca.SX.sym("p", n_p)
-    mount, offsets = ca.SX.sym("mount", len(layout.MOUNT)), ca.SX.sym("offsets", len(OFFSETS))
-    v_before, voltages = ca.SX.sym("v_before", _N_U), ca.SX.sym("V", _N_U, samples)
-    error = ca.SX.zeros(_N_Y)
-    for j, name in enumerate(("gyro_y", "acc_x", "acc_z")):
-        error[_Y[name]] = offsets[j]
-    x, previous, outputs = x0, v_before, []
-    for i in range(samples):
-        v = voltages[:, i]
-        outputs.append(sensors(x, plant(x, previous, p), p, mount) + error)
-        x = rk4(lambda state, v=v: plant(state, v, p), x, h)
-        previous = v
-    return ca.Function("twr_interval", [x0, p, mount, offsets, v_before, voltages],
-                       [x, ca.horzcat(*outputs)])  # fmt: skip
-
-
-def _gauss_newton(w: ca.MX, residual: ca.MX, n_g: int) -> ca.Function:
-    """IPOPT's Hessian of the Lagrangian as Gauss-Newton's: σ JᵀJ (upper triangle) of the
-    residuals r(w) of f = ½ |r|², the constraints' curvature left out."""
-    jac, sigma = ca.jacobian(residual, w), ca.MX.sym("lam_f")
-    inputs = [w, ca.MX.sym("p", 0), sigma, ca.MX.sym("lam_g", n_g)]
-    return ca.Function("nlp_hess_l", inputs, [ca.triu(sigma * ca.mtimes(jac.T, jac))],
-                       ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"])  # fmt: skip
 
 
 def _initial_states(log: Log, guess_p: np.ndarray, starts: np.ndarray) -> np.ndarray:
@@ -228,8 +249,10 @@ def fit(
     interval: float = 0.02,
     directory=None,
     progress: Callable[[str], None] | None = None,
-    max_iterations: int = 200,
+    max_iterations: int = 100,
     start: Mapping[str, float] | None = None,
+    deadline: float | None = None,
+    held_std: Mapping[str, float] | None = None,
 ) -> Fit:
     """Fit the parameters ``free`` (names of ``layout.PARAMETERS``) to ``log``.
 
@@ -248,15 +271,24 @@ def fit(
     interval
         The shooting interval [s].
     progress
-        Called with a line of text every few IPOPT iterations.
+        Called with a line of text every iteration.
+    max_iterations
+        Of Gauss-Newton, after the states' first fit.
     start
         Where the free parameters start (name → value; default the guess's): a fit of
         part of the log, for instance. Their bounds stay the guess's.
+    deadline
+        A ``time.perf_counter()`` value after which the iterations stop where they are
+        (``Fit.status`` says so).
+    held_std
+        The relative standard deviation of held parameters' values (name → std / value):
+        the intervals include what that uncertainty moves the estimates by.
 
     Raises
     ------
     InputError
-        Unknown or repeated parameter names, a log shorter than two intervals.
+        Unknown or repeated parameter names, a held uncertainty of a fitted or unknown
+        parameter or not positive, a log shorter than two intervals.
     """
     names = tuple(free)
     order = list(artefacts.parameter_order(directory))
@@ -266,6 +298,16 @@ def fit(
             f"the parameters to fit must be distinct names of {', '.join(order)}; got "
             f"{', '.join(names) or 'none'}"
         )
+    held_std = dict(held_std or {})
+    for name, value in held_std.items():
+        if name not in order or name in names:
+            raise InputError(
+                f"a held parameter's uncertainty names {name!r}, which is "
+                + ("fitted" if name in names else "not a parameter")
+                + f"; the held ones are {', '.join(n for n in order if n not in names)}"
+            )
+        if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+            raise InputError(f"the uncertainty of {name} must be a positive number, got {value!r}")
     start_time = time.perf_counter()
     h = log.sample_period
     samples = max(1, round(interval / h))
@@ -275,15 +317,14 @@ def fit(
     used = intervals * samples
     guess_p = artefacts.parameter_vector(guess, directory)
     index = [order.index(n) for n in names]
-    initial = np.array([guess_p[i] if guess_p[i] > 0 else ZERO_GUESS for i in index])
-    plausible = np.log(np.array([parameters.PLAUSIBLE[n] for n in names]) / initial[:, None])
-    lower = np.maximum(plausible[:, 0], -math.log(1e3))
-    upper = np.minimum(plausible[:, 1], math.log(1e3))
-
-    plant = artefacts.load(layout.plant_function(form), "casadi", directory)
-    sensors = artefacts.load(layout.SENSORS_FUNCTION, "casadi", directory)
-    one = _interval_function(plant, sensors, h, samples, len(order))
-    many = one.map(intervals, "thread", 2)
+    # A parameter guessed 0 (a friction left out) may well be 0: it is fitted as
+    # p / ZERO_GUESS, bounded below by 0; the others as log(p / guess), kept positive.
+    linear = np.array([not guess_p[i] > 0 for i in index])
+    initial = np.where(linear, ZERO_GUESS, guess_p[index])
+    plausible = np.array([parameters.PLAUSIBLE[n] for n in names]) / initial[:, None]
+    lower = np.where(linear, 0.0, np.maximum(np.log(plausible[:, 0]), -math.log(1e3)))
+    upper = np.where(linear, np.minimum(plausible[:, 1], 1e3),
+                     np.minimum(np.log(plausible[:, 1]), math.log(1e3)))  # fmt: skip
 
     std = log.sensors.measurement_std(h)  # the encoders' from their quantization
     silent = [name for name, value in zip(layout.MEASUREMENTS, std) if not value > 0]
@@ -292,61 +333,62 @@ def fit(
             f"the log's sensors give {', '.join(silent)} no noise: the fit weights each "
             "reading by its noise; give the sensors' noise densities in the log's metadata"
         )
-    y = log.readings()[:used].T  # (5, used)
-    v = log.v[:used].T
-    v_before = np.column_stack([np.zeros(_N_U), v[:, :-1]])[:, ::samples]
-    mount = np.array(log.sensors.mount(guess))
-
-    theta = ca.MX.sym("theta", len(names))  # log of p_i / initial_i
-    offsets = ca.MX.sym("offsets", len(OFFSETS))
-    states = ca.MX.sym("X", _N_X, intervals + 1)
-    entries = [ca.MX(float(value)) for value in guess_p]
-    for j, i in enumerate(index):
-        entries[i] = initial[j] * ca.exp(theta[j])
-    p = ca.vertcat(*entries)
-    x_end, predicted = many(states[:, :-1], p, mount, offsets, ca.DM(v_before), ca.DM(v))
-    residual = ca.vec((predicted - ca.DM(y)) * ca.DM(np.tile(1 / std[:, None], used)))
-    continuity = ca.vec(x_end - states[:, 1:])
-    w = ca.vertcat(theta, offsets, ca.vec(states))
-
+    y = log.readings()[:used]
+    p_start = guess_p.copy()
+    p_start[index] = initial
+    problem = Shooting(
+        artefacts.load(layout.plant_function(form), "casadi", directory),
+        artefacts.load(layout.SENSORS_FUNCTION, "casadi", directory),
+        h, samples, y, log.v[:used], std, p_start, index, log.sensors.mount(guess), linear,
+    )  # fmt: skip
     x_start = _initial_states(log, guess_p, np.arange(intervals + 1) * samples)
-    gyro0 = float(np.median(y[0, : min(used, 200)]))
-    theta0 = np.zeros(len(names))
+    gyro0 = float(np.median(y[: min(used, 200), _Y["gyro_y"]]))
+    ratio0 = np.ones(len(names))
     if start is not None:
-        theta0 = np.log(np.array([start.get(n, s0) for n, s0 in zip(names, initial)]) / initial)
-    w0 = np.concatenate([np.clip(theta0, lower, upper), [gyro0, 0.0, 0.0], x_start.ravel()])
-    lbw, ubw = np.full(w.numel(), -np.inf), np.full(w.numel(), np.inf)
+        ratio0 = np.array([start.get(n, s0) for n, s0 in zip(names, initial)]) / initial
+    with np.errstate(divide="ignore"):
+        theta0 = np.where(linear, ratio0, np.log(ratio0))
+    w0 = problem.pack(np.clip(theta0, lower, upper), [gyro0, 0.0, 0.0], x_start)
+    lbw, ubw = np.full(problem.n_w, -np.inf), np.full(problem.n_w, np.inf)
     lbw[: len(names)], ubw[: len(names)] = lower, upper
-
-    nlp = {"x": w, "f": 0.5 * ca.sumsqr(residual), "g": continuity}
-    options = {
-        "ipopt.print_level": 0, "print_time": False, "ipopt.max_iter": max_iterations,
-        "ipopt.tol": 1e-8, "ipopt.sb": "yes", "show_eval_warnings": False,
-    }  # fmt: skip
+    report = None
     if progress:
-        options["iteration_callback"] = _Progress(w.numel(), continuity.numel(), progress)
-    options["hess_lag"] = _gauss_newton(w, residual, continuity.numel())
-    solver = ca.nlpsol("identify", "ipopt", nlp, options)
-    solution = solver(x0=w0, lbx=lbw, ubx=ubw, lbg=0, ubg=0)
-    stats = solver.stats()
-    w_opt = np.array(solution["x"]).ravel()
 
-    # The curvature: Gauss-Newton Hessian under the continuity constraints.
-    r_opt = np.array(ca.Function("r", [w], [residual])(w_opt)).ravel()
-    jr = _sparse(ca.Function("jr", [w], [ca.jacobian(residual, w)])(w_opt))
-    jg = _sparse(ca.Function("jg", [w], [ca.jacobian(continuity, w)])(w_opt))
-    n_w, n_g = w.numel(), continuity.numel()
-    sigma2 = float(r_opt @ r_opt / max(1, r_opt.size - (n_w - n_g)))
+        def report(line):
+            progress(f"{line} ({time.perf_counter() - start_time:.1f} s)")
+
+    # The states first, to the guess's parameters: a state read off the sensors alone
+    # would pull the first parameter steps anywhere.
+    states = gauss_newton.solve(problem.evaluate, problem.linearize, w0, lbw, ubw,
+                                parameters=len(names), hold=True, max_iterations=HOLD_ITERATIONS,
+                                deadline=deadline)  # fmt: skip
+    if report:
+        report(f"the states to the guess: objective {states.objective:.6g}")
+    result = gauss_newton.solve(problem.evaluate, problem.linearize, states.w, lbw, ubw,
+                                parameters=len(names), max_iterations=max_iterations,
+                                deadline=deadline, progress=report)  # fmt: skip
+    w_opt = result.w
+    point = problem.linearize(w_opt, every=True)
+    return _statistics(
+        problem, point, w_opt, log, y, std, names, index, order, held_std, guess, guess_p,
+        form, directory,
+        iterations=states.iterations + result.iterations, status=result.status,
+        objective=result.objective, seconds=time.perf_counter() - start_time,
+    )  # fmt: skip
+
+
+def _statistics(problem, point, w_opt, log, y, std, names, index, order, held_std, guess,
+                guess_p, form, directory, **run) -> Fit:  # fmt: skip
+    """The estimates' covariance (see the module's description) and the :class:`Fit`."""
+    n_theta, n_g, n_w, m = len(names), problem.n_global, problem.n_w, problem.intervals
+    r_opt, used = point.r, len(y)
+    sigma2 = float(r_opt @ r_opt / max(1, r_opt.size - (n_w - problem.n_c)))
     # A direction the log does not excite has no curvature: a tiny ridge keeps the
     # solve regular and gives it a huge variance instead of a meaningless one.
-    gauss_newton = jr.T @ jr
-    ridge = 1e-10 * gauss_newton.diagonal().max()
-    gauss_newton = gauss_newton + ridge * sparse.identity(n_w, format="csc")
-    kkt = sparse.bmat([[gauss_newton, jg.T], [jg, None]], format="csc")
-    n_theta = len(names) + len(OFFSETS)
-    rhs = np.zeros((n_w + n_g, n_theta))
-    rhs[np.arange(n_theta), np.arange(n_theta)] = 1.0
-    inverse = sparse_linalg.splu(kkt).solve(rhs)[:n_w]  # (n_w, n_theta)
+    ridge = 1e-10 * point.hessian_diagonal().max()
+    unit = np.zeros((n_w, n_g))
+    unit[np.arange(n_g), np.arange(n_g)] = 1.0
+    inverse, _ = point.solve(unit, np.zeros((problem.n_c, n_g)), ridge)  # (n_w, n_g)
     # The estimates move with the residuals as P Jrᵀ r (P: the constrained inverse), so
     # their covariance is P Jrᵀ E[r rᵀ] Jr P. The IMU's noise is white: its share comes
     # from its residuals. An encoder's error is its quantization, a function of the
@@ -355,49 +397,91 @@ def fit(
     # shifted by a fraction of a count, scaled up by the encoders' residuals where they
     # exceed the quantization (a model error). The ridge's share of P, σ² ridge P², is
     # what marks an unexcited direction.
-    pulls = jr @ inverse  # (residuals, n_theta)
+    pulls = _pulls(point, inverse, n_g)  # (residuals, n_g)
     encoder = np.zeros((used, _N_Y), dtype=bool)
     encoder[:, [_Y["enc_l"], _Y["enc_r"]]] = True
     encoder = encoder.ravel()  # the residuals run sample by sample, y's order within
-    imu_scores = (pulls * np.where(encoder, 0.0, r_opt)[:, None]).reshape(used, _N_Y, n_theta)
+    imu_scores = (pulls * np.where(encoder, 0.0, r_opt)[:, None]).reshape(used, _N_Y, n_g)
     imu_scores = imu_scores.sum(axis=1)
     covariance = imu_scores.T @ imu_scores
     covariance += max(1.0, float(np.mean(r_opt[encoder] ** 2))) * _quantization_covariance(
         pulls[encoder],
-        (r_opt * np.tile(std, used) + y.T.ravel())[encoder],
+        (r_opt * np.tile(std, used) + y.ravel())[encoder],
         log.sensors.encoder_quantum,
         std[_Y["enc_l"]],
     )
     covariance += sigma2 * ridge * inverse.T @ inverse
+    # The held parameters: how each moves the estimates (d w / d log q = −K⁻¹ [Jrᵀ ∂r/∂q;
+    # ∂c/∂q]), and the stated uncertainty's share of the covariance.
+    held = [i for i in range(len(order)) if i not in index]
+    ry_q = point.ry_p[..., held].reshape(m, -1, len(held))
+    rhs_w = np.zeros((n_w, len(held)))
+    per_block = np.einsum("mri,mrq->miq", point.block, ry_q)
+    rhs_w[:n_g] = -per_block[:, :n_g].sum(axis=0)
+    rhs_w[n_g : n_g + _N_X * m] = -per_block[:, n_g:].reshape(m * _N_X, len(held))
+    rhs_c = -point.end_p[..., held].reshape(m * _N_X, len(held))
+    moved, _ = point.solve(rhs_w, rhs_c, ridge)
+    sensitivity = moved[:n_theta]  # d θ / d log q
+    moves = np.abs(sensitivity).max(axis=0) > 1e-9
+    held_names = tuple(order[i] for i, keep in zip(held, moves) if keep)
+    sensitivity = sensitivity[:, moves]
+    held_log_std = np.array([math.log1p(held_std.get(name, 0.0)) for name in held_names])
+    spread = sensitivity * held_log_std
+    covariance[:n_theta, :n_theta] += spread @ spread.T
     std_all = np.sqrt(np.clip(np.diag(covariance), 0, None))
-    estimate = initial * np.exp(w_opt[: len(names)])
-    cov_theta = covariance[: len(names), : len(names)]
+    theta_opt = w_opt[:n_theta]
+    linear = problem.linear
+    estimate = problem.p_start[index] * np.where(linear, theta_opt, np.exp(theta_opt))
+    # The standard deviations in p: w holds log p (std p = p std w) or p / p_start.
+    std_p = np.where(linear, problem.p_start[index], estimate) * std_all[:n_theta]
+    cov_theta = covariance[:n_theta, :n_theta]
     with np.errstate(invalid="ignore", divide="ignore"):
-        correlation = cov_theta / np.outer(std_all[: len(names)], std_all[: len(names)])
+        correlation = cov_theta / np.outer(std_all[:n_theta], std_all[:n_theta])
     values = dict(zip(order, guess_p.tolist()))
     values.update(zip(names, estimate.tolist()))
-    # The determined combinations, k_i / k_ref, and their covariance (first order).
-    k_name = layout.lumped_names(layout.plant_function(form))[0]
-    k_of_p = artefacts.load(k_name, "casadi", directory)
+    # The determined combinations, k_i / k_ref, and their covariance (first order), the
+    # held parameters' stated uncertainty in (through the estimates and directly).
+    k_of_p = artefacts.load(layout.lumped_names(layout.plant_function(form))[0], "casadi",
+                            directory)  # fmt: skip
     reference = reference_index(form, directory)
-    log_ratio = ca.log(k_of_p(p))
-    log_ratio = ca.vertcat(*[log_ratio[i] - log_ratio[reference]
-                             for i in range(log_ratio.numel()) if i != reference])  # fmt: skip
-    ratio_jacobian = np.array(ca.Function("jk", [theta], [ca.jacobian(log_ratio, theta)])(
-        w_opt[: len(names)]))  # fmt: skip
-    p_opt = np.array(ca.Function("p", [theta], [p])(w_opt[: len(names)])).ravel()
-    per_signal = r_opt.reshape(-1, _N_Y).T  # residual is column-major: (5, used)
+    # The ratios in w's terms for the fitted parameters, in logarithms for the held.
+    z = ca.SX.sym("z", len(order))
+    p_opt = problem.parameters(w_opt)
+    p_of_z = ca.vertcat(*[
+        problem.p_start[i] * (z[i] if linear[index.index(i)] else ca.exp(z[i])) if i in index
+        else p_opt[i] * ca.exp(z[i]) for i in range(len(order))
+    ])  # fmt: skip
+    log_k = ca.log(k_of_p(p_of_z))
+    log_ratio = ca.vertcat(*[log_k[i] - log_k[reference]
+                             for i in range(log_k.numel()) if i != reference])  # fmt: skip
+    z_opt = np.zeros(len(order))
+    z_opt[index] = theta_opt
+    ratio_jacobian = np.array(ca.Function("jk", [z], [ca.jacobian(log_ratio, z)])(z_opt))
+    through = ratio_jacobian[:, index] @ sensitivity + ratio_jacobian[:, [
+        order.index(name) for name in held_names]]  # fmt: skip
+    ratio_covariance = ratio_jacobian[:, index] @ (
+        cov_theta - spread @ spread.T) @ ratio_jacobian[:, index].T  # fmt: skip
+    ratio_covariance += (through * held_log_std) @ (through * held_log_std).T
+    per_signal = r_opt.reshape(-1, _N_Y).T
     k_opt = np.array(k_of_p(p_opt)).ravel()
     return Fit(
-        form=form, names=names, estimate=estimate, std=estimate * std_all[: len(names)],
+        form=form, names=names, estimate=estimate, std=std_p, linear=tuple(bool(b) for b in linear),
         values=values, guess=guess, k_names=tuple(f"k_{i + 1}" for i in range(len(k_opt))),
-        reference=reference, k=k_opt,
-        ratio_covariance=ratio_jacobian @ cov_theta @ ratio_jacobian.T,
-        offsets=w_opt[len(names) : n_theta], offsets_std=std_all[len(names) : n_theta],
+        reference=reference, k=k_opt, ratio_covariance=ratio_covariance,
+        offsets=w_opt[n_theta:n_g], offsets_std=std_all[n_theta:n_g],
         residual_rms=np.sqrt(np.mean(per_signal**2, axis=1)), sigma2=sigma2,
-        correlation=correlation, iterations=int(stats.get("iter_count", 0)),
-        seconds=time.perf_counter() - start_time, status=str(stats.get("return_status", "")),
+        correlation=correlation, held_names=held_names, held_sensitivity=sensitivity,
+        held_std={name: held_std[name] for name in held_names if name in held_std}, **run,
     )  # fmt: skip
+
+
+def _pulls(point, inverse: np.ndarray, n_g: int) -> np.ndarray:
+    """Jr P, block by block: (residuals, globals)."""
+    m = point.intervals
+    starts = inverse[n_g : n_g + _N_X * m].reshape(m, _N_X, n_g)
+    per = np.einsum("mri,ig->mrg", point.block[..., :n_g], inverse[:n_g])
+    per += np.einsum("mrx,mxg->mrg", point.block[..., n_g:], starts)
+    return per.reshape(-1, n_g)
 
 
 def _quantization_covariance(
@@ -421,47 +505,3 @@ def _quantization_covariance(
         pull = pulls.T @ ((np.floor(scaled - u + 0.5) + u - scaled) * (quantum / std))
         covariance += pull @ pull.T
     return covariance / grid**2
-
-
-def _sparse(matrix: ca.DM) -> sparse.csc_matrix:
-    sp = matrix.sparsity()
-    rows, cols = sp.get_triplet()
-    return sparse.csc_matrix((np.array(matrix.nonzeros()), (rows, cols)), shape=matrix.shape)
-
-
-class _Progress(ca.Callback):
-    """IPOPT's iteration callback: reports the objective every few iterations."""
-
-    def __init__(self, n_x: int, n_g: int, report: Callable[[str], None]):
-        ca.Callback.__init__(self)
-        self.n_x, self.n_g, self.report, self.iteration = n_x, n_g, report, 0
-        self.construct("twr_identify_progress", {})
-
-    def get_n_in(self):
-        return ca.nlpsol_n_out()
-
-    def get_n_out(self):
-        return 1
-
-    def get_name_in(self, i):
-        return ca.nlpsol_out(i)
-
-    def get_name_out(self, i):
-        return "ret"
-
-    def get_sparsity_in(self, i):
-        name = ca.nlpsol_out(i)
-        if name in ("f",):
-            return ca.Sparsity.scalar()
-        if name in ("x", "lam_x"):
-            return ca.Sparsity.dense(self.n_x)
-        if name in ("g", "lam_g"):
-            return ca.Sparsity.dense(self.n_g)
-        return ca.Sparsity(0, 0)
-
-    def eval(self, arg):
-        if self.iteration % 5 == 0:
-            objective = float(arg[ca.nlpsol_out().index("f")])
-            self.report(f"iteration {self.iteration:3d}: objective {objective:.6g}")
-        self.iteration += 1
-        return [0]

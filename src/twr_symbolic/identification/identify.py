@@ -10,30 +10,37 @@ regenerate-model PARAMS=…``) takes.
 from __future__ import annotations
 
 import dataclasses
+import hashlib
+import itertools
+import json
+import math
 import os
-from collections.abc import Callable, Sequence
+import time
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
 
 from .. import layout, parameters
-from ..errors import InputError
+from ..errors import InputError, number_setting
 from ..hardware import Hardware
 from ..model.identifiability import Identifiability, identifiability
 from ..runtime import log as logs
-from .fit import Fit, fit
+from . import gauss_newton
+from .fit import ZERO_GUESS, Fit, fit
+from .shooting import OFFSETS
 
 __all__ = [
-    "POOR", "WARM_UP", "WEAK", "identify", "parameter_file", "report", "unexcited", "write",
+    "POOR", "STARTS", "WEAK", "check_log", "conditional", "identify", "parameter_file",
+    "read_fit", "report", "unexcited", "write",
 ]  # fmt: skip
 
+_Y = {name: i for i, name in enumerate(layout.MEASUREMENTS)}
 #: A relative 95 % half-width above which an estimate is called weakly determined.
 WEAK = 0.10
 #: Residuals' RMS over their noise above which the report warns that the model does not
 #: explain the log.
 POOR = 2.0
-#: A log longer than twice this is fitted on its first WARM_UP seconds first [s].
-WARM_UP = 5.0
 
 
 def identify(
@@ -44,19 +51,25 @@ def identify(
     interval: float = 0.02,
     directory=None,
     progress: Callable[[str], None] | None = None,
+    held_std: Mapping[str, float] | None = None,
+    max_time: float | None = None,
 ) -> tuple[Identifiability, Fit, logs.Log]:
     """The analysis, the fit and the log of ``log_path`` from ``guess``.
 
     ``free`` (default: what the analysis says can be fitted) names the parameters to
-    fit; each must be among those the analysis can fit. Those the log turns out not to
+    fit; each must be among those the analysis can fit. When the fit leaves residuals
+    over :data:`POOR` times the noise, it is tried again from the :data:`STARTS` and the
+    best kept (``Fit.starts`` says which won). Parameters the log turns out not to
     excite (:func:`unexcited`) are then held at the guess and the rest fitted again
-    (``Fit.held`` names them).
+    (``Fit.held`` names them). ``held_std`` gives held parameters' relative
+    uncertainty, which the intervals include; ``max_time`` [s] bounds the whole (the
+    fit then reports the time limit as its status).
 
     Raises
     ------
     InputError
         A bad log (:class:`twr_symbolic.runtime.log.LogError`), a parameter that cannot
-        be fitted, a log whose voltages are at the limit throughout or that does not move.
+        be fitted, a log that cannot determine anything (:func:`check_log`).
     """
     log = logs.read(log_path)
     analysis = identifiability(guess.as_dict())
@@ -67,50 +80,109 @@ def identify(
         detail = "; ".join(f"{n}: {reasons.get(n, 'not a parameter of the model')}"
                            for n in refused)  # fmt: skip
         raise InputError(f"cannot fit {', '.join(refused)} from a log ({detail})")
-    _check_excitation(log, log_path)
-    start = None
-    if log.n * log.sample_period > 2 * WARM_UP:
-        # A long log from a poor guess: its first seconds first, then the whole from there
-        # (a guess far off can make a long fit wander before it converges).
-        if progress:
-            progress(f"the first {WARM_UP:g} s first")
-        head = dataclasses.replace(
-            log, **{name: getattr(log, name)[: round(WARM_UP / log.sample_period)]
-                    for name in ("t", "v", "counts", "imu")}
-        )  # fmt: skip
-        start = fit(head, guess, chosen, interval=interval, directory=directory,
-                    progress=progress).values  # fmt: skip
-        if progress:
-            progress(f"the whole log ({log.n * log.sample_period:g} s)")
-    result = fit(log, guess, chosen, interval=interval, directory=directory, progress=progress,
-                 start=start)  # fmt: skip
+    check_log(log, log_path)
+    if max_time is not None:
+        max_time = number_setting("max_time", max_time, 0.0, unit="s", low_open=True)
+    deadline = None if max_time is None else time.perf_counter() + max_time
+    options = dict(interval=interval, directory=directory, progress=progress,
+                   deadline=deadline, held_std=held_std)  # fmt: skip
+    result = fit(log, guess, chosen, **options)
+    if _poor(result) and result.status != gauss_newton.TIME_LIMIT:
+        result = _restart(log, guess, chosen, result, options)
     unseen = unexcited(result)
-    if unseen and len(unseen) < len(chosen):
+    if unseen and len(unseen) < len(chosen) and result.status != gauss_newton.TIME_LIMIT:
         # Left free, they wander along what the log cannot see and take the others along:
         # hold them at the guess and fit the rest again, from where the first fit ended.
         if progress:
             progress(f"not excited by the log: {', '.join(unseen)}; the others again with "
                      "them at the guess")  # fmt: skip
         rest = tuple(name for name in chosen if name not in unseen)
-        again = fit(log, guess, rest, interval=interval, directory=directory,
-                    progress=progress, start=result.values)  # fmt: skip
-        result = dataclasses.replace(again, held=tuple(unseen),
-                                     seconds=result.seconds + again.seconds)  # fmt: skip
+        start = {name: value for name, value in result.values.items() if name in rest}
+        again = fit(log, guess, rest, start=start, **options)
+        result = dataclasses.replace(
+            again, held=tuple(unseen), starts=result.starts,
+            seconds=result.seconds + again.seconds,
+            iterations=result.iterations + again.iterations,
+        )  # fmt: skip
     return analysis, result, log
 
 
-def _check_excitation(log: logs.Log, path) -> None:
-    """Refuse a log that cannot determine anything: saturated or still throughout."""
+def _poor(result: Fit) -> bool:
+    return not np.all(result.residual_rms <= POOR)
+
+
+def _restart(log, guess, chosen, first: Fit, options) -> Fit:
+    """The best of the first fit and fits from :data:`STARTS` (the lowest objective)."""
+    progress = options["progress"]
+    tried, best = [("the guess", first)], first
+    for label, factors in STARTS:
+        if progress:
+            progress(f"residuals over {POOR:g} times the noise: again from {label}")
+        start = {name: guess.as_dict()[name] * factor for name, factor in
+                 zip(chosen, itertools.cycle(factors))}  # fmt: skip
+        start = {name: value if value > 0 else ZERO_GUESS for name, value in start.items()}
+        result = fit(log, guess, chosen, start=start, **options)
+        tried.append((label, result))
+        if result.objective < best.objective:
+            best = result
+        if not _poor(best) or result.status == gauss_newton.TIME_LIMIT:
+            break
+    order = sorted(tried, key=lambda item: item[1].objective)
+    return dataclasses.replace(
+        best,
+        starts=tuple((label, result.objective) for label, result in order),
+        seconds=sum(result.seconds for _, result in tried),
+        iterations=sum(result.iterations for _, result in tried),
+    )
+
+
+#: Where a fit whose residuals stay poor starts again: the free parameters' guesses
+#: times each factor in turn (cycled over them).
+STARTS: tuple[tuple[str, tuple[float, ...]], ...] = (
+    ("the guess × 0.5", (0.5,)),
+    ("the guess × 2", (2.0,)),
+    ("the guess × 0.5, × 2 alternating", (0.5, 2.0)),
+    ("the guess × 2, × 0.5 alternating", (2.0, 0.5)),
+)
+#: A log is refused when the robot's tilt (read off the accelerometer) exceeds this in
+#: more than :data:`LYING_SHARE` of its samples: it lies on the floor [rad].
+LYING_TILT = 1.2
+LYING_SHARE = 0.1
+
+
+def check_log(log: logs.Log, path) -> None:
+    """Refuse a log that cannot determine anything: voltages saturated throughout or
+    never changing, a robot that does not move or lies on the floor.
+
+    Raises
+    ------
+    InputError
+        One line naming what is wrong and what to log instead.
+    """
     saturated = np.all(np.abs(log.v) >= log.v_max * (1 - 1e-9), axis=1)
     if saturated.mean() > 0.9:
         raise InputError(f"{path}: the voltages are at ±v_max in {saturated.mean():.0%} of the "
                          "samples: the motors' response cannot be seen; log a run that "
                          "balances")  # fmt: skip
+    y = log.readings()
+    tilt = np.abs(np.arctan2(-y[:, _Y["acc_x"]], y[:, _Y["acc_z"]]))
+    lying = float(np.mean(tilt > LYING_TILT))
+    if lying > LYING_SHARE:
+        raise InputError(
+            f"{path}: the robot lies on the floor (tilted over {math.degrees(LYING_TILT):.0f}° by "
+            f"its accelerometer in {lying:.0%} of the samples): the model is of a robot on its "
+            "wheels; log a run that balances, or cut the log where it fell"
+        )
     moving = np.ptp(log.counts, axis=0).max()
-    if np.ptp(log.v) < 1e-3 or moving < 2:
-        raise InputError(f"{path}: the robot neither moves nor is driven (the voltages span "
-                         f"{np.ptp(log.v):.2g} V, the encoders {int(moving)} counts): the log "
-                         "does not excite the dynamics; log a run with an excitation")  # fmt: skip
+    if np.ptp(log.v) < 1e-3:
+        level = ", ".join(f"{name} {value:.3g} V" for name, value in zip(layout.INPUTS, log.v[0]))
+        raise InputError(f"{path}: the voltages never change ({level} throughout): the "
+                         "motors' response is not excited; log a run with an excitation "
+                         "(`twr-symbolic simulate --scenario excitation` shows one)")  # fmt: skip
+    if moving < 2:
+        raise InputError(f"{path}: the robot does not move (the encoders span {int(moving)} "
+                         "counts): the log does not excite the dynamics; log a run with an "
+                         "excitation")  # fmt: skip
 
 
 def report(analysis: Identifiability, result: Fit, log: logs.Log, log_path) -> str:
@@ -120,18 +192,49 @@ def report(analysis: Identifiability, result: Fit, log: logs.Log, log_path) -> s
         f"{1 / log.sample_period:g} Hz), guess {result.guess.label}",
         analysis.summary(),
         "",
-        f"fit ({result.form} plant, multiple shooting, IPOPT): {result.status}, "
+        f"fit ({result.form} plant, multiple shooting, Gauss-Newton): {result.status}, "
         f"{result.iterations} iterations, {result.seconds:.1f} s",
+    ]
+    if result.starts:
+        label, best = result.starts[0]
+        guess_objective = dict(result.starts)["the guess"]
+        lines.append(
+            f"started again ({len(result.starts)} starts, the residuals from the guess over "
+            f"{POOR:g} times the noise): {label} won, objective {best:.6g} against "
+            f"{guess_objective:.6g} from the guess ({guess_objective / best:.3g}× lower)"
+            if label != "the guess" else
+            f"started again from {len(result.starts) - 1} other points: none did better "
+            f"than the guess (objective {best:.6g})"
+        )  # fmt: skip
+    lines += [
         "",
         "| parameter | guess | estimate | 95 % interval | unit |",
         "|---|---|---|---|---|",
     ]
     interval = result.interval()
+    given = conditional(analysis, result)
     for i, name in enumerate(result.names):
-        weak = " (weakly determined)" if _relative(interval[i], result.estimate[i]) > WEAK else ""
+        weak = " (weakly determined)" if _spread(result, i) > WEAK else ""
+        if given.get(name):
+            weak += " given " + ", ".join(held for held, _ in given[name])
         lines.append(
             f"| {name} | {result.guess.as_dict()[name]:.6g} | {result.estimate[i]:.6g} | "
             f"[{interval[i, 0]:.6g}, {interval[i, 1]:.6g}]{weak} | {parameters.UNITS[name]} |"
+        )
+    for name, partners in given.items():
+        for held, slope in partners:
+            lines.append(
+                f"{name} is known only given {held} = {result.values[held]:.6g} (held: "
+                f"{dict(analysis.fixed).get(held, 'held')}): a 10 % error in {held} moves it "
+                f"by {abs(slope) * 10:.2g} %, which its interval does not include. Give {held}'s "
+                f"uncertainty (--held-std {held}=0.3 for ±30 %) to include it; the log "
+                "determines the combination in the table below."
+            )
+    stated = {n: v for n, v in result.held_std.items()}
+    if stated:
+        lines.append(
+            "the intervals include the held values' stated uncertainty: "
+            + ", ".join(f"{n} ±{100 * v:.3g} % (1σ)" for n, v in stated.items())
         )
     lines += [
         "",
@@ -167,6 +270,11 @@ def report(analysis: Identifiability, result: Fit, log: logs.Log, log_path) -> s
         f"{rms}; variance per degree of freedom {result.sigma2:.3f}",
         "signals used: " + ", ".join(layout.MEASUREMENTS) + " and the voltages v_l, v_r",
     ]
+    if not result.converged:
+        lines.append(
+            f"Warning: the fit did not converge ({result.status}): these are where it "
+            "stopped, not estimates."
+        )
     poor = [n for n, rms in zip(layout.MEASUREMENTS, result.residual_rms) if not rms <= POOR]
     if poor:
         lines.append(
@@ -184,7 +292,7 @@ def report(analysis: Identifiability, result: Fit, log: logs.Log, log_path) -> s
             + ". Log a run that moves them: `twr-symbolic simulate --scenario excitation` "
             "shows one."
         )
-    if any(_relative(interval[i], result.estimate[i]) > WEAK for i in range(len(result.names))):
+    if any(_spread(result, i) > WEAK for i in range(len(result.names))):
         lines.append(
             "Weakly determined estimates move together along a direction the log hardly "
             "sees; the combinations above are what it does determine. A longer log, or "
@@ -193,41 +301,155 @@ def report(analysis: Identifiability, result: Fit, log: logs.Log, log_path) -> s
     return "\n".join(lines)
 
 
+def conditional(analysis: Identifiability, result: Fit) -> dict[str, list[tuple[str, float]]]:
+    """The estimates known only given a held value that is not a measurement (one the log
+    cannot tell apart from a fitted one) and has no stated uncertainty: estimate →
+    [(held, d log estimate / d log held)], where a 10 % error in the held value moves
+    the estimate by more than a tenth of its 95 % half-width."""
+    measured = {name for name, reason in analysis.fixed if reason == "measured"}
+    out = {}
+    for i, (name, partners) in enumerate(result.conditional().items()):
+        half = _spread(result, i)
+        kept = [(held, slope) for held, slope in partners
+                if held not in measured and held not in result.held_std
+                and abs(slope) * 0.1 > 0.1 * half]  # fmt: skip
+        if kept:
+            out[name] = kept
+    return out
+
+
 def _relative(bounds: np.ndarray, value: float) -> float:
     return float((bounds[1] - bounds[0]) / 2 / abs(value)) if value else float("inf")
 
 
 def unexcited(result: Fit) -> list[str]:
-    """The fitted parameters the log does not excite: a 95 % half-width over the value."""
-    interval = result.interval()
-    return [n for i, n in enumerate(result.names)
-            if _relative(interval[i], result.estimate[i]) > 1]  # fmt: skip
+    """The fitted parameters the log does not excite: a 95 % half-width over the value
+    (over :data:`~twr_symbolic.identification.fit.ZERO_GUESS` for one that may be 0)."""
+    return [n for i, n in enumerate(result.names) if _spread(result, i) > 1]
 
 
-def parameter_file(result: Fit, log_path, robot_hardware: Hardware | None = None) -> str:
-    """The fitted robot as a parameter file: every value given (so none is derived),
-    the parameters the log does not excite at the guess's values (a fit leaves them
-    anywhere along the direction it cannot see; :func:`identify` holds them there and
-    fits the others again), and the guess's hardware tables (its period, supply, driver
-    and sensors: :meth:`~twr_symbolic.hardware.Hardware.tables`)."""
+def _spread(result: Fit, i: int) -> float:
+    """The i-th estimate's 95 % half-width over its value (or over ZERO_GUESS for one
+    fitted as itself, which may be 0)."""
+    bounds, value = result.interval()[i], result.estimate[i]
+    if result.linear and result.linear[i]:
+        return float(1.96 * result.std[i] / max(abs(value), ZERO_GUESS))
+    return _relative(bounds, value)
+
+
+def parameter_file(
+    result: Fit,
+    log_path,
+    robot_hardware: Hardware | None = None,
+    analysis: Identifiability | None = None,
+    log: logs.Log | None = None,
+) -> str:
+    """The fitted robot as a parameter file that ``regenerate`` reads as any robot file.
+
+    ``[parameters]`` gives every value: the fitted ones, and the guess's others exactly as
+    they were (none is derived again by a preset's rules), the parameters the log does
+    not excite at the guess's values (a fit leaves them anywhere along the direction it
+    cannot see; :func:`identify` holds them there and fits the others again). Then the
+    guess's hardware tables (:meth:`~twr_symbolic.hardware.Hardware.tables`), and
+    ``[fit]``: the fit's statistics (the estimates with their standard deviations and
+    95 % intervals, the combinations the log determines, what the estimates are
+    conditional on, the offsets, the residuals), the log's name and SHA-256, and the
+    sensors it was read with. A robot file's reader ignores ``[fit]``;
+    :func:`read_fit` reads it.
+    """
     unseen = unexcited(result)
     fitted = [name for name in result.names if name not in unseen]
     held = [*result.held, *unseen]
+    values = {**result.values, **{name: result.guess.as_dict()[name] for name in unseen}}
     lines = [
         f"# Fitted by twr-symbolic identify from {Path(log_path).name}, starting from "
         f"{result.guess.label}.",
-        f"# Fitted: {', '.join(fitted) or 'none'}; the others are the guess's"
+        f"# Fitted: {', '.join(fitted) or 'none'}; every other value is the guess's, as given"
         + (f" (not excited by the log: {', '.join(held)})." if held else "."),
-        f'preset = "{parameters.DEFAULT_PRESET}"',
         "",
         "[parameters]",
+        *(f"{name} = {values[name]!r}" for name in parameters.NAMES),
     ]
-    values = {**result.values, **{name: result.guess.as_dict()[name] for name in unseen}}
-    for name in parameters.NAMES:  # a derived value not fitted is derived again
-        if name not in parameters.DERIVED or name in result.names:
-            lines.append(f"{name} = {values[name]!r}")
     tables = "" if robot_hardware is None else robot_hardware.tables()
-    return "\n".join(lines) + "\n" + tables
+    return "\n".join(lines) + "\n" + tables + _fit_table(result, log_path, analysis, log, held)
+
+
+def _fit_table(result: Fit, log_path, analysis, log, held) -> str:
+    interval, index = result.interval(), {name: i for i, name in enumerate(result.names)}
+    path = Path(log_path)
+    digest = hashlib.sha256(path.read_bytes()).hexdigest() if path.is_file() else ""
+    lines = [
+        "",
+        f"# The fit's statistics; a robot file's reader ignores [{parameters.FIT_TABLE}].",
+        f"[{parameters.FIT_TABLE}]",
+        f"log = {json.dumps(path.name)}",
+        f"log_sha256 = {json.dumps(digest)}",
+        f"plant = {json.dumps(result.form)}",
+        f"status = {json.dumps(result.status)}",
+        f"iterations = {result.iterations}",
+        f"objective = {result.objective!r}",
+        f"fitted = {_array(n for n in result.names if n not in held)}",
+        f"not_excited = {_array(held)}",
+        f"residual_rms = {_inline(zip(layout.MEASUREMENTS, result.residual_rms.tolist()))}",
+        "level = 0.95",
+    ]
+    if result.held_std:
+        lines.append(f"held_std = {_inline(result.held_std.items())}")
+    lines += ["", f"[{parameters.FIT_TABLE}.estimates]"]
+    for name in result.names:
+        i = index[name]
+        lines.append(f"{name} = " + _inline([
+            ("value", float(result.estimate[i])), ("std", float(result.std[i])),
+            ("interval", interval[i].tolist()),
+        ]))  # fmt: skip
+    reference = result.k_names[result.reference]
+    ratio_interval = result.ratio_interval()
+    lines += ["", f"[{parameters.FIT_TABLE}.combinations]"]
+    for j, i in enumerate(result.ratio_indices):
+        lines.append(f'"{result.k_names[i]}/{reference}" = ' + _inline([
+            ("value", float(result.ratios()[j])), ("interval", ratio_interval[j].tolist()),
+        ]))  # fmt: skip
+    given = result.conditional()
+    if any(given.values()):
+        lines += ["", "# d log(estimate) / d log(held value) of the held values that move "
+                  "an estimate", f"[{parameters.FIT_TABLE}.conditional]"]  # fmt: skip
+        lines += [f"{name} = {_inline(partners)}" for name, partners in given.items() if partners]
+    lines += ["", f"[{parameters.FIT_TABLE}.offsets]"]
+    for name, value, std in zip(OFFSETS, result.offsets, result.offsets_std):
+        lines.append(f"{name} = {_inline([('value', float(value)), ('std', float(std))])}")
+    if log is not None:
+        sensors = {k: v for k, v in dataclasses.asdict(log.sensors).items() if v is not None}
+        lines += ["", "# The log's metadata: the sensors it was read with",
+                  f"[{parameters.FIT_TABLE}.log_sensors]",
+                  f"sample_period = {log.sample_period!r}", f"v_max = {log.v_max!r}",
+                  *(f"{name} = {value!r}" for name, value in sensors.items())]  # fmt: skip
+    return "\n".join(lines) + "\n"
+
+
+def _toml(value) -> str:
+    if isinstance(value, str):
+        return json.dumps(value)
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(_toml(v) for v in value) + "]"
+    return repr(float(value)) if not isinstance(value, (bool, int)) else repr(value).lower()
+
+
+def _array(items) -> str:
+    return _toml(list(items))
+
+
+def _inline(pairs) -> str:
+    return "{ " + ", ".join(f"{name} = {_toml(value)}" for name, value in pairs) + " }"
+
+
+def read_fit(path: str | Path) -> dict:
+    """The ``[fit]`` table of a file :func:`parameter_file` wrote (``{}`` if it has none):
+    the estimates with their standard deviations and intervals, and the rest."""
+    _, document = parameters.read(Path(path))
+    table = document.get(parameters.FIT_TABLE, {})
+    if not isinstance(table, dict):
+        raise InputError(f"{path}: '{parameters.FIT_TABLE}' must be a table")
+    return table
 
 
 def write(path: str | Path, text: str) -> Path:

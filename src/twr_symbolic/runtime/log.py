@@ -158,8 +158,9 @@ def read(path: str | Path) -> Log:
     ------
     LogError
         One message naming what is wrong: not a log, missing metadata, wrong or missing
-        columns or units, a value that is not a number, too few samples, times that do
-        not step by the sample period, encoder counts that are not whole.
+        columns or units, a value that is not a number, too few samples, time going
+        backwards, times that do not step by the sample period, encoder counts that are
+        not whole.
     """
     path = Path(path)
     try:
@@ -203,6 +204,13 @@ def read(path: str | Path) -> Log:
     table = np.array(rows)
     h = float(meta["sample_period"])
     steps = np.diff(table[:, columns("time")[0]])
+    if np.any(steps <= 0):
+        back = int(np.argmax(steps <= 0))
+        raise LogError(
+            f"{path}: the time goes backwards (or stands still) from sample {back + 1} to "
+            f"{back + 2} (t = {table[back, 0]:g} s, then {table[back + 1, 0]:g} s): a log's "
+            "rows must be in the order they were read, one sample period apart"
+        )
     if not (h > 0 and np.allclose(steps, h, rtol=0, atol=max(1e-6, 1e-3 * h))):
         worst = int(np.argmax(np.abs(steps - h)))
         raise LogError(
