@@ -1,20 +1,24 @@
-"""Identification benchmark: the wall time of a fit, what it recovers, and how often its
-intervals hold the truth.
+"""Identification benchmark: the wall time of a fit from a guess 30 % off, what it
+recovers, and how often its intervals hold the truth on logs the toolkit did not make.
 
-The ``table-i`` robot (the "real" one) under the ``excitation`` scenario with the default
-sensors (LQR on the Kalman filter, C loop), logged; ``identify`` from the ``paper``
-guess with the truth's g (a builder measures g: held, a wrong one biases the fit), the
-fitted set of the identifiability analysis, multiple shooting with 20 ms intervals,
-IPOPT. The figures: wall time and iterations on a 30 s log, each determined
-combination's error against the truth; then over 50 seeded repetitions of a 4 s log,
-the share whose 95 % interval covers the truth.
+The logs: the toolkit's own (the ``table-i`` robot in the C loop, the exact plant, LQR
+on the Kalman filter) and MuJoCo's (the generated robot on the engine's soft contacts,
+with the engine's own sensors), both under the ``excitation`` scenario at the default
+sensors, 6 s and 30 s. The guess: the log's robot with every fitted parameter 30 % off
+(× 1.3 and × 0.7 in turn). The figures: wall time, iterations and status of
+``identify``, and the largest error of a parameter it reports as determined (a 95 %
+half-width under 10 %); then over 10 seeded MuJoCo logs of 4 s (the sensors' noise
+drawn anew), from the same guess, the share of runs whose 95 % interval holds each
+parameter the engine's model was built from.
 
 Part of ``make bench``; ``python bench/bench_identification.py [--quick]`` prints this
-section alone (``--quick``: a 1 s log, which stands for the repetitions too).
+section alone (``--quick``: 2 s logs, one repetition).
 """
 
 from __future__ import annotations
 
+import contextlib
+import io
 import tempfile
 import time
 from pathlib import Path
@@ -22,18 +26,28 @@ from pathlib import Path
 import numpy as np
 from bench_codegen import section_main
 
-from twr_symbolic import generated, parameters, runtime
+from twr_symbolic import cli, generated, parameters, runtime
 from twr_symbolic.identification import identify
+from twr_symbolic.model.identifiability import identifiability
 from twr_symbolic.runtime import cloop
 from twr_symbolic.runtime import log as logs
 from twr_symbolic.studies import scenarios
 
-TRUTH, GUESS = "table-i", "paper"
-REPETITIONS, REPEATED_DURATION = 50, 4.0
+TRUTH = "table-i"
+REPETITIONS, REPEATED_DURATION = 10, 4.0
+#: The goals: wall time of a fit [s] by log length [s], the recovery, the coverage.
+TIME_GOALS = {6.0: 15.0, 30.0: 60.0}
+RECOVERY_GOAL, COVERAGE_GOAL = 0.02, 0.90
 
 
-def _fit(duration: float, seed: int, tmp: Path):
-    """(the fit, the truth's ratios, wall time) of a log of ``duration`` s."""
+def _off(robot: parameters.Parameters) -> parameters.Parameters:
+    """The robot with every fitted parameter 30 % off, × 1.3 and × 0.7 in turn."""
+    fitted = identifiability(robot.as_dict()).fitted
+    return robot.replace(**{name: getattr(robot, name) * (1.3 if i % 2 == 0 else 0.7)
+                            for i, name in enumerate(fitted)})  # fmt: skip
+
+
+def _toolkit_log(path: Path, duration: float, seed: int = 3):
     truth = parameters.load(TRUTH)
     settings = runtime.LoopSettings(
         controller="lqr", estimator="kalman", sensors=runtime.Sensors(seed=seed)
@@ -42,48 +56,68 @@ def _fit(duration: float, seed: int, tmp: Path):
     t = np.arange(n) * settings.sample_period
     yd, phid = scenarios.references("excitation", t, generated.robot().as_dict())
     run = cloop.run(np.zeros(6), yd, phid, settings, truth, runtime.controller_gains("lqr"))
-    p_true = generated.parameter_vector(truth)
-    path = logs.write(tmp / f"run_{seed}.csv",
-                      logs.from_run(run, settings, p_true, parameters=GUESS))  # fmt: skip
+    logs.write(path, logs.from_run(run, settings, generated.parameter_vector(truth)))
+    return truth
+
+
+def _mujoco_log(path: Path, duration: float, seed: int = 0):
+    argv = ["simulate", "--plant", "mujoco", "--scenario", "excitation", "--duration",
+            f"{duration:g}", "--controller", "lqr", "--estimator", "kalman", "--seed",
+            str(seed), "--write-log", str(path)]  # fmt: skip
+    with contextlib.redirect_stdout(io.StringIO()):  # the run's report: not this section's
+        status = cli.main(argv)
+    if status != 0:
+        raise RuntimeError("simulate --plant mujoco failed")
+    return generated.robot()
+
+
+def _fit(path: Path, truth: parameters.Parameters) -> dict:
     start = time.perf_counter()
-    _, result, _ = identify.identify(path, parameters.load(GUESS).replace(g=truth.g))
+    _, result, _ = identify.identify(path, _off(truth))
     wall = time.perf_counter() - start
-    k_true = np.array(generated.load("twr_lumped_parameters_exact")(p_true)).ravel()
-    return result, k_true[result.ratio_indices] / k_true[result.reference], wall
+    interval = result.interval()
+    values = np.array([getattr(truth, name) for name in result.names])
+    half = (interval[:, 1] - interval[:, 0]) / 2 / np.maximum(result.estimate, 1e-300)
+    determined = half < identify.WEAK
+    error = np.abs(result.estimate / np.where(values > 0, values, np.nan) - 1)
+    return {
+        "wall": wall, "iterations": result.iterations, "status": result.status,
+        "names": list(result.names), "held": list(result.held),
+        "determined": [n for n, d in zip(result.names, determined) if d],
+        "worst": float(np.nanmax(np.where(determined, error, np.nan), initial=0.0)),
+        "covered": dict(zip(result.names, ((interval[:, 0] <= values)
+                                           & (values <= interval[:, 1])).tolist())),
+        "error": dict(zip(result.names, error.tolist())),
+    }  # fmt: skip
 
 
 def measure(quick: bool) -> dict:
-    """One fit of a 30 s log (``quick``: 1 s), then the repetitions."""
-    duration = 1.0 if quick else 30.0
-    repetitions, repeated = (1, 1.0) if quick else (REPETITIONS, REPEATED_DURATION)
+    """The four timed fits, then the repetitions on MuJoCo's logs."""
+    durations = (2.0,) if quick else tuple(TIME_GOALS)
+    repetitions, repeated = (1, 2.0) if quick else (REPETITIONS, REPEATED_DURATION)
+    timed, coverage = [], []
     with tempfile.TemporaryDirectory() as tmp:
-        result, truth_ratios, wall = _fit(duration, 3, Path(tmp))
-        covered, errors = [], []
-        for seed in range(1000, 1000 + repetitions):
-            # --quick: the one fit stands for the repetition too (the same figures' code)
-            repeat, repeat_truth, _ = (
-                (result, truth_ratios, wall) if quick else _fit(repeated, seed, Path(tmp))
-            )
-            bounds = repeat.ratio_interval()
-            covered.append((bounds[:, 0] <= repeat_truth) & (repeat_truth <= bounds[:, 1]))
-            errors.append(np.abs(repeat.ratios() / repeat_truth - 1))
-    interval = result.ratio_interval()
+        for source, make in (("toolkit (C loop)", _toolkit_log), ("MuJoCo", _mujoco_log)):
+            for duration in durations:
+                path = Path(tmp) / f"{len(timed)}.csv"
+                timed.append({"source": source, "duration": duration,
+                              **_fit(path, make(path, duration))})  # fmt: skip
+        for seed in range(repetitions):
+            path = Path(tmp) / f"repeat_{seed}.csv"
+            coverage.append(_fit(path, _mujoco_log(path, repeated, seed=100 + seed)))
+    names = sorted({name for run in coverage for name in run["covered"]},
+                   key=parameters.NAMES.index)  # fmt: skip
     return {
+        "timed": timed,
         "repetitions": repetitions,
         "repeated_duration": repeated,
-        "coverage": np.mean(covered, axis=0).tolist(),
-        "median_error": np.median(errors, axis=0).tolist(),
-        "max_error": np.max(errors, axis=0).tolist(),
-        "duration": duration,
-        "wall": wall,
-        "iterations": result.iterations,
-        "status": result.status,
-        "names": [result.k_names[i] for i in result.ratio_indices],
-        "reference": result.k_names[result.reference],
-        "error": (result.ratios() / truth_ratios - 1).tolist(),
-        "half_width": ((interval[:, 1] - interval[:, 0]) / 2 / result.ratios()).tolist(),
-        "covered": ((interval[:, 0] <= truth_ratios) & (truth_ratios <= interval[:, 1])).tolist(),
-    }
+        "coverage": {name: float(np.mean([run["covered"][name] for run in coverage
+                                          if name in run["covered"]])) for name in names},
+        "median_error": {name: float(np.median([run["error"][name] for run in coverage
+                                                if name in run["error"]])) for name in names},
+        "fitted_in": {name: sum(name in run["covered"] for run in coverage) for name in names},
+        "mean_wall": float(np.mean([run["wall"] for run in coverage])),
+    }  # fmt: skip
 
 
 def section(data: dict) -> str:
@@ -91,40 +125,50 @@ def section(data: dict) -> str:
     lines = [
         "## Identification (a fit from a log)",
         "",
-        f"`identify` on a {data['duration']:g} s log of the table-i robot under the "
-        "excitation (default sensors), from the paper guess with the truth's g: "
-        f"{data['wall']:.1f} s wall time ({data['status']}; a first fit of the first "
-        f"{identify.WARM_UP:g} s, then the whole log: {data['iterations']} iterations in "
-        "the last), on one machine's two cores.",
+        "`identify` from a guess 30 % off in every fitted parameter (× 1.3 and × 0.7 in "
+        "turn), on logs of the excitation at the default sensors: the toolkit's (the "
+        "table-i robot in the C loop) and MuJoCo's (the generated robot on the engine's "
+        "contacts, its own sensors). Multiple shooting, Gauss-Newton, on one machine's two "
+        "cores. Worst error: of the parameters the fit reports as determined (95 % "
+        "half-width under 10 %).",
         "",
-        "| combination | error against the truth | 95 % half-width | covered |",
-        "|---|---|---|---|",
+        "| log | length | wall time | goal | iterations | status | determined | worst error |",
+        "|---|---|---|---|---|---|---|---|",
     ]
-    for name, error, width, covered in zip(data["names"], data["error"], data["half_width"],
-                                           data["covered"]):  # fmt: skip
-        if width < 1e-12:
-            continue  # fixed by the measured parameters
-        lines.append(f"| {name} / {data['reference']} | {100 * error:+.2f} % | "
-                     f"{100 * width:.2f} % | {'yes' if covered else 'no'} |")  # fmt: skip
+    for run in data["timed"]:
+        goal = TIME_GOALS.get(run["duration"])
+        verdict = (
+            "—" if goal is None else f"< {goal:g} s ({'met' if run['wall'] < goal else 'missed'})"
+        )
+        lines.append(
+            f"| {run['source']} | {run['duration']:g} s | {run['wall']:.1f} s | {verdict} | "
+            f"{run['iterations']} | {run['status']} | {', '.join(run['determined'])} | "
+            f"{100 * run['worst']:.2f} % |"
+        )
     lines += [
         "",
-        f"Over {data['repetitions']} seeded repetitions of a {data['repeated_duration']:g} s "
-        "log (the same robots and excitation, the sensors' noise drawn anew): the share of "
-        "runs whose 95 % interval covers the truth, and the errors.",
+        f"Over {data['repetitions']} seeded MuJoCo logs of {data['repeated_duration']:g} s "
+        f"(the sensors' noise drawn anew), from the same guess ({data['mean_wall']:.1f} s a "
+        "fit on average): the share of fits whose 95 % interval holds the value the "
+        "engine's model was built from, and the median error.",
         "",
-        "| combination | covered | median error | largest error |",
+        "| parameter | fitted in | covered | median error |",
         "|---|---|---|---|",
     ]
-    for name, width, share, median, largest in zip(
-        data["names"], data["half_width"], data["coverage"], data["median_error"],
-        data["max_error"],
-    ):  # fmt: skip
-        if width < 1e-12:
-            continue  # fixed by the measured parameters
-        lines.append(f"| {name} / {data['reference']} | {share:.2f} | {100 * median:.2f} % | "
-                     f"{100 * largest:.2f} % |")  # fmt: skip
-    lines += ["", "No target for the time; the recovery goal: within 2 %, the coverage goal "
-              "at least 0.90.", ""]  # fmt: skip
+    for name, share in data["coverage"].items():
+        median = data["median_error"][name]
+        shown = "— (built with 0)" if not np.isfinite(median) else f"{100 * median:.2f} %"
+        lines.append(f"| {name} | {data['fitted_in'][name]} | {share:.2f} | {shown} |")
+    shares = list(data["coverage"].values())
+    met = sum(share >= COVERAGE_GOAL for share in shares)
+    lines += [
+        "",
+        f"Goals: a 6 s log under 15 s and a 30 s log under 60 s; every determined parameter "
+        f"within {100 * RECOVERY_GOAL:g} %; the truth inside the 95 % interval for at least "
+        f"{100 * COVERAGE_GOAL:g} % of the parameters' runs (here {met} of {len(shares)} "
+        f"parameters at {COVERAGE_GOAL:.2f} or more).",
+        "",
+    ]
     return "\n".join(lines)
 
 

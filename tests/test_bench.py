@@ -13,6 +13,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from twr_symbolic import parameters
+
 BENCH = Path(__file__).resolve().parents[1] / "bench"
 
 
@@ -183,8 +185,12 @@ def test_the_firmware_counts_are_exact_and_add_up(counts):
 
 
 @pytest.mark.slow
-def test_the_identification_benchmark_fits_its_log(identification):
-    """Even on 1 s the fit converges and every interval is a real interval."""
+def test_the_identification_benchmark_fits_its_logs(identification):
+    """Even on 2 s, from a guess 30 % off, every fit converges on the toolkit's log and
+    on MuJoCo's, and what it reports as determined lies within 5 % of the truth."""
     data = identification["bench_identification"]
-    assert data["status"] == "Solve_Succeeded" and data["wall"] > 0
-    assert all(np.isfinite(data["half_width"])) and sum(data["covered"]) >= len(data["covered"]) - 2
+    assert [run["source"] for run in data["timed"]] == ["toolkit (C loop)", "MuJoCo"]
+    for run in data["timed"]:
+        assert run["status"] == "converged" and run["wall"] > 0 and run["iterations"] > 0
+        assert {"K_t", "L", "J_psi"} <= set(run["determined"]) and run["worst"] < 0.05, run
+    assert set(data["coverage"]) <= set(parameters.NAMES) and data["repetitions"] == 1

@@ -10,8 +10,11 @@ parameters (the generated k(p)), and the noise the log was simulated with.
 from __future__ import annotations
 
 import dataclasses
+import hashlib
+import signal
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -32,8 +35,8 @@ TRUTH, GUESS = "table-i", "paper"
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def _log(duration: float, scenario: str = "excitation", seed: int = 3) -> logs.Log:
-    truth = parameters.load(TRUTH)
+def _log(duration: float, scenario: str = "excitation", seed: int = 3, robot=None) -> logs.Log:
+    truth = parameters.load(TRUTH) if robot is None else robot
     settings = runtime.LoopSettings(
         controller="lqr", estimator="kalman", sensors=runtime.Sensors(seed=seed)
     )
@@ -198,6 +201,29 @@ def test_the_fit_recovers_the_combinations_the_log_determines(fitted):
 
 
 @pytest.mark.slow
+def test_the_motor_inertias_ratio_is_not_biased_over_seeds():
+    """The motor inertia's combination k_3 / k_9 (2 J_m n², about 1 % of the pitch-wheel
+    coupling) once came out 7-16 % low on the toolkit's own logs. Over 8 seeded 3 s logs
+    from the paper guess its mean error is within 2.5 standard errors of 0 (no bias
+    beyond the noise: each fit's own 95 % half-width is about 12 %), and its interval
+    holds the truth in at least 6 of the 8."""
+    lumped = generated.load("twr_lumped_parameters_exact")
+    k_true = np.array(lumped(generated.parameter_vector(parameters.load(TRUTH)))).ravel()
+    errors, covered = [], []
+    with tempfile.TemporaryDirectory() as folder:
+        for seed in range(8):
+            path = logs.write(Path(folder) / f"{seed}.csv", _log(3.0, seed=1000 + seed))
+            _, result, _ = identify.identify(path, _guess())
+            j = result.ratio_indices.index(result.k_names.index("k_3"))
+            truth = k_true[2] / k_true[result.reference]
+            errors.append(result.ratios()[j] / truth - 1)
+            low, high = result.ratio_interval()[j]
+            covered.append(low <= truth <= high)
+    assert abs(np.mean(errors)) < 2.5 * np.std(errors, ddof=1) / np.sqrt(len(errors)), errors
+    assert sum(covered) >= 6, errors
+
+
+@pytest.mark.slow
 def test_a_parameter_the_log_does_not_excite_keeps_the_guess(tmp_path):
     """On the pitch-only sine nothing turns the robot: the yaw inertia is not excited,
     so it is held at the guess and the pitch inertia and the floor friction fitted
@@ -215,20 +241,50 @@ def test_a_parameter_the_log_does_not_excite_keeps_the_guess(tmp_path):
     assert "not excited by the log: J_phi" in text
 
 
+USER_ROBOT = """# A user's robot: the paper's, with its own roll and diametral inertias and L
+preset = "paper"
+
+[parameters]
+g = 9.8
+L = 0.075
+J_roll = 0.00117
+J_wd = 1.3e-05
+
+[timing]
+sample_period = 0.001
+"""
+
+
 @pytest.mark.slow
-def test_identify_writes_a_file_that_regenerates(tmp_path, capsys):
-    """The command on 2 s of the excitation, fitting the yaw inertia and the floor's
-    friction (what the guess gets wrong in yaw): the report, the progress,
-    and a parameter file that regenerates with the fitted J_phi."""
+def test_identify_writes_a_file_that_keeps_the_users_values_and_regenerates(tmp_path, capsys):
+    """The command on 2 s of the excitation from a user's file, fitting the yaw inertia
+    and the floor's friction: the written file gives every value, the user's J_roll,
+    J_wd and L exactly as given (no preset's rule derives them again), the fitted J_phi,
+    the fit's statistics in ``[fit]`` (the estimates with their intervals, the log's
+    SHA-256, the sensors it was read with); it regenerates with the fitted J_phi."""
     log = logs.write(tmp_path / "run.csv", _log(2.0))
+    guess_file = tmp_path / "mine.toml"
+    guess_file.write_text(USER_ROBOT)
     out = tmp_path / "fitted.toml"
-    argv = ["identify", "--log", str(log), "--output", str(out), "--free", "J_phi,f_w"]
+    argv = ["identify", "--log", str(log), "--params", str(guess_file), "--output", str(out),
+            "--free", "J_phi,f_w"]  # fmt: skip
     assert cli.main(argv) == 0
     printed = capsys.readouterr()
     assert "| J_phi | 0.00106 |" in printed.out and "iteration" in printed.err
     fitted_robot = parameters.load(out)
-    assert abs(fitted_robot.J_phi / parameters.load(TRUTH).J_phi - 1) < 0.05
-    assert fitted_robot.K_t == parameters.load(GUESS).K_t  # not fitted: the guess's
+    assert (fitted_robot.J_roll, fitted_robot.J_wd, fitted_robot.L) == (0.00117, 1.3e-05, 0.075)
+    # Held at the user's values, L and J_roll (the truth's are 0.072 and 0.00636) are
+    # absorbed by the fitted yaw inertia: 5.5 % off the truth's.
+    assert abs(fitted_robot.J_phi / parameters.load(TRUTH).J_phi - 1) < 0.1
+    mine = parameters.load(guess_file)
+    assert [getattr(fitted_robot, n) for n in parameters.NAMES if n not in ("J_phi", "f_w")] == [
+        getattr(mine, n) for n in parameters.NAMES if n not in ("J_phi", "f_w")]  # fmt: skip
+    statistics = identify.read_fit(out)
+    assert statistics["log_sha256"] == hashlib.sha256(log.read_bytes()).hexdigest()
+    assert statistics["status"] == "converged" and statistics["fitted"] == ["J_phi", "f_w"]
+    low, high = statistics["estimates"]["J_phi"]["interval"]
+    assert low < fitted_robot.J_phi < high
+    assert statistics["log_sensors"]["encoder_counts"] == logs.read(log).encoder_counts
     folder = tmp_path / "generated"
     regenerate = subprocess.run(
         [sys.executable, "-m", "twr_symbolic", "regenerate", "--params", str(out),
@@ -236,6 +292,113 @@ def test_identify_writes_a_file_that_regenerates(tmp_path, capsys):
     )  # fmt: skip
     assert regenerate.returncode == 0, regenerate.stderr
     assert generated.robot(folder).J_phi == fitted_robot.J_phi
+    assert generated.robot(folder).J_roll == 0.00117
+
+
+@pytest.fixture(scope="module")
+def long_log(tmp_path_factory):
+    path = tmp_path_factory.mktemp("long") / "long.csv"
+    logs.write(path, _log(12.0))
+    return path
+
+
+def _running_identify(log, out, *extra):
+    """``identify`` in its own process, once it has started iterating."""
+    process = subprocess.Popen(
+        [sys.executable, "-m", "twr_symbolic", "identify", "--log", str(log), "--output",
+         str(out), *extra], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    lines = []
+    for line in process.stderr:
+        lines.append(line)
+        if "iteration" in line:
+            return process, lines
+    raise AssertionError("identify never iterated: " + "".join(lines))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("signal_number", [signal.SIGINT, signal.SIGTERM])
+def test_an_interrupted_fit_writes_nothing_and_exits_130_or_143(long_log, tmp_path,
+                                                                signal_number):  # fmt: skip
+    """Ctrl-C or SIGTERM in the middle of the iterations: the fit stops, the command
+    says so in one line, writes nothing and exits 130 (143)."""
+    out = tmp_path / "fitted.toml"
+    process, _ = _running_identify(long_log, out)
+    process.send_signal(signal_number)
+    _, err = process.communicate(timeout=60)
+    assert process.returncode == 128 + signal_number, err
+    last = err.strip().splitlines()[-1]
+    assert last in (
+        "twr-symbolic: interrupted",
+        f"twr-symbolic: terminated (signal {signal_number})",
+    )
+    assert "Traceback" not in err
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.slow
+def test_a_fit_stopped_by_its_time_limit_writes_nothing_unless_asked_and_exits_3(
+    long_log, tmp_path
+):
+    out = tmp_path / "fitted.toml"
+    argv = [sys.executable, "-m", "twr_symbolic", "identify", "--log", str(long_log),
+            "--output", str(out), "--max-time", "2"]  # fmt: skip
+    stopped = subprocess.run(argv, capture_output=True, text=True)
+    assert stopped.returncode == 3, stopped.stderr
+    assert "the fit did not converge (time limit reached" in stopped.stderr
+    assert "wrote nothing (--write-anyway writes where it stopped)" in stopped.stderr
+    assert "Warning: the fit did not converge" in stopped.stdout and not out.exists()
+    anyway = subprocess.run([*argv, "--write-anyway"], capture_output=True, text=True)
+    assert anyway.returncode == 3 and f"wrote {out} anyway" in anyway.stderr
+    assert identify.read_fit(out)["status"] == "time limit reached"
+
+
+@pytest.mark.slow
+def test_a_held_value_off_by_half_is_named_and_its_stated_uncertainty_covers_the_truth(tmp_path):
+    """The log's robot has 1.5 times the guess's motor friction f_m, which a log cannot
+    tell from the back-EMF constant (only n K_t K_b / R_m + f_m is determined): held at
+    the guess, it makes K_b about 5 % high. The report says K_b is known only given f_m,
+    and its interval then misses the truth; with f_m's uncertainty stated (30 %) the
+    interval holds the truth."""
+    base = parameters.load(TRUTH)
+    truth = base.replace(f_m=1.5 * base.f_m)
+    path = logs.write(tmp_path / "run.csv", _log(6.0, robot=truth, seed=4))
+    analysis, given, log = identify.identify(path, base)
+    shown = identify.report(analysis, given, log, path)
+    assert "K_b is known only given f_m = 0.0022" in shown
+    i = given.names.index("K_b")
+    assert given.estimate[i] / truth.K_b - 1 == pytest.approx(0.05, abs=0.01)
+    assert not given.interval()[i, 0] <= truth.K_b <= given.interval()[i, 1]
+    _, stated, _ = identify.identify(path, base, held_std={"f_m": 0.3})
+    assert stated.interval()[i, 0] <= truth.K_b <= stated.interval()[i, 1]
+    assert "known only given" not in identify.report(analysis, stated, log, path)
+    # The combination the log does determine (it holds n K_t K_b / R_m + f_m) is the
+    # truth's, inside its interval, with f_m held wrong and nothing stated.
+    lumped = generated.load("twr_lumped_parameters_exact")
+    p_true = generated.parameter_vector(truth)
+    k_true = np.array(lumped(p_true)).ravel()
+    nudged = np.array(lumped(generated.parameter_vector(truth.replace(f_m=2 * truth.f_m)))).ravel()
+    j = given.ratio_indices.index(int(np.argmax(np.abs(nudged / k_true - 1))))
+    low, high = given.ratio_interval()[j]
+    assert low <= k_true[given.ratio_indices[j]] / k_true[given.reference] <= high
+
+
+@pytest.mark.slow
+def test_a_fit_whose_residuals_stay_poor_is_started_again(tmp_path, monkeypatch):
+    """Residuals over the bound (here: a bound no fit meets) start the fit again from the
+    other points; the best is kept and the report says which won and by how much."""
+    path = logs.write(tmp_path / "run.csv", _log(1.0))
+    monkeypatch.setattr(identify, "POOR", 0.5)
+    analysis, result, log = identify.identify(path, _guess(), free=("J_psi", "J_phi"))
+    assert result.starts[0][0] in [label for label, _ in identify.STARTS] + ["the guess"]
+    assert len(result.starts) == len(identify.STARTS) + 1
+    objectives = [objective for _, objective in result.starts]
+    assert objectives == sorted(objectives) and result.objective == objectives[0]
+    shown = identify.report(analysis, result, log, path)
+    winner = result.starts[0][0]
+    assert (f"started again (5 starts, the residuals from the guess over 0.5 times the noise): "
+            f"{winner} won" if winner != "the guess" else "started again from 4 other points: "
+            "none did better than the guess") in shown  # fmt: skip
 
 
 @pytest.mark.slow
@@ -269,20 +432,24 @@ def test_the_c_demo_writes_the_log_python_writes_and_identify_fits_it(tmp_path):
 def test_a_mujoco_log_fits_to_its_noise_with_mujocos_parameters_inside_the_intervals(
     tmp_path, capsys
 ):
-    """``simulate --plant mujoco --write-log``, then ``identify`` from the parameters the
-    MuJoCo model was built from: at the default sensors the model explains the engine's
-    log (soft contacts, MuJoCo's own sensors) to the noise, and the intervals hold the
-    engine's parameters."""
+    """``simulate --plant mujoco --write-log``, then ``identify`` from a guess 30 % off in
+    every fitted parameter of the MuJoCo model: at the default sensors the model
+    explains the engine's log (soft contacts, MuJoCo's own sensors) to the noise, and
+    the intervals hold the parameters the engine's model was built from."""
     require("mujoco", MUJOCO_INSTALL)
     path = tmp_path / "mujoco.csv"
-    argv = ["simulate", "--plant", "mujoco", "--scenario", "excitation", "--duration", "3",
+    argv = ["simulate", "--plant", "mujoco", "--scenario", "excitation", "--duration", "6",
             "--controller", "lqr", "--estimator", "kalman", "--write-log", str(path)]  # fmt: skip
     assert cli.main(argv) == 0
     capsys.readouterr()
     log = logs.read(path)
-    assert "mujoco plant" in log.source and log.n == 3000
+    assert "mujoco plant" in log.source and log.n == 6000
     robot = generated.robot()
-    _, result, _ = identify.identify(path, robot)
+    fitted = identifiability(robot.as_dict()).fitted
+    guess = robot.replace(**{name: getattr(robot, name) * (1.3 if i % 2 == 0 else 0.7)
+                             for i, name in enumerate(fitted)})  # fmt: skip
+    _, result, _ = identify.identify(path, guess)
+    assert result.converged and {*result.names, *result.held} == set(fitted)
     np.testing.assert_allclose(result.residual_rms, 1.0, atol=0.05)
     built = np.array([getattr(robot, name) for name in result.names])
     interval = result.interval()

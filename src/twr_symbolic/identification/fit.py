@@ -425,7 +425,8 @@ def _statistics(problem, point, w_opt, log, y, std, names, index, order, held_st
     moves = np.abs(sensitivity).max(axis=0) > 1e-9
     held_names = tuple(order[i] for i, keep in zip(held, moves) if keep)
     sensitivity = sensitivity[:, moves]
-    held_log_std = np.array([math.log1p(held_std.get(name, 0.0)) for name in held_names])
+    # First order: a relative error δq/q in a held value is δ log q.
+    held_log_std = np.array([held_std.get(name, 0.0) for name in held_names])
     spread = sensitivity * held_log_std
     covariance[:n_theta, :n_theta] += spread @ spread.T
     std_all = np.sqrt(np.clip(np.diag(covariance), 0, None))
