@@ -133,7 +133,9 @@ def solve(
                     break
                 damping = max(1e-4, 10 * damping)
         if step is None:
-            converged = np.abs(point.c).max() <= CONSTRAINT_TOLERANCE
+            # No step left to take is convergence; no acceptable step, however damped, is not.
+            tiny = np.abs(delta).max() < STEP_TOLERANCE
+            converged = tiny and np.abs(point.c).max() <= CONSTRAINT_TOLERANCE
             status = CONVERGED if converged else STALLED
             break
         damping = damping / 10 if damping > 1e-4 else 0.0
@@ -194,7 +196,8 @@ class _Merit:
     def start(self, f: float, theta: float, multipliers: np.ndarray) -> None:
         """The current point, and the multipliers of its step (μ ≥ 2 max |ν|)."""
         self.mu = max(self.mu, 2 * float(np.abs(multipliers).max(initial=0.0)))
-        self.history = [*self.history[-(self.MEMORY - 1) :], (f, theta)]
+        if not self.history or self.history[-1] != (f, theta):  # once a point
+            self.history = [*self.history[-(self.MEMORY - 1) :], (f, theta)]
 
     def accepts(self, f: float, theta: float, slope: float, r, c) -> bool:
         """Whether (r, c) is accepted for a step of directional derivative ``slope`` of f."""
