@@ -4,12 +4,14 @@ recovers, and how often its intervals hold the truth on logs the toolkit did not
 The logs: the toolkit's own (the ``table-i`` robot in the C loop, the exact plant, LQR
 on the Kalman filter) and MuJoCo's (the generated robot on the engine's soft contacts,
 with the engine's own sensors), both under the ``excitation`` scenario at the default
-sensors, 6 s and 30 s. The guess: the log's robot with every fitted parameter 30 % off
-(× 1.3 and × 0.7 in turn). The figures: wall time, iterations and status of
-``identify``, and the largest error of a parameter it reports as determined (a 95 %
-half-width under 10 %); then over 10 seeded MuJoCo logs of 4 s (the sensors' noise
-drawn anew), from the same guess, the share of runs whose 95 % interval holds each
-parameter the engine's model was built from.
+sensors, 6 s and 30 s; and the C demo's (``twr_demo --write-log``: the controller
+library balancing the simulated robot from a tilt, 6 s and 20 s, its longest). The
+guess: the log's robot with every fitted parameter 30 % off (× 1.3 and × 0.7 in turn).
+The figures: wall time, iterations and status of ``identify``, and the largest error
+of a parameter it reports as determined (a 95 % half-width under 10 %); then over 10
+seeded MuJoCo logs of 4 s (the sensors' noise drawn anew), from the same guess, the
+share of runs whose 95 % interval holds each parameter the engine's model was built
+from.
 
 Part of ``make bench``; ``python bench/bench_identification.py [--quick]`` prints this
 section alone (``--quick``: 2 s logs, one repetition).
@@ -19,6 +21,7 @@ from __future__ import annotations
 
 import contextlib
 import io
+import subprocess
 import tempfile
 import time
 from pathlib import Path
@@ -33,6 +36,7 @@ from twr_symbolic.runtime import cloop
 from twr_symbolic.runtime import log as logs
 from twr_symbolic.studies import scenarios
 
+ROOT = Path(__file__).resolve().parents[1]
 TRUTH = "table-i"
 REPETITIONS, REPEATED_DURATION = 10, 4.0
 #: The goals: wall time of a fit [s] by log length [s], the recovery, the coverage.
@@ -71,6 +75,17 @@ def _mujoco_log(path: Path, duration: float, seed: int = 0):
     return generated.robot()
 
 
+def _demo_log(path: Path, duration: float):
+    """``twr_demo --write-log``: the controller library (C) balancing the simulated robot
+    from a 0.3 rad tilt (no excitation: it cannot determine the yaw inertia)."""
+    build = path.parent / "build"
+    subprocess.run(["make", "-s", "c-demo", f"BUILD={build}"], cwd=ROOT, check=True,
+                   capture_output=True)  # fmt: skip
+    subprocess.run([build / "c-demo" / "twr_demo", "--write-log", path, "0.3", f"{duration:g}",
+                    "backstepping", "kalman"], check=True, capture_output=True)  # fmt: skip
+    return generated.robot()
+
+
 def _fit(path: Path, truth: parameters.Parameters) -> dict:
     start = time.perf_counter()
     _, result, _ = identify.identify(path, _off(truth))
@@ -97,8 +112,13 @@ def measure(quick: bool) -> dict:
     repetitions, repeated = (1, 2.0) if quick else (REPETITIONS, REPEATED_DURATION)
     timed, coverage = [], []
     with tempfile.TemporaryDirectory() as tmp:
-        for source, make in (("toolkit (C loop)", _toolkit_log), ("MuJoCo", _mujoco_log)):
-            for duration in durations:
+        sources = (
+            ("toolkit (C loop)", _toolkit_log, durations),
+            ("MuJoCo", _mujoco_log, durations),
+            ("twr_demo (C library)", _demo_log, durations if quick else (6.0, 20.0)),
+        )
+        for source, make, lengths in sources:  # fmt: skip
+            for duration in lengths:
                 path = Path(tmp) / f"{len(timed)}.csv"
                 timed.append({"source": source, "duration": duration,
                               **_fit(path, make(path, duration))})  # fmt: skip
@@ -128,9 +148,11 @@ def section(data: dict) -> str:
         "`identify` from a guess 30 % off in every fitted parameter (× 1.3 and × 0.7 in "
         "turn), on logs of the excitation at the default sensors: the toolkit's (the "
         "table-i robot in the C loop) and MuJoCo's (the generated robot on the engine's "
-        "contacts, its own sensors). Multiple shooting, Gauss-Newton, on one machine's two "
-        "cores. Worst error: of the parameters the fit reports as determined (95 % "
-        "half-width under 10 %).",
+        "contacts, its own sensors); and the C demo's (`twr_demo --write-log`, the controller "
+        "library recovering from a 0.3 rad tilt: nothing turns the robot, so the yaw inertia "
+        "is not excited). Multiple shooting, Gauss-Newton, on one machine's two cores. "
+        "Worst error: of the parameters the fit reports as determined (95 % half-width "
+        "under 10 %).",
         "",
         "| log | length | wall time | goal | iterations | status | determined | worst error |",
         "|---|---|---|---|---|---|---|---|",

@@ -189,7 +189,11 @@ def test_the_identification_benchmark_fits_its_logs(identification):
     """Even on 2 s, from a guess 30 % off, every fit converges on the toolkit's log and
     on MuJoCo's, and what it reports as determined lies within 5 % of the truth."""
     data = identification["bench_identification"]
-    assert [run["source"] for run in data["timed"]] == ["toolkit (C loop)", "MuJoCo"]
+    assert [run["source"] for run in data["timed"]] == [
+        "toolkit (C loop)",
+        "MuJoCo",
+        "twr_demo (C library)",
+    ]
     for run in data["timed"]:
         assert run["status"] == "converged" and run["wall"] > 0 and run["iterations"] > 0
         assert {"K_t", "L", "J_psi"} <= set(run["determined"]) and run["worst"] < 0.05, run

@@ -225,7 +225,7 @@ def report(analysis: Identifiability, result: Fit, log: logs.Log, log_path) -> s
         for held, slope in partners:
             lines.append(
                 f"{name} is known only given {held} = {result.values[held]:.6g} (held: "
-                f"{dict(analysis.fixed).get(held, 'held')}): a 10 % error in {held} moves it "
+                f"{_why_held(analysis, result, held)}): a 10 % error in {held} moves it "
                 f"by {abs(slope) * 10:.2g} %, which its interval does not include. Give {held}'s "
                 f"uncertainty (--held-std {held}=0.3 for ±30 %) to include it; the log "
                 "determines the combination in the table below."
@@ -299,6 +299,12 @@ def report(analysis: Identifiability, result: Fit, log: logs.Log, log_path) -> s
             "more excitation (turning while tilting), narrows them."
         )
     return "\n".join(lines)
+
+
+def _why_held(analysis: Identifiability, result: Fit, name: str) -> str:
+    if name in result.held:
+        return "not excited by this log, at the guess's value"
+    return dict(analysis.fixed).get(name, "not fitted")
 
 
 def conditional(analysis: Identifiability, result: Fit) -> dict[str, list[tuple[str, float]]]:
