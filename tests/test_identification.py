@@ -394,6 +394,11 @@ def test_a_fit_whose_residuals_stay_poor_is_started_again(tmp_path, monkeypatch)
     assert len(result.starts) == len(identify.STARTS) + 1
     objectives = [objective for _, objective in result.starts]
     assert objectives == sorted(objectives) and result.objective == objectives[0]
+    # Every start's stages are reported, and their iterations add up.
+    stages = [what for what, _, _ in result.stages]
+    assert stages[:2] == ["the states to the guess", "2 parameters"]
+    assert "2 parameters (from the guess × 0.5)" in stages
+    assert sum(iterations for _, iterations, _ in result.stages) == result.iterations
     shown = identify.report(analysis, result, log, path)
     winner = result.starts[0][0]
     assert (f"started again (5 starts, the residuals from the guess over 0.5 times the noise): "

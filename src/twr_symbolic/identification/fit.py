@@ -116,6 +116,9 @@ class Fit:
     starts
         When the fit was started again from elsewhere: (where from, objective) of each
         start, the best (this fit's) first.
+    stages
+        (what, iterations, seconds) of each stage: the states to the guess, the
+        parameters, and any fit again (another start, without an unexcited parameter).
     linear
         For each estimate, whether it was fitted as itself (a parameter guessed 0,
         which may be 0: its interval is normal, cut at 0) rather than in logarithm.
@@ -146,6 +149,7 @@ class Fit:
     objective: float = math.nan
     starts: tuple[tuple[str, float], ...] = ()
     linear: tuple[bool, ...] = ()
+    stages: tuple[tuple[str, int, float], ...] = ()
 
     @property
     def converged(self) -> bool:
@@ -362,6 +366,7 @@ def fit(
     states = gauss_newton.solve(problem.evaluate, problem.linearize, w0, lbw, ubw,
                                 parameters=len(names), hold=True, max_iterations=HOLD_ITERATIONS,
                                 deadline=deadline)  # fmt: skip
+    held_seconds = time.perf_counter() - start_time
     if report:
         report(f"the states to the guess: objective {states.objective:.6g}")
     result = gauss_newton.solve(problem.evaluate, problem.linearize, states.w, lbw, ubw,
@@ -374,6 +379,9 @@ def fit(
         form, directory,
         iterations=states.iterations + result.iterations, status=result.status,
         objective=result.objective, seconds=time.perf_counter() - start_time,
+        stages=(("the states to the guess", states.iterations, held_seconds),
+                (f"{len(names)} parameters", result.iterations,
+                 time.perf_counter() - start_time - held_seconds)),
     )  # fmt: skip
 
 

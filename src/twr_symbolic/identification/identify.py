@@ -103,6 +103,7 @@ def identify(
             again, held=tuple(unseen), starts=result.starts,
             seconds=result.seconds + again.seconds,
             iterations=result.iterations + again.iterations,
+            stages=result.stages + _labelled(again.stages, f"again without {', '.join(unseen)}"),
         )  # fmt: skip
     return analysis, result, log
 
@@ -133,7 +134,15 @@ def _restart(log, guess, chosen, first: Fit, options) -> Fit:
         starts=tuple((label, result.objective) for label, result in order),
         seconds=sum(result.seconds for _, result in tried),
         iterations=sum(result.iterations for _, result in tried),
-    )
+        stages=sum((_labelled(result.stages, f"from {label}") if label != "the guess"
+                    else result.stages for label, result in tried), ()),
+    )  # fmt: skip
+
+
+def _labelled(stages, label: str) -> tuple:
+    """Stages of a fit run again, named by why."""
+    return tuple((f"{what} ({label})", iterations, seconds)
+                 for what, iterations, seconds in stages)  # fmt: skip
 
 
 #: Where a fit whose residuals stay poor starts again: the free parameters' guesses
@@ -195,6 +204,10 @@ def report(analysis: Identifiability, result: Fit, log: logs.Log, log_path) -> s
         f"fit ({result.form} plant, multiple shooting, Gauss-Newton): {result.status}, "
         f"{result.iterations} iterations, {result.seconds:.1f} s",
     ]
+    if result.stages:
+        lines.append("stages: " + "; ".join(
+            f"{what} {iterations} iterations {seconds:.1f} s"
+            for what, iterations, seconds in result.stages))  # fmt: skip
     if result.starts:
         label, best = result.starts[0]
         guess_objective = dict(result.starts)["the guess"]
