@@ -183,12 +183,15 @@ def section(data: dict) -> str:
         lines.append(f"| {name} | {data['fitted_in'][name]} | {share:.2f} | {shown} |")
     shares = list(data["coverage"].values())
     met = sum(share >= COVERAGE_GOAL for share in shares)
+    runs = sum(data["fitted_in"].values())
+    inside = round(sum(data["coverage"][n] * data["fitted_in"][n] for n in data["coverage"]))
     lines += [
         "",
         f"Goals: a 6 s log under 15 s and a 30 s log under 60 s; every determined parameter "
         f"within {100 * RECOVERY_GOAL:g} %; the truth inside the 95 % interval for at least "
-        f"{100 * COVERAGE_GOAL:g} % of the parameters' runs (here {met} of {len(shares)} "
-        f"parameters at {COVERAGE_GOAL:.2f} or more).",
+        f"{100 * COVERAGE_GOAL:g} % of the parameters' runs (here {inside} of {runs}, "
+        f"{inside / max(runs, 1):.2f}; {met} of {len(shares)} parameters at "
+        f"{COVERAGE_GOAL:.2f} or more on their own).",
         "",
     ]
     return "\n".join(lines)

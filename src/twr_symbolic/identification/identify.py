@@ -98,7 +98,11 @@ def identify(
                      "them at the guess")  # fmt: skip
         rest = tuple(name for name in chosen if name not in unseen)
         start = {name: value for name, value in result.values.items() if name in rest}
-        again = fit(log, guess, rest, start=start, **options)
+        # Held at the guess, they are as uncertain as the log left them: the others'
+        # intervals include that (unless the user stated an uncertainty for them).
+        unknown = {name: min(UNEXCITED_STD, _relative_std(result, name)) for name in unseen}
+        again = fit(log, guess, rest, start=start,
+                    **{**options, "held_std": {**unknown, **(held_std or {})}})  # fmt: skip
         result = dataclasses.replace(
             again, held=tuple(unseen), starts=result.starts,
             seconds=result.seconds + again.seconds,
@@ -106,6 +110,16 @@ def identify(
             stages=result.stages + _labelled(again.stages, f"again without {', '.join(unseen)}"),
         )  # fmt: skip
     return analysis, result, log
+
+
+def _relative_std(result: Fit, name: str) -> float:
+    """An estimate's standard deviation over its value (over ZERO_GUESS for one fitted as
+    itself, which may be 0)."""
+    i = result.names.index(name)
+    scale = result.estimate[i]
+    if result.linear and result.linear[i]:
+        scale = max(abs(scale), ZERO_GUESS)
+    return float(result.std[i] / scale) if scale > 0 else UNEXCITED_STD
 
 
 def _poor(result: Fit) -> bool:
@@ -145,6 +159,9 @@ def _labelled(stages, label: str) -> tuple:
                  for what, iterations, seconds in stages)  # fmt: skip
 
 
+#: The largest relative standard deviation an unexcited parameter, held at the guess,
+#: brings into the others' intervals (the first-order propagation means no more).
+UNEXCITED_STD = 1.0
 #: Where a fit whose residuals stay poor starts again: the free parameters' guesses
 #: times each factor in turn (cycled over them).
 STARTS: tuple[tuple[str, tuple[float, ...]], ...] = (
@@ -243,12 +260,10 @@ def report(analysis: Identifiability, result: Fit, log: logs.Log, log_path) -> s
                 f"uncertainty (--held-std {held}=0.3 for ±30 %) to include it; the log "
                 "determines the combination in the table below."
             )
-    stated = {n: v for n, v in result.held_std.items()}
-    if stated:
-        lines.append(
-            "the intervals include the held values' stated uncertainty: "
-            + ", ".join(f"{n} ±{100 * v:.3g} % (1σ)" for n, v in stated.items())
-        )
+    if result.held_std:
+        why = {n: " (not excited: the first fit's)" for n in result.held}
+        shown = [f"{n} ±{100 * v:.3g} %{why.get(n, '')}" for n, v in result.held_std.items()]
+        lines.append("the intervals include the held values' uncertainty (1σ): " + ", ".join(shown))
     lines += [
         "",
         "What the log determines: the lumped parameters over "
