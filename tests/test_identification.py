@@ -23,7 +23,7 @@ import sympy as sp
 from helpers import MUJOCO_INSTALL, c_demo_settings, require
 
 from twr_symbolic import cli, generated, parameters, runtime
-from twr_symbolic.identification import identify
+from twr_symbolic.identification import fit, identify
 from twr_symbolic.model.identifiability import identifiability
 from twr_symbolic.model.lumped import lumped_plant
 from twr_symbolic.runtime import cloop
@@ -239,6 +239,23 @@ def test_a_parameter_the_log_does_not_excite_keeps_the_guess(tmp_path):
     written = parameters.load(identify.write(tmp_path / "fitted.toml", text))
     assert written.J_phi == _guess().J_phi and written.J_psi == result.estimate[0]
     assert "not excited by the log: J_phi" in text
+
+
+@pytest.mark.slow
+def test_an_unexcited_parameter_brings_its_uncertainty_into_the_others_intervals(tmp_path):
+    """On 2 s of the pitch-only sine neither the yaw inertia nor the wheels' are excited:
+    both are held at the guess; the wheels' moves the pitch parameters, so its first
+    fit's uncertainty (capped at 100 %) widens their intervals, and the report says so.
+    The yaw inertia moves nothing here (nothing turns) and brings nothing."""
+    path = logs.write(tmp_path / "sine.csv", _log(2.0, "sine"))
+    analysis, result, log = identify.identify(path, _guess())
+    assert set(result.held) == {"J_phi", "J_w"}
+    assert result.held_std == {"J_w": identify.UNEXCITED_STD}
+    assert "J_w ±100 % (not excited: the first fit's)" in identify.report(
+        analysis, result, log, path)  # fmt: skip
+    plain = fit.fit(logs.read(path), _guess(), result.names, start=result.values)
+    widened = result.std / plain.std
+    assert np.all(widened >= 1 - 1e-6) and widened.max() > 1.5, dict(zip(result.names, widened))
 
 
 USER_ROBOT = """# A user's robot: the paper's, with its own roll and diametral inertias and L
