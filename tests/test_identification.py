@@ -384,7 +384,9 @@ def test_a_held_value_off_by_half_is_named_and_its_stated_uncertainty_covers_the
     shown = identify.report(analysis, given, log, path)
     assert "K_b is known only given f_m = 0.0022" in shown
     i = given.names.index("K_b")
-    assert given.estimate[i] / truth.K_b - 1 == pytest.approx(0.05, abs=0.01)
+    # n K_t K_b / R_m + f_m is what the log sees: held 0.0011 low, f_m moves into K_b.
+    expected = (truth.f_m - base.f_m) / (base.n * base.K_t * base.K_b / base.R_m)
+    assert given.estimate[i] / truth.K_b - 1 == pytest.approx(expected, abs=0.01)
     assert not given.interval()[i, 0] <= truth.K_b <= given.interval()[i, 1]
     _, stated, _ = identify.identify(path, base, held_std={"f_m": 0.3})
     assert stated.interval()[i, 0] <= truth.K_b <= stated.interval()[i, 1]

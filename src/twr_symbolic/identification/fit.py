@@ -55,7 +55,7 @@ from ..runtime.log import Log
 from . import gauss_newton
 from .shooting import OFFSETS, Shooting
 
-__all__ = ["OFFSETS", "ZERO_GUESS", "Fit", "fit", "reference_index"]
+__all__ = ["OFFSETS", "ZERO_GUESS", "Fit", "accelerometer_tilt", "fit", "reference_index"]
 
 #: The starting value of a parameter whose guess is 0 (a friction left out) [SI].
 ZERO_GUESS = 1e-3
@@ -202,6 +202,12 @@ def _z(level: float) -> float:
     return float(norm.ppf(0.5 + level / 2))
 
 
+def accelerometer_tilt(y: np.ndarray) -> np.ndarray:
+    """The body's pitch ψ read off the accelerometer of readings ``y`` (rows in
+    ``layout.MEASUREMENTS`` order): gravity's direction, atan2(−acc_x, acc_z) [rad]."""
+    return np.arctan2(-y[:, _Y["acc_x"]], y[:, _Y["acc_z"]])
+
+
 def _initial_states(log: Log, guess_p: np.ndarray, starts: np.ndarray) -> np.ndarray:
     """A first guess of the state at each interval start, from the readings alone:
     ψ from the accelerometer, ψ̇ the gyro, θ and φ from the encoders, rates by
@@ -209,7 +215,7 @@ def _initial_states(log: Log, guess_p: np.ndarray, starts: np.ndarray) -> np.nda
     y = log.readings()
     names = {name: i for i, name in enumerate(layout.PARAMETERS)}
     half_track = guess_p[names["W"]] / (2 * guess_p[names["R"]])
-    psi = np.arctan2(-y[:, _Y["acc_x"]], y[:, _Y["acc_z"]])
+    psi = accelerometer_tilt(y)
     left, right = y[:, _Y["enc_l"]], y[:, _Y["enc_r"]]
     theta = (left + right) / 2 + psi
     phi = (right - left) / (2 * half_track)
@@ -375,8 +381,7 @@ def fit(
     w_opt = result.w
     point = problem.linearize(w_opt, every=True)
     return _statistics(
-        problem, point, w_opt, log, y, std, names, index, order, held_std, guess, guess_p,
-        form, directory,
+        problem, point, w_opt, log, y, std, names, order, held_std, guess, form, directory,
         iterations=states.iterations + result.iterations, status=result.status,
         objective=result.objective, seconds=time.perf_counter() - start_time,
         stages=(("the states to the guess", states.iterations, held_seconds),
@@ -385,10 +390,11 @@ def fit(
     )  # fmt: skip
 
 
-def _statistics(problem, point, w_opt, log, y, std, names, index, order, held_std, guess,
-                guess_p, form, directory, **run) -> Fit:  # fmt: skip
+def _statistics(problem, point, w_opt, log, y, std, names, order, held_std, guess, form,
+                directory, **run) -> Fit:  # fmt: skip
     """The estimates' covariance (see the module's description) and the :class:`Fit`."""
     n_theta, n_g, n_w, m = len(names), problem.n_global, problem.n_w, problem.intervals
+    index = problem.free
     r_opt, used = point.r, len(y)
     sigma2 = float(r_opt @ r_opt / max(1, r_opt.size - (n_w - problem.n_c)))
     # A direction the log does not excite has no curvature: a tiny ridge keeps the
@@ -438,16 +444,15 @@ def _statistics(problem, point, w_opt, log, y, std, names, index, order, held_st
     spread = sensitivity * held_log_std
     covariance[:n_theta, :n_theta] += spread @ spread.T
     std_all = np.sqrt(np.clip(np.diag(covariance), 0, None))
-    theta_opt = w_opt[:n_theta]
-    linear = problem.linear
-    estimate = problem.p_start[index] * np.where(linear, theta_opt, np.exp(theta_opt))
+    theta_opt, linear = w_opt[:n_theta], problem.linear
+    p_opt = problem.parameters(w_opt)  # the guess's values, the estimates in
+    estimate = p_opt[index]
     # The standard deviations in p: w holds log p (std p = p std w) or p / p_start.
     std_p = np.where(linear, problem.p_start[index], estimate) * std_all[:n_theta]
     cov_theta = covariance[:n_theta, :n_theta]
     with np.errstate(invalid="ignore", divide="ignore"):
         correlation = cov_theta / np.outer(std_all[:n_theta], std_all[:n_theta])
-    values = dict(zip(order, guess_p.tolist()))
-    values.update(zip(names, estimate.tolist()))
+    values = dict(zip(order, p_opt.tolist()))
     # The determined combinations, k_i / k_ref, and their covariance (first order), the
     # held parameters' stated uncertainty in (through the estimates and directly).
     k_of_p = artefacts.load(layout.lumped_names(layout.plant_function(form))[0], "casadi",
@@ -455,7 +460,6 @@ def _statistics(problem, point, w_opt, log, y, std, names, index, order, held_st
     reference = reference_index(form, directory)
     # The ratios in w's terms for the fitted parameters, in logarithms for the held.
     z = ca.SX.sym("z", len(order))
-    p_opt = problem.parameters(w_opt)
     p_of_z = ca.vertcat(*[
         problem.p_start[i] * (z[i] if linear[index.index(i)] else ca.exp(z[i])) if i in index
         else p_opt[i] * ca.exp(z[i]) for i in range(len(order))

@@ -55,20 +55,13 @@ MAX_DAMPING = 1e10
 
 @dataclass(frozen=True)
 class Result:
-    """Where the iterations ended: ``w``, the problem's linearization there, ``status``
-    (:data:`CONVERGED` or why not), ``iterations``, the objective ½|r|², the largest
-    continuity error."""
+    """Where the iterations ended: ``w``, ``status`` (:data:`CONVERGED` or why not),
+    ``iterations`` and the objective ½|r|²."""
 
     w: np.ndarray
-    linearization: object
     status: str
     iterations: int
     objective: float
-    constraint: float
-
-    @property
-    def converged(self) -> bool:
-        return self.status == CONVERGED
 
 
 def solve(
@@ -154,8 +147,7 @@ def solve(
         if still and continuity <= CONSTRAINT_TOLERANCE:
             status = CONVERGED
             break
-    return Result(w, point, status, iteration, float(0.5 * point.r @ point.r),
-                  float(np.abs(point.c).max()))  # fmt: skip
+    return Result(w, status, iteration, float(0.5 * point.r @ point.r))
 
 
 def _line_search(evaluate, point, w, delta, ridge, lower, upper, f, violation, slope, rule,

@@ -27,7 +27,7 @@ from ..hardware import Hardware
 from ..model.identifiability import Identifiability, identifiability
 from ..runtime import log as logs
 from . import gauss_newton
-from .fit import ZERO_GUESS, Fit, fit
+from .fit import ZERO_GUESS, Fit, accelerometer_tilt, fit
 from .shooting import OFFSETS
 
 __all__ = [
@@ -35,7 +35,6 @@ __all__ = [
     "read_fit", "report", "unexcited", "write",
 ]  # fmt: skip
 
-_Y = {name: i for i, name in enumerate(layout.MEASUREMENTS)}
 #: A relative 95 % half-width above which an estimate is called weakly determined.
 WEAK = 0.10
 #: Residuals' RMS over their noise above which the report warns that the model does not
@@ -100,7 +99,8 @@ def identify(
         start = {name: value for name, value in result.values.items() if name in rest}
         # Held at the guess, they are as uncertain as the log left them: the others'
         # intervals include that (unless the user stated an uncertainty for them).
-        unknown = {name: min(UNEXCITED_STD, _relative_std(result, name)) for name in unseen}
+        unknown = {name: min(UNEXCITED_STD, _relative_std(result, result.names.index(name)))
+                   for name in unseen}  # fmt: skip
         again = fit(log, guess, rest, start=start,
                     **{**options, "held_std": {**unknown, **(held_std or {})}})  # fmt: skip
         result = dataclasses.replace(
@@ -112,14 +112,13 @@ def identify(
     return analysis, result, log
 
 
-def _relative_std(result: Fit, name: str) -> float:
-    """An estimate's standard deviation over its value (over ZERO_GUESS for one fitted as
-    itself, which may be 0)."""
-    i = result.names.index(name)
+def _relative_std(result: Fit, i: int) -> float:
+    """The i-th estimate's standard deviation over its value (over ZERO_GUESS for one
+    fitted as itself, which may be 0)."""
     scale = result.estimate[i]
     if result.linear and result.linear[i]:
         scale = max(abs(scale), ZERO_GUESS)
-    return float(result.std[i] / scale) if scale > 0 else UNEXCITED_STD
+    return float(result.std[i] / scale) if scale > 0 else math.inf
 
 
 def _poor(result: Fit) -> bool:
@@ -190,8 +189,7 @@ def check_log(log: logs.Log, path) -> None:
         raise InputError(f"{path}: the voltages are at ±v_max in {saturated.mean():.0%} of the "
                          "samples: the motors' response cannot be seen; log a run that "
                          "balances")  # fmt: skip
-    y = log.readings()
-    tilt = np.abs(np.arctan2(-y[:, _Y["acc_x"]], y[:, _Y["acc_z"]]))
+    tilt = np.abs(accelerometer_tilt(log.readings()))
     lying = float(np.mean(tilt > LYING_TILT))
     if lying > LYING_SHARE:
         raise InputError(
@@ -365,10 +363,9 @@ def unexcited(result: Fit) -> list[str]:
 def _spread(result: Fit, i: int) -> float:
     """The i-th estimate's 95 % half-width over its value (or over ZERO_GUESS for one
     fitted as itself, which may be 0)."""
-    bounds, value = result.interval()[i], result.estimate[i]
     if result.linear and result.linear[i]:
-        return float(1.96 * result.std[i] / max(abs(value), ZERO_GUESS))
-    return _relative(bounds, value)
+        return 1.96 * _relative_std(result, i)
+    return _relative(result.interval()[i], result.estimate[i])
 
 
 def parameter_file(

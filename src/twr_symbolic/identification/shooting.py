@@ -207,21 +207,13 @@ class Shooting:
         self.n_w = self.n_global + _N_X * (self.intervals + 1)
         self.n_c = _N_X * self.intervals
         self.weight = 1 / np.asarray(std, dtype=float)
-        everything = range(len(self.p_start))
-        scales = np.where(self.linear, self.p_start[self.free], np.nan)
+        self._model = plant, sensors, h
+        self._scales = np.where(self.linear, self.p_start[self.free], np.nan)
         plain, derivatives = step_functions(plant, sensors, h, len(self.p_start), self.free,
-                                            scales)  # fmt: skip
-        every_scale = np.full(len(self.p_start), np.nan)
-        every_scale[self.free] = scales
-        _, all_derivatives = step_functions(plant, sensors, h, len(self.p_start), everything,
-                                            every_scale)  # fmt: skip
-        workers = 2 if self.intervals > 1 else 1
-        self._plain = plain.map(self.intervals, "thread", workers)
-        # The iterations need the free parameters' derivatives; the intervals, every one's.
-        self._derivatives = {
-            False: derivatives.map(self.intervals, "thread", workers),
-            True: all_derivatives.map(self.intervals, "thread", workers),
-        }
+                                            self._scales)  # fmt: skip
+        self._workers = 2 if self.intervals > 1 else 1
+        self._plain = plain.map(self.intervals, "thread", self._workers)
+        self._derivatives = {False: derivatives.map(self.intervals, "thread", self._workers)}
         # (samples, 2, intervals): each sample's voltages and those of the sample before.
         v_before = np.vstack([np.zeros(_N_U), v[:-1]])
         self._v = v.reshape(self.intervals, samples, _N_U).transpose(1, 2, 0)
@@ -229,10 +221,22 @@ class Shooting:
         self._y = np.asarray(y, dtype=float).reshape(self.intervals, samples, _N_Y)
         self._mount = np.asarray(mount, dtype=float)
 
+    def _every_derivatives(self) -> ca.Function:
+        """The sample's Jacobians in every parameter (the held ones in log), mapped: the
+        intervals need them once, at the estimate; the iterations, the free ones only."""
+        if True not in self._derivatives:
+            scales = np.full(len(self.p_start), np.nan)
+            scales[self.free] = self._scales
+            _, every = step_functions(*self._model, len(self.p_start), range(len(scales)),
+                                      scales)  # fmt: skip
+            self._derivatives[True] = every.map(self.intervals, "thread", self._workers)
+        return self._derivatives[True]
+
     # --- w --------------------------------------------------------------------------
 
     def pack(self, theta, offsets, states) -> np.ndarray:
-        """w from the log-parameters, the offsets and the (intervals + 1, 6) states."""
+        """w from the parameters (as w holds them), the offsets and the (intervals + 1, 6)
+        states."""
         return np.concatenate([theta, offsets, np.asarray(states).ravel()])
 
     def parameters(self, w) -> np.ndarray:
@@ -279,7 +283,8 @@ class Shooting:
         s_x = np.broadcast_to(np.eye(_N_X), (m, _N_X, _N_X)).copy()
         s_p = np.zeros((m, _N_X, n_p))
         for s in range(self.samples):
-            out = self._derivatives[every](x, p, self._mount, self._v_before[s], self._v[s])
+            step = self._every_derivatives() if every else self._derivatives[False]
+            out = step(x, p, self._mount, self._v_before[s], self._v[s])
             x_next, y, a, b, c, d = (np.asarray(item) for item in out)
             a = a.reshape(_N_X, m, _N_X).transpose(1, 0, 2)
             b = b.reshape(_N_X, m, n_p).transpose(1, 0, 2)
