@@ -19,8 +19,6 @@
 # Last, a log from the physics engine: what the model cannot explain there.
 
 # %%
-import subprocess
-import sys
 import tempfile
 from pathlib import Path
 
@@ -29,6 +27,7 @@ import sympy as sp
 from IPython.display import Markdown, display
 
 from twr_symbolic import generated, layout, parameters, runtime
+from twr_symbolic.codegen.regenerate import regenerate
 from twr_symbolic.identification import identify
 from twr_symbolic.model.identifiability import identifiability
 from twr_symbolic.model.lumped import lumped_plant
@@ -107,9 +106,8 @@ fitted_file = identify.write(work / "fitted.toml", identify.parameter_file(resul
 folders = {"guess": generated.artefacts()}
 for name, file in (("fit", fitted_file), ("truth", truth_file)):
     folders[name] = work / name
-    command = ["regenerate", "--params", str(file), "--generated", str(folders[name])]
-    subprocess.run([sys.executable, "-m", "twr_symbolic", *command], check=True,
-                   capture_output=True)  # fmt: skip
+    # as `twr-symbolic regenerate --params FILE --generated FOLDER` does
+    regenerate(file, folders[name], log=lambda line: None)
 
 rows = ["| design | controller | scenario | on the truth | settling time [s] | "
         "ss error | RMS voltage [V] |", "|---|---|---|---|---|---|---|"]  # fmt: skip

@@ -748,7 +748,8 @@ __attribute__((constructor)) static void planted(void) {
 
 
 def check_cache(rng: random.Random, tally: Tally, tmp: Path) -> str:
-    """Build the C backend in a fresh cache, plant or damage an entry, load again."""
+    """Build the C backend in a fresh cache, plant or damage an entry (the library or an
+    object), load again."""
     saved = {k: os.environ.get(k) for k in ("TWR_SYMBOLIC_CACHE", "TWR_PLANTED_MARK")}
     try:
         return _check_cache(rng, tally, tmp)
@@ -786,6 +787,8 @@ def _check_cache(rng: random.Random, tally: Tally, tmp: Path) -> str:
     artefacts._LIBRARIES.clear()
     library = generated.shared_library(COMMITTED)
     artefacts._LIBRARIES.clear()
+    # The library, or one of the objects it is linked from.
+    library = rng.choice([library, *sorted(cache.rglob("*.o"))])
     record = library.with_name(library.name + ".sha256")
     planted = tmp / "libplanted.so"
     if not planted.exists():

@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import re
 import struct
 import subprocess
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -197,33 +199,53 @@ def _replay_data(n: int) -> str:
 
 
 def _programs(
-    tmp_path, program: str, extra_sources=(), real="float", flags=(), directory=None, image=True
-):
+    tmp_path, program: str, extra_sources=(), real="float", flags=(), directory=None, image=True,
+    program_flags=(),
+):  # fmt: skip
     """``program`` (in tests/c, with ``<stem>_data.h`` in tmp_path) built for the host in
     ``real`` and, in float and with ``image``, as an image for the emulated target: (host,
-    image or None); with the generated C of ``directory`` (default: the generated folder)."""
+    image or None); with the generated C of ``directory`` (default: the generated folder).
+    ``program_flags`` apply to the program's own source only."""
     c_dir, runtime_c = generated.artefacts(directory) / "c", runtime_sources()
     include = [f"-I{tmp_path}", f"-I{c_dir}", f"-I{runtime_c}", f"-I{C_TESTS}",
                f"-I{C_TESTS / 'mps2'}"]  # fmt: skip
-    sources = [str(C_TESTS / program), str(runtime_c / "twr_controller.c"),
-               str(c_dir / "twr_generated.c"), *map(str, extra_sources)]  # fmt: skip
+    sources = [str(runtime_c / "twr_controller.c"), *map(str, extra_sources)]
     common = ["-std=c99", "-O2", f"-Dcasadi_real={real}", "-ffp-contract=off", *flags, *include]
-    variant = hashlib.sha256(" ".join(flags).encode()).hexdigest()[:8]  # one binary a build
+    variant = hashlib.sha256(" ".join([*flags, *program_flags]).encode()).hexdigest()[:8]
     host = tmp_path / f"{Path(program).stem}_{real}_{variant}"
-    subprocess.run(["gcc", *common, *sources, "-lm", "-o", str(host)], check=True)
+    main = [*program_flags, str(C_TESTS / program)]
+    generated_c = _generated_object("gcc", c_dir, tuple(common))
+    subprocess.run(["gcc", *common, *main, *sources, generated_c, "-lm", "-o", str(host)],
+                   check=True)  # fmt: skip
     if real != "float" or not image:
         return host, None
     cc = require_program("arm-none-eabi-gcc", ARM_INSTALL)
     image = tmp_path / f"{Path(program).stem}.elf"
+    arm = [*firmware.TARGETS[0].flags, *common, "-ffunction-sections", "-fdata-sections"]
     subprocess.run(
-        [cc, *firmware.TARGETS[0].flags, *common, "-nostartfiles",
-         "-T", str(C_TESTS / "mps2" / "mps2_an386.ld"), "-Wl,--gc-sections",
-         "-ffunction-sections", "-fdata-sections",
-         str(C_TESTS / "mps2" / "startup.c"), str(C_TESTS / "mps2" / "semihost.c"), *sources,
-         "-lm", "-o", str(image)],
+        [cc, *arm, "-nostartfiles", "-T", str(C_TESTS / "mps2" / "mps2_an386.ld"),
+         "-Wl,--gc-sections", str(C_TESTS / "mps2" / "startup.c"),
+         str(C_TESTS / "mps2" / "semihost.c"), *main, *sources,
+         _generated_object(cc, c_dir, tuple(arm)), "-lm", "-o", str(image)],
         check=True,
     )  # fmt: skip
     return host, image
+
+
+_OBJECTS = tempfile.TemporaryDirectory(prefix="twr-test-objects-")  # removed at exit
+
+
+@functools.cache
+def _generated_object(cc: str, c_dir: Path, flags: tuple[str, ...]) -> str:
+    """The generated C of ``c_dir`` compiled (``-c``) with ``flags``, once a process for
+    each content of that folder (the slowest part of every build)."""
+    digest = hashlib.sha256(" ".join([cc, *flags]).encode())
+    for path in sorted(c_dir.iterdir()):
+        digest.update(path.name.encode() + path.read_bytes())
+    out = Path(_OBJECTS.name) / f"{digest.hexdigest()}.o"
+    subprocess.run([cc, *flags, "-c", str(c_dir / "twr_generated.c"), "-o", str(out)],
+                   check=True)  # fmt: skip
+    return str(out)
 
 
 def _output(program, emulated=False) -> str:
@@ -261,8 +283,8 @@ def test_a_float_build_reads_a_counter_at_a_hundred_million_as_one_at_zero(tmp_p
     near_wrap = "(LONG_MAX-LONG_MAX%360L)"
 
     def voltages(real, offset):
-        host, _ = _programs(tmp_path, "replay.c", real=real, flags=[f"-DREPLAY_OFFSET={offset}"],
-                            image=False)  # fmt: skip
+        host, _ = _programs(tmp_path, "replay.c", real=real, image=False,
+                            program_flags=[f"-DREPLAY_OFFSET={offset}"])  # fmt: skip
         lines = _output(host).splitlines()
         assert len(lines) == 1000 and all(line[0] in "01" for line in lines)
         return lines, np.array([_values(line[2:], 8 if real == "float" else 16) for line in lines])

@@ -303,11 +303,7 @@ def test_identify_writes_a_file_that_keeps_the_users_values_and_regenerates(tmp_
     assert low < fitted_robot.J_phi < high
     assert statistics["log_sensors"]["encoder_counts"] == logs.read(log).encoder_counts
     folder = tmp_path / "generated"
-    regenerate = subprocess.run(
-        [sys.executable, "-m", "twr_symbolic", "regenerate", "--params", str(out),
-         "--generated", str(folder)], capture_output=True, text=True,
-    )  # fmt: skip
-    assert regenerate.returncode == 0, regenerate.stderr
+    assert cli.main(["regenerate", "--params", str(out), "--generated", str(folder)]) == 0
     assert generated.robot(folder).J_phi == fitted_robot.J_phi
     assert generated.robot(folder).J_roll == 0.00117
 

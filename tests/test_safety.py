@@ -329,13 +329,18 @@ PLANTS = {
 }
 
 
+@pytest.mark.parametrize("entry", ["libtwr_generated.so", "twr_loop.o"])
 @pytest.mark.parametrize("case", sorted(PLANTS))
-def test_a_planted_or_damaged_library_is_never_loaded(case, cache, copy, tmp_path, built):
-    library = _library(copy, built)
-    PLANTS[case](library, _planted_library(tmp_path))
+def test_a_planted_or_damaged_entry_is_never_linked_nor_loaded(
+    case, entry, cache, copy, tmp_path, built
+):
+    """The library, or one of the objects it is linked from."""
+    _library(copy, built)
+    (target,) = cache.rglob(entry)
+    PLANTS[case](target, _planted_library(tmp_path))
     function = generated.load("twr_flat_map", backend="c", directory=copy)
     assert not (tmp_path / "planted-ran").exists(), "planted code ran"
-    assert not library.is_symlink()
+    assert not target.is_symlink()
     z = np.array(function([0.0, 0.1, 0.0, 0.0])).ravel()
     expected = np.array(generated.load("twr_flat_map", directory=copy)([0.0, 0.1, 0.0, 0.0]))
     np.testing.assert_array_equal(z, expected.ravel())
@@ -363,6 +368,23 @@ def test_a_cache_of_another_user_is_refused(cache, copy, monkeypatch):
     monkeypatch.setattr(os, "getuid", lambda: os.stat(cache).st_uid + 1)
     with pytest.raises(generated.CacheError, match="belongs to user id"):
         generated.shared_library(copy)
+
+
+def test_the_compile_check_leaves_the_object_the_first_c_run_links(cache, tmp_path):
+    """Regeneration compiles the generated C into the cache; the runtime's first build
+    of that robot's library compiles only its own sources, and links."""
+    out = tmp_path / "fresh"
+    regenerate.regenerate("paper", out, log=lambda _: None)
+    (made,) = cache.rglob("twr_generated.o")
+    before = made.stat().st_mtime_ns
+    library = generated.shared_library(out)
+    assert made.stat().st_mtime_ns == before
+    assert sorted(p.name for p in cache.rglob("*.o")) == sorted(
+        ["twr_generated.o", *(f"{p.stem}.o" for p in artefacts.library_sources())]
+    )
+    symbols = subprocess.run(["nm", "-D", "--defined-only", str(library)], capture_output=True,
+                             text=True, check=True).stdout  # fmt: skip
+    assert " T twr_flat_map\n" in symbols and " T twr_loop_run" in symbols
 
 
 def test_an_existing_readable_cache_is_made_private(cache, copy):

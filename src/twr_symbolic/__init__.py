@@ -17,7 +17,8 @@ The package reads like the pipeline; each floor uses only the floors below it
                        sensors, what a log determines
 
 and, shared by all of them, at the bottom: ``log_format`` (the robot log's columns and
-metadata), ``outputs`` (output files, strict JSON), ``compiler`` (the strict C build),
+metadata), ``outputs`` (output files, strict JSON), ``cache`` (the private cache of
+compiled C), ``compiler`` (the strict C build),
 ``hardware`` (the robot's sample period, supply and sensors, from its file),
 ``sensor_settings`` (the sensors' noise, biases and mount), ``parameters`` (numeric
 parameter sets, presets, TOML files), ``errors``, and ``layout`` (the contract between

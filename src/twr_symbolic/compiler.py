@@ -2,8 +2,9 @@
 
 The generated C and the plain-C runtime compile with ``-std=c99 -pedantic -Wall
 -Wextra -Werror`` (:data:`STRICT_FLAGS`), in double or single precision
-(``-Dcasadi_real=float``). Regeneration compiles once to check the code; the runtime
-compiles it into its cache to load it; both through :func:`compile_c`.
+(``-Dcasadi_real=float``). Regeneration compiles the generated C once to check it,
+into the compile cache (:mod:`twr_symbolic.cache`) where the runtime later finds the
+object it links into the library it loads; both through :func:`compile_c`.
 """
 
 from __future__ import annotations
@@ -24,6 +25,8 @@ __all__ = [
     "compile_c",
     "compile_flags",
     "compiler",
+    "link_shared",
+    "object_flags",
 ]
 
 #: Base name of the generated C file and header (``generated/c/twr_generated.{c,h}``).
@@ -76,6 +79,12 @@ def compile_flags(shared: bool = True, single_precision: bool = False) -> list[s
     return flags
 
 
+def object_flags() -> list[str]:
+    """The flags an object of a shared library is compiled with (``-c``): those of
+    :func:`compile_flags` but the link's ``-shared``."""
+    return [flag for flag in compile_flags() if flag != "-shared"] + ["-c"]
+
+
 def compile_c(
     sources: Sequence[Path],
     output: Path,
@@ -83,6 +92,7 @@ def compile_c(
     shared: bool = True,
     single_precision: bool = False,
     extra_flags: Sequence[str] = (),
+    object_only: bool = False,
 ) -> Path:
     """Compile with :data:`STRICT_FLAGS`; the output appears only if the build succeeds.
 
@@ -91,22 +101,40 @@ def compile_c(
     sources
         C files (with the generated header next to the generated source).
     output
-        The shared library (``shared=True``) or executable to write.
+        The shared library (``shared=True``), executable, or object (``object_only``)
+        to write.
     single_precision
         Build with ``casadi_real`` = ``float``.
     extra_flags
         Appended to the command line (e.g. ``-lm`` for an executable).
+    object_only
+        Compile one source into an object of a shared library (:func:`object_flags`).
 
     Raises
     ------
     CompileError
         No compiler, or a diagnostic (the message holds the compiler's output).
     """
-    output = Path(output)
+    flags = object_flags() if object_only else compile_flags(shared, single_precision)
+    return _run([*compiler(), *flags, *map(str, sources)], Path(output), extra_flags)
+
+
+def link_shared(objects: Sequence[Path], output: Path) -> Path:
+    """The shared library ``output`` linked from ``objects`` (and the C math library).
+
+    Raises
+    ------
+    CompileError
+        No compiler, or the link failed.
+    """
+    return _run([*compiler(), "-shared", *map(str, objects)], Path(output), ["-lm"])
+
+
+def _run(command: list[str], output: Path, extra_flags: Sequence[str]) -> Path:
+    """``command -o output extra_flags``; the output appears only if it succeeds."""
     output.parent.mkdir(parents=True, exist_ok=True)
-    command = [*compiler(), *compile_flags(shared, single_precision)]
     partial = output.with_name(f".{output.name}.{os.getpid()}.tmp")
-    command += [*map(str, sources), "-o", str(partial), *extra_flags]
+    command = [*command, "-o", str(partial), *extra_flags]
     result = subprocess.run(command, capture_output=True, text=True, check=False)
     if result.returncode != 0:
         partial.unlink(missing_ok=True)

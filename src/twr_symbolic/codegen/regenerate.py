@@ -47,7 +47,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from .. import compiler, layout, log_format, parameters
+from .. import cache, compiler, layout, log_format, parameters
 from ..design import estimators
 from ..errors import InputError, terminate_raises
 from ..hardware import Hardware
@@ -167,10 +167,8 @@ def regenerate(
                     _defaults_header(wanted, robot, design, estimator_constants),
                 )
             if compile_check:
-                with stage("C compile check"), tempfile.TemporaryDirectory() as build:
-                    compiler.compile_c(
-                        [staging / "c" / f"{compiler.C_NAME}.c"], Path(build) / "check.so"
-                    )
+                with stage("C compile check"):
+                    _compile_check(staging / "c")
             with stage("manifest"):
                 _write_text(staging / "README.md", _readme(functions))
                 _write_text(staging / "__init__.py", f'"""{_DO_NOT_EDIT}"""\n')
@@ -185,6 +183,19 @@ def regenerate(
     result.files = sorted(str(p.relative_to(out)) for p in out.rglob("*") if p.is_file())
     log(f"regenerate: wrote {len(result.files)} files to {out} for {wanted.describe()}")
     return result
+
+
+def _compile_check(c_dir: Path) -> None:
+    """Compile the generated C with the strict flags: into the compile cache, where the
+    runtime's first build of the library finds the object, or, if that cache cannot be
+    used, into a temporary folder (the runtime reports the cache when it needs it)."""
+    source = c_dir / f"{compiler.C_NAME}.c"
+    try:
+        cache.compiled_object(source, [c_dir])
+    except cache.CacheError:
+        with tempfile.TemporaryDirectory() as build:
+            compiler.compile_c([source], Path(build) / "check.o", object_only=True,
+                               extra_flags=[f"-I{c_dir}"])  # fmt: skip
 
 
 class RegenerationError(InputError):

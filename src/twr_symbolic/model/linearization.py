@@ -160,17 +160,20 @@ def exact(model: LinearModel, params: Parameters) -> LinearModel:
     )
 
 
+_NUMERIC = ("A", "B", "pitch_A", "pitch_B", "yaw_A", "yaw_B")
+
+
 def evaluate(model: LinearModel, params: Parameters) -> NumericLinearModel:
     """Substitute a parameter set into the symbolic linear model."""
-    symbols = [SYMBOLS[name] for name in NAMES]
     values = params.as_vector()
-
-    def numeric(matrix: sp.Matrix) -> np.ndarray:
-        return np.array(sp.lambdify(symbols, matrix, "numpy")(*values), dtype=float)
-
     return NumericLinearModel(
-        **{
-            name: numeric(getattr(model, name))
-            for name in ("A", "B", "pitch_A", "pitch_B", "yaw_A", "yaw_B")
-        }
+        **{name: np.array(f(*values), dtype=float) for name, f in _numeric(model).items()}
     )
+
+
+@functools.lru_cache(maxsize=8)
+def _numeric(model: LinearModel) -> dict:
+    """The matrices of :class:`NumericLinearModel` as functions of the parameters in the
+    order of ``NAMES``, made once a model (a study designs for many robots)."""
+    symbols = [SYMBOLS[name] for name in NAMES]
+    return {name: sp.lambdify(symbols, getattr(model, name), "numpy") for name in _NUMERIC}

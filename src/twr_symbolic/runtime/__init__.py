@@ -1,7 +1,6 @@
 """The runtime: generated artefacts evaluated in closed loop, without SymPy.
 
 ``artefacts``  load the generated functions (CasADi or compiled C), checked first
-``cache``      the private cache of compiled generated C
 ``settings``   a run's settings, sensors and result (``LoopSettings``, ``Trajectory``, …)
 ``inputs``     a run's arrays checked, and the recorded gains, estimator constants, mount
 ``sample``     one sample of the closed loop, written once for every engine

@@ -18,7 +18,7 @@ artefacts anyway: each use then warns, and :func:`provenance` (which every outpu
 of the studies records) lists the modified files.
 
 The C backend compiles the generated C once per content hash into the private cache
-of :mod:`twr_symbolic.runtime.cache` and loads it with ``casadi.external``.
+of :mod:`twr_symbolic.cache` and loads it with ``casadi.external``.
 """
 
 from __future__ import annotations
@@ -36,7 +36,8 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from .. import layout
+from .. import cache, layout
+from ..cache import CacheError, cache_directory
 from ..compiler import C_NAME
 from ..errors import InputError
 from ..hardware import Hardware
@@ -54,8 +55,6 @@ from ..layout import (
 )
 from ..parameters import Parameters
 from ..parameters import recorded as recorded_parameters
-from . import cache
-from .cache import CacheError, cache_directory
 
 __all__ = [
     "ALLOW_MODIFIED",
@@ -451,8 +450,9 @@ def shared_library(directory: str | os.PathLike | None = None) -> Path:
     from it, and the C loop runs in it.
 
     The generated sources are checked against the manifest first, then compiled into the
-    private cache (:mod:`twr_symbolic.runtime.cache`), with the generated folder and the
-    runtime's on the include path.
+    private cache (:mod:`twr_symbolic.cache`): the generated C with its own folder on
+    the include path (the object regeneration's compile check left there), the
+    runtime's with both, and linked.
 
     Raises
     ------
@@ -482,8 +482,9 @@ def shared_library(directory: str | os.PathLike | None = None) -> Path:
     info = recorded(root)
     for relative in sorted(name for name in info["files"] if name.startswith("c/")):
         _check_file(root, relative, info)
-    includes = [f"-I{c_dir}", f"-I{runtime_sources()}"]
-    library = cache.compiled(sources, files, includes, C_NAME)
+    objects = [cache.compiled_object(sources[0], [c_dir])]
+    objects += [cache.compiled_object(path, [c_dir, runtime_sources()]) for path in sources[1:]]
+    library = cache.linked(objects, C_NAME)
     _LIBRARIES[key] = library, _stamp(library)
     return library
 
