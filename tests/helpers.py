@@ -263,6 +263,7 @@ def simulated_board(x0, yd, phid, settings, gains, directory=None) -> dict:
         substeps=settings.substeps, p=pointer(p), encoder_counts=counts, delay=sensors.delay,
         mount=pointer(mount), sensor_bias=pointer(bias), v_max=settings.v_max,
         pwm_steps=settings.driver.pwm_steps, deadband=settings.driver.deadband,
+        internal_resistance=settings.driver.internal_resistance,
     )  # fmt: skip
     config = config_record(
         controller=layout.CONTROLLERS.index(settings.controller),

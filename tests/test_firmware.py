@@ -323,6 +323,8 @@ def _closed_loop_data(n: int, x0, encoder_counts: int, directory=None) -> str:
         f"#define LOOP_V_MAX ((casadi_real){float(settings.v_max).hex()})",
         f"#define LOOP_PWM_STEPS {settings.driver.pwm_steps}L",
         f"#define LOOP_DEADBAND ((casadi_real){float(settings.driver.deadband).hex()})",
+        "#define LOOP_INTERNAL_RESISTANCE "
+        f"((casadi_real){float(settings.driver.internal_resistance).hex()})",
         f"#define LOOP_P {_array(p)}",
         f"#define LOOP_PITCH_GAINS {_array(pitch)}",
         f"#define LOOP_YAW_GAINS {_array(yaw)}",

@@ -61,6 +61,7 @@ def test_the_robot_file_holds_the_hardware():
     assert (robot.sample_period, robot.v_max) == (0.002, 7.4)
     assert (robot.sensors.imu_height, robot.sensors.encoder_counts) == (0.12, 360)
     assert params.n == 30.0
+    assert (robot.driver.pwm_steps, robot.driver.internal_resistance) == (255, 0.15)
     # A preset's hardware, and a file without the tables: today's defaults.
     assert hardware.load("paper")[1] == hardware.Hardware()
     assert (hardware.Hardware().sample_period, hardware.Hardware().v_max) == (1e-3, 8.0)
@@ -74,6 +75,8 @@ def test_the_robot_file_holds_the_hardware():
         ("[timing]\nperiod = 0.002\n", r"\[timing\] has no field 'period'"),
         ("[supply]\nv_max = -7.4\n", r"\[supply\] v_max must be"),
         ("[supply]\nv_max = '7.4'\n", r"\[supply\] v_max must be a number"),
+        ("[driver]\ninternal_resistance = -0.1\n", r"\[driver\] internal_resistance must be"),
+        ("[driver]\ninternal_resistance = 1e3\n", r"\[driver\] internal_resistance must be"),
         ("[sensors]\nencoder_counts = 0\n", r"\[sensors\] encoder_counts must be in"),
         ("[sensors]\nencoder_counts = 360.5\n", r"\[sensors\] encoder_counts must be an integer"),
         ("[sensors]\nimu_height = 0.5\n", r"\[sensors\] imu_height must be in \[0, H\]"),

@@ -46,6 +46,7 @@ def _engines(settings: runtime.LoopSettings, controller: str) -> dict[str, dict]
 
 
 DRIVER = Driver(pwm_steps=255, deadband=0.05)  # an 8-bit PWM; 5 % of the duty turns nothing
+SAGGING = Driver(pwm_steps=255, deadband=0.05, internal_resistance=0.5)  # and a soft supply
 
 
 @pytest.mark.parametrize(
@@ -57,9 +58,10 @@ DRIVER = Driver(pwm_steps=255, deadband=0.05)  # an 8-bit PWM; 5 % of the duty t
         ("lqr", "ekf", runtime.Sensors(seed=12), Driver()),
         ("backstepping", "kalman", runtime.Sensors(seed=13), DRIVER),
         ("lqr", "none", runtime.Sensors(encoder_counts=360, delay=1, seed=13), DRIVER),
+        ("backstepping", "kalman", runtime.Sensors(seed=14), SAGGING),
     ],
     ids=["true state, delayed", "kalman", "ekf", "kalman, PWM and deadband",
-         "true state, PWM and deadband"],
+         "true state, PWM and deadband", "kalman, a sagging supply"],
 )  # fmt: skip
 def test_every_engine_runs_the_same_sample(controller, estimator, sensors, driver):
     settings = runtime.LoopSettings(
@@ -83,9 +85,35 @@ def test_the_driver_applies_the_duty_rounded_to_its_steps_less_its_deadband():
     """By hand, on an 8 V supply: 1 V is a duty of 0.125, 31.875 of 255 steps, rounded to
     32; less the deadband 0.05 that is 0.0754902, 0.603922 V. 0.3 V (0.0375, 9.5625 → 10
     steps, 0.0392) is inside the deadband: nothing."""
-    applied = np.array(sample.driver_function(DRIVER, 8.0)([1.0, -0.3])).ravel()
+    p = generated.parameter_vector(generated.robot())
+    driver = sample.driver_function(DRIVER, 8.0, None)
+    applied = np.array(driver([1.0, -0.3], np.zeros(6), p)).ravel()
     np.testing.assert_allclose(applied, [(32 / 255 - 0.05) * 8, 0.0], rtol=1e-15, atol=1e-15)
     assert sample.driven(np.array([1.0, -0.3]), Driver(), 8.0).tolist() == [1.0, -0.3]
+
+
+def test_a_supply_with_internal_resistance_sags_by_the_current_the_motors_draw():
+    """The circuit solved by hand at a moving state: unknowns V_s, i_l, i_r with
+    V_s = V − r (d_l i_l + d_r i_r) (the bridge draws d i from the supply) and
+    R_m i_j = d_j V_s + K_b (ψ̇ − θ̇_j) (the model's motor), θ̇_l,r = θ̇ ∓ W/(2R) φ̇; the
+    driver gives each motor d_j V_s. Driving forward loads the supply (it sags); wheels
+    that overrun a small duty (rolling back downhill) return current (it rises)."""
+    robot = generated.robot()
+    p = generated.parameter_vector(robot)
+    r, v_max = 0.5, 8.0
+    driver = sample.driver_function(Driver(internal_resistance=r), v_max, None)
+    half = robot.W / (2 * robot.R)
+    for x, v in (([0, 0, 4.0, 0.5, 0, 1.0], [6.0, 3.0]), ([0, 0, -40.0, 0, 0, 0], [-2.0, -2.0])):
+        d = np.array(v) / v_max
+        wheels = [x[2] - half * x[5], x[2] + half * x[5]]
+        circuit = np.array([[1, r * d[0], r * d[1]], [-d[0], robot.R_m, 0], [-d[1], 0, robot.R_m]])
+        rhs = [v_max, robot.K_b * (x[3] - wheels[0]), robot.K_b * (x[3] - wheels[1])]
+        supply = np.linalg.solve(circuit, rhs)[0]
+        applied = np.array(driver(v, x, p)).ravel()
+        np.testing.assert_allclose(applied, d * supply, rtol=1e-13, atol=0)
+    assert supply > v_max  # the second case: the motors brake, and current returns
+    applied = np.array(driver([6.0, 3.0], [0, 0, 4.0, 0.5, 0, 1.0], p)).ravel()
+    assert np.all(applied < [6.0, 3.0])
 
 
 def test_the_deadband_costs_the_loop_and_the_steps_show_in_the_applied_voltage():

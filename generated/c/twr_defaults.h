@@ -37,6 +37,9 @@
 /* ... and its deadband, the smallest duty that turns a wheel (the controller library's
  * deadband to make up for). */
 #define TWR_DEADBAND ((casadi_real)0.0)
+/* ... and the supply's series resistance [ohm], through which it sags under the motors'
+ * current (0: none; the simulated robot's). */
+#define TWR_INTERNAL_RESISTANCE ((casadi_real)0.0)
 /* The estimators after NONE, in enumeration order: X(NAME, their constants e as an
  * initializer). */
 #define TWR_ESTIMATOR_DEFAULTS(X) X(COMPLEMENTARY, TWR_COMPLEMENTARY_E) X(KALMAN, TWR_KALMAN_E) X(EKF, TWR_EKF_E)

@@ -169,6 +169,7 @@ typedef struct {
   casadi_real v_max; /* saturation of each motor voltage [V]: the supply */
   long pwm_steps; /* the motor driver's duty steps from 0 to full; 0: continuous */
   casadi_real deadband; /* the smallest duty that turns a wheel, in [0, 1) */
+  casadi_real internal_resistance; /* the supply's series resistance [ohm]; 0: no sag */
   const casadi_real * p; /* TWR_N_PARAMETERS plant parameters, in TWR_P_* order */
   const casadi_real * pitch_gains; /* TWR_N_PITCH_GAINS */
   const casadi_real * yaw_gains; /* TWR_N_YAW_GAINS */

@@ -16,6 +16,7 @@ when absent::
     [driver]
     pwm_steps = 255                # duty steps from 0 to full (default 0: continuous)
     deadband = 0.05                # the smallest duty that turns a wheel (default 0)
+    internal_resistance = 0.2      # ohm, the supply's and driver's (default 0: no sag)
 
     [sensors]
     imu_height = 0.12              # m above the axle (default: the centre of mass, L)
@@ -50,7 +51,11 @@ __all__ = ["SECTIONS", "UNITS", "Driver", "Hardware", "load"]
 UNITS: dict[str, dict[str, str]] = {
     "timing": {"sample_period": "s"},
     "supply": {"v_max": "V"},
-    "driver": {"pwm_steps": "duty steps from 0 to full", "deadband": "of the duty"},
+    "driver": {
+        "pwm_steps": "duty steps from 0 to full",
+        "deadband": "of the duty",
+        "internal_resistance": "ohm",
+    },
     "sensors": {
         "imu_height": "m",
         "imu_forward": "m",
@@ -73,7 +78,14 @@ class Driver:
 
     The duty v / v_max (v_max: the supply) is quantized to ``pwm_steps`` steps from 0 to
     full (``0``: continuous), then the ``deadband`` is lost: a duty below it does not turn
-    the wheel, a larger one drives it with its excess, sign(d) max(|d| − deadband, 0). The
+    the wheel, a larger one drives it with its excess, sign(d) max(|d| − deadband, 0).
+    Motor j then gets d_j V_s, V_s the supply under load: with the ``internal_resistance``
+    r of the battery, wiring and bridge in series, the supply current Σ d_j i_j, and the
+    motor currents of the model i_j = (d_j V_s + K_b (ψ̇ − θ̇_j)) / R_m,
+
+        V_s = (v_max − (r K_b / R_m) Σ d_j (ψ̇ − θ̇_j)) / (1 + (r / R_m) Σ d_j²),
+
+    taken at the state of the sample's start and held over it, like the duties. The
     defaults are an ideal driver (the applied voltage is the commanded one).
 
     Attributes
@@ -82,19 +94,24 @@ class Driver:
         Duty steps from 0 to full, 0 … 2³¹ − 1 (255 for an 8-bit timer; 0: continuous).
     deadband
         The smallest duty that turns a wheel, in [0, 0.99] (e.g. 0.05: 5 % of the supply).
+    internal_resistance
+        The supply's series resistance [Ω], in [0, 100] (a 2S LiPo and its wiring:
+        0.05–0.3 Ω); 0: a stiff supply, no sag.
     """
 
     pwm_steps: int = 0
     deadband: float = 0.0
+    internal_resistance: float = 0.0
 
     def __post_init__(self) -> None:
         integer_setting("pwm_steps", self.pwm_steps, 0, 2**31 - 1)
         number_setting("deadband", self.deadband, 0.0, 0.99, unit="of the duty")
+        number_setting("internal_resistance", self.internal_resistance, 0.0, 100.0, unit="ohm")
 
     @property
     def ideal(self) -> bool:
-        """Whether the driver applies what it is given (no steps, no deadband)."""
-        return self.pwm_steps == 0 and self.deadband == 0
+        """Whether the driver applies what it is given (no steps, no deadband, no sag)."""
+        return self.pwm_steps == 0 and self.deadband == 0 and self.internal_resistance == 0
 
 
 @dataclass(frozen=True)

@@ -258,6 +258,7 @@ LOOP_SETTINGS: tuple[Field, ...] = (
     Field("v_max", "real", "saturation of each motor voltage [V]: the supply"),
     Field("pwm_steps", "long", "the motor driver's duty steps from 0 to full; 0: continuous"),
     Field("deadband", "real", "the smallest duty that turns a wheel, in [0, 1)"),
+    Field("internal_resistance", "real", "the supply's series resistance [ohm]; 0: no sag"),
     Field("p", "array", "TWR_N_PARAMETERS plant parameters, in TWR_P_* order"),
     Field("pitch_gains", "array", "TWR_N_PITCH_GAINS"),
     Field("yaw_gains", "array", "TWR_N_YAW_GAINS"),

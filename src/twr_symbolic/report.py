@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
@@ -145,13 +146,11 @@ def _matrix_lines(name: str, rows: list, state: list[str], width: int = 12) -> l
 
 def _hardware_lines(recorded: dict) -> list[str]:
     sensors = recorded["sensors"]
+    driver = dataclasses.asdict(hardware.Driver(**recorded["driver"]))  # its defaults too
     rows = [
         ("sample_period", recorded["sample_period"], "s", "the control loop's period"),
         ("v_max", recorded["v_max"], "V", "the supply: the most a motor is driven with"),
-        *(
-            (name, recorded["driver"][name], unit, "")
-            for name, unit in hardware.UNITS["driver"].items()
-        ),
+        *((name, driver[name], unit, "") for name, unit in hardware.UNITS["driver"].items()),
         *((name, sensors[name], unit, "") for name, unit in hardware.UNITS["sensors"].items()),
     ]
     return [

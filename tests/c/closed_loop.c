@@ -34,6 +34,7 @@ int main(void) {
   robot.v_max = LOOP_V_MAX;
   robot.pwm_steps = LOOP_PWM_STEPS;
   robot.deadband = LOOP_DEADBAND;
+  robot.internal_resistance = LOOP_INTERNAL_RESISTANCE;
   robot.p = p;
   robot.encoder_counts = LOOP_ENCODER_COUNTS;
   robot.mount = mount;

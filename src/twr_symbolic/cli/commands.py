@@ -280,11 +280,13 @@ def _simulate(args: argparse.Namespace) -> None:
 def _loop_line(loop: dict) -> str:
     """``h = 1 ms, ±8 V, ideal driver``: the run's period, voltage limit and motor driver."""
     driver = loop["driver"]
-    if driver["pwm_steps"] == 0 and driver["deadband"] == 0:
+    if hardware.Driver(**driver).ideal:
         shown = "ideal driver"
     else:
         steps = f"{driver['pwm_steps']} PWM steps" if driver["pwm_steps"] else "continuous PWM"
         shown = f"driver of {steps}, deadband {100 * driver['deadband']:g} %"
+        if driver["internal_resistance"]:
+            shown += f", supply {driver['internal_resistance']:g} ohm"
     return f"h = {1e3 * loop['sample_period']:g} ms, ±{loop['v_max']:g} V, {shown}"
 
 

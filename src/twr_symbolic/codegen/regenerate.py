@@ -386,6 +386,11 @@ def _defaults_header(wanted: Request, hardware: Hardware, design, estimator_cons
                 "library's deadband to make up for).",
                 single_precision.constant(hardware.driver.deadband),
             ),
+            "INTERNAL_RESISTANCE": (
+                "... and the supply's series resistance [ohm], through which it sags under "
+                "the motors' current (0: none; the simulated robot's).",
+                single_precision.constant(hardware.driver.internal_resistance),
+            ),
             "ESTIMATOR_DEFAULTS(X)": (
                 "The estimators after NONE, in enumeration order: X(NAME, their constants e "
                 "as an initializer).",

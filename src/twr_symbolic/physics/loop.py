@@ -11,7 +11,7 @@ instead of RK4 over a generated plant:
    ``sample.estimated_sample``): the delay line, the generated estimator, the generated
    laws mixed into v_l, v_r and clipped to ±v_max;
 5. MuJoCo holds v for the sample period (zero-order hold) in steps of its timestep,
-   through the motor driver (``sample.driven``: its PWM steps and deadband);
+   through the motor driver (``sample.driven``: its PWM steps, deadband and sag);
 6. a fall, |ψ| > π/2, ends the run (as does a numerical blow-up: ``"diverged"``).
 
 The controller's side is one CasADi function per sample, evaluated through a
@@ -40,12 +40,13 @@ _N_YD, _N_PHID = len(layout.PITCH_REFERENCE), len(layout.YAW_REFERENCE)
 _N_U = len(layout.INPUTS)
 
 
-def _drive(settings: runtime.LoopSettings):
-    """The commanded voltages → those the motor driver applies (the runtime's formula)."""
+def _drive(settings: runtime.LoopSettings, pv, directory):
+    """(commanded voltages, state) → those the motor driver applies (the runtime's
+    formula, on the simulated robot's parameters ``pv``)."""
     if settings.driver.ideal:
-        return lambda v: v
-    function = sample.driver_function(settings.driver, float(settings.v_max))
-    return lambda v: np.array(function(v)).ravel()
+        return lambda v, x: v
+    function = sample.driver_function(settings.driver, float(settings.v_max), directory)
+    return lambda v, x: np.array(function(v, x, pv)).ravel()
 
 
 @functools.cache
@@ -134,7 +135,7 @@ def run(
     sensors = settings.sensors
     noise = sensors.noise(n)
     plant = MujocoPlant(p, sample_period=h, v_max=settings.v_max, **options)
-    drive = _drive(settings)
+    drive = _drive(settings, pv, directory)
     measure = sample.measurement(sensors.encoder_counts, directory)
     one = _true_state_sample(
         settings.controller, float(settings.v_max), sensors.encoder_counts, sensors.delay,
@@ -167,7 +168,7 @@ def run(
         evaluate()
         voltages[i] = out[:_N_U]
         z[history_slot] = out[_N_U:]
-        x = plant.step(drive(voltages[i]))
+        x = plant.step(drive(voltages[i], states[i, :_N_STATE]))
         states[i + 1, :_N_STATE], states[i + 1, _N_STATE:] = x, plant.position()
         if sample.fallen(x):
             done, fell = i + 1, True
@@ -204,7 +205,7 @@ def _run_estimated(x0, yd, phid, settings, p, pv, gains, directory, backend, giv
         p, sample_period=h, v_max=settings.v_max, imu_height=float(mount[0]),
         imu_forward=float(mount[1]), **options,
     )  # fmt: skip
-    drive = _drive(settings)
+    drive = _drive(settings, pv, directory)
     counts, delay = sensors.estimated_counts(), sensors.delay
     errors = sample.sensor_errors(counts)  # the generated loops' sensor errors
     p_est, e = chosen.p, chosen.constants
@@ -253,7 +254,7 @@ def _run_estimated(x0, yd, phid, settings, p, pv, gains, directory, backend, giv
         voltages[i] = z[voltage_slot] = out[v_out]
         records[i, : len(layout.ESTIMATE)], records[i, -1] = out[v_out.stop :], gyro_bias
         gyro_bias = sample.walked_bias(gyro_bias, row)
-        x = plant.step(drive(voltages[i]))
+        x = plant.step(drive(voltages[i], states[i, :_N_STATE]))
         states[i + 1, :_N_STATE], states[i + 1, _N_STATE:] = x, plant.position()
         if sample.fallen(x):
             done, fell = i + 1, True

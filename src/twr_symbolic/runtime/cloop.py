@@ -106,6 +106,7 @@ def _c_settings(settings: LoopSettings, p, g_pitch, g_yaw, estimated=None) -> _S
         "v_max": settings.v_max,
         "pwm_steps": settings.driver.pwm_steps,
         "deadband": settings.driver.deadband,
+        "internal_resistance": settings.driver.internal_resistance,
         "p": _pointer(p),
         "pitch_gains": _pointer(g_pitch),
         "yaw_gains": _pointer(g_yaw),

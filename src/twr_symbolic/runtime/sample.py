@@ -17,8 +17,9 @@ sample before:
 4. **act**: the pitch and yaw laws on x̂ (or on the measured state) give u1, u2, mixed
    into v_l = (u1 − u2)/2, v_r = (u1 + u2)/2, each clipped to ±v_max (:func:`controller`);
 5. **hold**: v_k is held while the plant moves on by h (the generated plant in RK4
-   substeps, :func:`step`; or a physics engine), through the motor driver's PWM steps
-   and deadband (:func:`driven`), and the gyro's bias walks (:func:`walked_bias`);
+   substeps, :func:`step`; or a physics engine), through the motor driver's PWM steps,
+   deadband and the supply's sag at the sample's start (:func:`driven`), and the gyro's
+   bias walks (:func:`walked_bias`);
 6. **fall**: |ψ| > π/2 of the true state, or a state that is not finite, ends the run
    (:func:`fallen`).
 
@@ -57,6 +58,7 @@ __all__ = [
     "rk4",
     "sensor_errors",
     "step",
+    "supply_under_load",
     "true_state_sample",
     "walked_bias",
 ]
@@ -247,11 +249,14 @@ def estimated_sample(
 # --- 5. hold, 6. fall -----------------------------------------------------------------------
 
 
-def driven(v, driver: Driver, v_max: float):
+def driven(v, driver: Driver, v_max: float, x=None, p=None, order=None):
     """The voltages the motors get for the commanded ``v`` (numbers or CasADi) through the
     ``driver`` on a supply of ``v_max``: the duty v / v_max rounded to the nearest of its
-    PWM steps, less its deadband (:class:`~twr_symbolic.hardware.Driver`); ``v`` itself
-    through an ideal driver. The C loops' ``twr_robot_drive`` is the same formula."""
+    PWM steps, less its deadband, times the supply under load, which sags through the
+    driver's internal resistance with the motors' current at the state ``x`` of the
+    robot ``p`` (parameters in ``order``; needed only then) (:class:`~twr_symbolic.
+    hardware.Driver`); ``v`` itself through an ideal driver. The C loops'
+    ``twr_robot_drive`` is the same formula."""
     if driver.ideal:
         return v
     duty = v / v_max
@@ -260,14 +265,33 @@ def driven(v, driver: Driver, v_max: float):
     if driver.deadband:
         d = driver.deadband
         duty = ca.if_else(duty > d, duty - d, ca.if_else(duty < -d, duty + d, 0))
-    return duty * v_max
+    if not driver.internal_resistance:
+        return duty * v_max
+    return duty * supply_under_load(duty, x, p, order, driver.internal_resistance, v_max)
+
+
+def supply_under_load(duty, x, p, order, resistance: float, v_max: float):
+    """V_s of :class:`~twr_symbolic.hardware.Driver`: the supply ``v_max`` less
+    ``resistance`` times the current the duties draw at the state ``x`` (numbers or
+    CasADi; ``p`` in ``order``)."""
+    at = {name: p[order.index(name)] for name in ("K_b", "R_m", "W", "R")}
+    half_track = at["W"] / (2 * at["R"])
+    # The wheels' rates relative to the body, ψ̇ − θ̇_l,r, with θ̇_l,r = θ̇ ∓ half_track φ̇.
+    base = x[_X["psi_dot"]] - x[_X["theta_dot"]]
+    relative = [base + half_track * x[_X["phi_dot"]], base - half_track * x[_X["phi_dot"]]]
+    g = resistance / at["R_m"]
+    emf = duty[0] * relative[0] + duty[1] * relative[1]
+    return (v_max - g * at["K_b"] * emf) / (1 + g * (duty[0] * duty[0] + duty[1] * duty[1]))
 
 
 @functools.cache
-def driver_function(driver: Driver, v_max: float) -> ca.Function:
-    """v → the voltages the motors get (:func:`driven`), as a CasADi function."""
-    v = ca.MX.sym("v", _N_U)
-    return ca.Function("twr_driven", [v], [driven(v, driver, v_max)])
+def driver_function(driver: Driver, v_max: float, directory) -> ca.Function:
+    """(v, x, p) → the voltages the motors get at the state x (:func:`driven`), as a
+    CasADi function."""
+    v, x = ca.MX.sym("v", _N_U), ca.MX.sym("x", _N_STATE)
+    order = artefacts.parameter_order(directory)
+    p = ca.MX.sym("p", len(order))
+    return ca.Function("twr_driven", [v, x, p], [driven(v, driver, v_max, x, p, order)])
 
 
 @functools.cache
@@ -281,8 +305,10 @@ def plant(
         for name in layout.lumped_names(layout.plant_function(form))
     )
     x, v = ca.MX.sym("x", _N_STATE), ca.MX.sym("v", _N_U)
-    p = ca.MX.sym("p", len(artefacts.parameter_order(directory)))
-    return ca.Function("twr_plant", [x, v, p], [f(x, driven(v, driver, v_max), lumped(p))])
+    order = artefacts.parameter_order(directory)
+    p = ca.MX.sym("p", len(order))
+    applied = driven(v, driver, v_max, x, p, order)
+    return ca.Function("twr_plant", [x, v, p], [f(x, applied, lumped(p))])
 
 
 @functools.cache
@@ -299,8 +325,8 @@ def step(
     )
     order = artefacts.parameter_order(directory)
     s, v_commanded = ca.MX.sym("s", _N_LOOP), ca.MX.sym("v", _N_U)
-    v = driven(v_commanded, driver, v_max)
     p = ca.MX.sym("p", len(order))
+    v = driven(v_commanded, driver, v_max, s[:_N_STATE], p, order)  # held over the sample
     k = lumped(p)  # as the C loop does: the same k at every stage
     radius = p[order.index("R")]
 

@@ -24,6 +24,7 @@ the final φ_d).
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
@@ -148,10 +149,7 @@ class Result:
             "loop": {
                 "sample_period": self.settings.sample_period,
                 "v_max": self.settings.v_max,
-                "driver": {
-                    "pwm_steps": self.settings.driver.pwm_steps,
-                    "deadband": self.settings.driver.deadband,
-                },
+                "driver": dataclasses.asdict(self.settings.driver),
             },
             "warnings": robots.warnings(self.robots),
             "status": tr.status,

@@ -180,6 +180,7 @@ int main(int argc, char **argv) {
   robot.v_max = TWR_V_MAX;
   robot.pwm_steps = TWR_PWM_STEPS; /* the robot's motor driver */
   robot.deadband = TWR_DEADBAND;
+  robot.internal_resistance = TWR_INTERNAL_RESISTANCE;
   robot.p = p;
   robot.encoder_counts = TWR_ENCODER_COUNTS;
   robot.mount = mount;

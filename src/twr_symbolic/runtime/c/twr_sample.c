@@ -49,7 +49,7 @@ static int rk4_step(const twr_robot *robot, casadi_real dt, const casadi_real *v
 int twr_robot_init(twr_robot *robot, const twr_loop_settings *st) {
   if (!robot || !st || !st->p || st->plant < 0 || st->plant >= TWR_N_PLANTS ||
       st->substeps < 1 || st->encoder_counts < 0 || st->pwm_steps < 0 || !(st->v_max > 0) ||
-      !(st->deadband >= 0 && st->deadband < 1))
+      !(st->deadband >= 0 && st->deadband < 1) || !(st->internal_resistance >= 0))
     return TWR_INVALID_SETTINGS;
   robot->plant = st->plant;
   robot->substeps = st->substeps;
@@ -57,6 +57,7 @@ int twr_robot_init(twr_robot *robot, const twr_loop_settings *st) {
   robot->pwm_steps = st->pwm_steps;
   robot->v_max = st->v_max;
   robot->deadband = st->deadband;
+  robot->internal_resistance = st->internal_resistance;
   robot->dt = st->sample_period / st->substeps;
   memcpy(robot->p, st->p, sizeof robot->p);
   if (st->mount)
@@ -66,26 +67,44 @@ int twr_robot_init(twr_robot *robot, const twr_loop_settings *st) {
   return twr_call_lumped(&PLANTS[st->plant], st->p, robot->k) ? TWR_FUNCTION_FAILED : 0;
 }
 
-void twr_robot_drive(const twr_robot *robot, const casadi_real *v, casadi_real *applied) {
+/* The supply under load at the state x for the duties d (runtime.sample.supply_under_load). */
+static casadi_real supply_under_load(const twr_robot *robot, const casadi_real *x,
+                                     const casadi_real *d) {
+  const casadi_real *p = robot->p;
+  casadi_real half_track = p[TWR_P_W] / (2 * p[TWR_P_R]);
+  casadi_real base = x[TWR_X_PSI_DOT] - x[TWR_X_THETA_DOT];
+  casadi_real left = base + half_track * x[TWR_X_PHI_DOT];
+  casadi_real right = base - half_track * x[TWR_X_PHI_DOT];
+  casadi_real g = robot->internal_resistance / p[TWR_P_R_m];
+  casadi_real emf = d[TWR_INPUT_V_L] * left + d[TWR_INPUT_V_R] * right;
+  return (robot->v_max - g * p[TWR_P_K_b] * emf) /
+         (1 + g * (d[TWR_INPUT_V_L] * d[TWR_INPUT_V_L] + d[TWR_INPUT_V_R] * d[TWR_INPUT_V_R]));
+}
+
+void twr_robot_drive(const twr_robot *robot, const casadi_real *x, const casadi_real *v,
+                     casadi_real *applied) {
+  casadi_real duty[TWR_N_INPUTS], supply = robot->v_max;
   int i;
-  for (i = 0; i < TWR_N_INPUTS; ++i) {
-    casadi_real duty = v[i] / robot->v_max, d = robot->deadband;
-    if (robot->pwm_steps == 0 && d == 0) { /* ideal: exactly what was commanded */
-      applied[i] = v[i];
-      continue;
-    }
-    if (robot->pwm_steps)
-      duty = TWR_MATH(floor)(duty * (casadi_real)robot->pwm_steps + (casadi_real)0.5) /
-             (casadi_real)robot->pwm_steps;
-    if (d != 0) duty = duty > d ? duty - d : duty < -d ? duty + d : 0;
-    applied[i] = duty * robot->v_max;
+  if (robot->pwm_steps == 0 && robot->deadband == 0 && robot->internal_resistance == 0) {
+    memcpy(applied, v, TWR_N_INPUTS * sizeof(casadi_real)); /* ideal: what was commanded */
+    return;
   }
+  for (i = 0; i < TWR_N_INPUTS; ++i) {
+    casadi_real d = robot->deadband;
+    duty[i] = v[i] / robot->v_max;
+    if (robot->pwm_steps)
+      duty[i] = TWR_MATH(floor)(duty[i] * (casadi_real)robot->pwm_steps + (casadi_real)0.5) /
+                (casadi_real)robot->pwm_steps;
+    if (d != 0) duty[i] = duty[i] > d ? duty[i] - d : duty[i] < -d ? duty[i] + d : 0;
+  }
+  if (robot->internal_resistance != 0) supply = supply_under_load(robot, x, duty);
+  for (i = 0; i < TWR_N_INPUTS; ++i) applied[i] = duty[i] * supply;
 }
 
 int twr_robot_advance(const twr_robot *robot, const casadi_real *v, casadi_real *s) {
   casadi_real applied[TWR_N_INPUTS];
   int i;
-  twr_robot_drive(robot, v, applied);
+  twr_robot_drive(robot, s, v, applied); /* at the sample's start, held */
   for (i = 0; i < robot->substeps; ++i)
     if (rk4_step(robot, robot->dt, applied, s)) return TWR_FUNCTION_FAILED;
   return 0;
@@ -118,7 +137,7 @@ int twr_robot_read(const twr_robot *robot, const casadi_real *s, const casadi_re
   if (!error) error = none;
   memcpy(held, s, sizeof held);
   if (v) {
-    twr_robot_drive(robot, v, applied);
+    twr_robot_drive(robot, s, v, applied);
     status = plant_rate(robot, s, applied, xdot);
   }
   else /* held still: no rates, no accelerations */

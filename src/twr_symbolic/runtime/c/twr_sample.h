@@ -42,19 +42,23 @@ typedef struct {
   long encoder_counts; /* 0: the encoders are not quantized */
   long pwm_steps;      /* the motor driver's duty steps; 0: continuous */
   casadi_real dt, v_max, deadband;
+  casadi_real internal_resistance; /* the supply's [ohm]; 0: no sag */
   casadi_real p[TWR_N_PARAMETERS], mount[TWR_N_MOUNT];
   casadi_real k[TWR_MAX_LUMPED]; /* the plant's lumped parameters */
 } twr_robot;
 
 /* From the settings' plant, p, sample_period, substeps, encoder_counts, mount and the
- * motor driver (v_max, pwm_steps, deadband).
+ * motor driver (v_max, pwm_steps, deadband, internal_resistance).
  * Returns 0, TWR_INVALID_SETTINGS or TWR_FUNCTION_FAILED. */
 int twr_robot_init(twr_robot *robot, const twr_loop_settings *settings);
 
-/* The voltages the motors get, applied[TWR_N_INPUTS], for the commanded v: the duty
- * v / v_max rounded to the nearest of the driver's pwm_steps, less its deadband; v itself
- * through an ideal driver (as runtime.sample.driven). */
-void twr_robot_drive(const twr_robot *robot, const casadi_real *v, casadi_real *applied);
+/* The voltages the motors get, applied[TWR_N_INPUTS], for the commanded v at the state x
+ * (TWR_N_STATE values): the duty v / v_max rounded to the nearest of the driver's
+ * pwm_steps, less its deadband, times the supply, which sags through the
+ * internal_resistance with the motors' current at x; v itself through an ideal driver
+ * (as runtime.sample.driven). */
+void twr_robot_drive(const twr_robot *robot, const casadi_real *x, const casadi_real *v,
+                     casadi_real *applied);
 
 /* One sample with v[TWR_N_INPUTS] commanded and held (through the driver): s
  * (TWR_N_LOOP_STATE values [x, X, Y]) moves on by the sample period. Returns 0 or
