@@ -252,11 +252,11 @@ def estimated_sample(
 def driven(v, driver: Driver, v_max: float, x=None, p=None, order=None):
     """The voltages the motors get for the commanded ``v`` (numbers or CasADi) through the
     ``driver`` on a supply of ``v_max``: the duty v / v_max rounded to the nearest of its
-    PWM steps, less its deadband, times the supply under load, which sags through the
-    driver's internal resistance with the motors' current at the state ``x`` of the
-    robot ``p`` (parameters in ``order``; needed only then) (:class:`~twr_symbolic.
-    hardware.Driver`); ``v`` itself through an ideal driver. The C loops'
-    ``twr_robot_drive`` is the same formula."""
+    PWM steps, less its deadband, times the supply under load
+    (:class:`~twr_symbolic.hardware.Driver`), which sags through the driver's internal
+    resistance with the motors' current at the state ``x`` of the robot ``p``
+    (parameters in ``order``; needed only then); ``v`` itself through an ideal driver.
+    The C loops' ``twr_robot_drive`` is the same formula."""
     if driver.ideal:
         return v
     duty = v / v_max
