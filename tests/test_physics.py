@@ -617,3 +617,30 @@ def test_the_closed_loop_runs_faster_than_real_time():
     start = time.perf_counter()
     _at_rest("backstepping", 2000)
     assert 2.0 / (time.perf_counter() - start) > 2.0
+
+
+def test_mujoco_is_driven_through_the_sagging_supply_at_each_samples_start():
+    """The supply's sag on the physics engine: the closed loop's run replayed open loop on
+    a fresh MuJoCo plant, each sample's voltages from the circuit solved by hand at that
+    sample's state (V_s = V − r Σ d_j i_j, R_m i_j = d_j V_s + K_b (ψ̇ − θ̇_j)), is the same
+    run; the sag is not nothing (the same loop on a stiff supply ends elsewhere)."""
+    from twr_symbolic.hardware import Driver
+
+    n, r = 400, 0.8
+    settings = runtime.LoopSettings(controller="lqr", driver=Driver(internal_resistance=r))
+    gains = runtime.controller_gains("lqr")
+    x0, yd, phid = [0.0, 0.15, 0, 0, 0, 0], np.zeros((n, 5)), np.zeros((n, 3))
+    mj, _ = physics.run(x0, yd, phid, settings, PAPER, gains)
+    half = PAPER.W / (2 * PAPER.R)
+    plant = MujocoPlant(PAPER, sample_period=settings.sample_period, v_max=settings.v_max)
+    plant.set_state(np.array(x0, dtype=float))
+    replayed = [np.array(x0, dtype=float)]
+    for x, v in zip(mj.x[:-1], mj.v):
+        d = v / settings.v_max
+        rates = [x[3] - (x[2] - half * x[5]), x[3] - (x[2] + half * x[5])]
+        circuit = [[1, r * d[0], r * d[1]], [-d[0], PAPER.R_m, 0], [-d[1], 0, PAPER.R_m]]
+        supply = np.linalg.solve(circuit, [settings.v_max, *(PAPER.K_b * w for w in rates)])[0]
+        replayed.append(plant.step(d * supply))
+    np.testing.assert_allclose(np.array(replayed), mj.x[:, :6], rtol=0, atol=1e-9)
+    stiff, _ = physics.run(x0, yd, phid, runtime.LoopSettings(controller="lqr"), PAPER, gains)
+    assert np.abs(stiff.x[:, 1] - mj.x[:, 1]).max() > 1e-4
