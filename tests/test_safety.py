@@ -449,3 +449,87 @@ def test_a_closed_pipe_ends_quietly():
     )
     assert result.stdout.startswith("twr-symbolic")
     assert result.stderr == ""
+
+
+def _swallowed_ctrl_c():
+    """A Ctrl-C that lands where CasADi's bindings clear the exception (raised by the
+    handler, caught and dropped, as they do while converting a call's arguments)."""
+    try:
+        os.kill(os.getpid(), signal.SIGINT)
+        time.sleep(1.0)  # the handler runs here
+    except KeyboardInterrupt:
+        pass
+
+
+def test_a_ctrl_c_casadi_drops_is_raised_again_and_the_handlers_restored():
+    """Sent to a loop of CasADi calls on NumPy arrays, about half of the Ctrl-C are lost
+    in the bindings; the record is kept, and the next check raises it again."""
+    from twr_symbolic import errors
+
+    with pytest.raises(KeyboardInterrupt), errors.terminate_raises():
+        _swallowed_ctrl_c()
+        errors.raise_if_interrupted()
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL
+    errors.raise_if_interrupted()  # the record ended with the command: nothing to raise
+
+
+def test_a_fit_whose_ctrl_c_casadi_dropped_stops_at_its_next_iteration():
+    """The Gauss-Newton iterations check the record between steps."""
+    from twr_symbolic import errors
+    from twr_symbolic.identification import gauss_newton
+
+    class Point:  # r = [w0 − 1, 10 (w1 − w0²)] (Rosenbrock's valley), c = w0 + w1 − 2
+        def __init__(self, w):
+            self.r = np.array([w[0] - 1.0, 10.0 * (w[1] - w[0] ** 2)])
+            self.c = np.array([w[0] + w[1] - 2.0])
+            self.jacobian = np.array([[1.0, 0.0], [-20.0 * w[0], 10.0]])
+            self.gradient = self.jacobian.T @ self.r
+
+        def hessian_diagonal(self):
+            return np.sum(self.jacobian**2, axis=0)
+
+        def solve(self, rhs_w, rhs_c, ridge):
+            kkt = np.zeros((3, 3))
+            kkt[:2, :2] = self.jacobian.T @ self.jacobian + np.diag(ridge)
+            kkt[2, :2] = kkt[:2, 2] = 1.0
+            solution = np.linalg.solve(kkt, np.concatenate([rhs_w, rhs_c]))
+            return solution[:2], solution[2:]
+
+    calls = []
+
+    def linearize(w):
+        calls.append(w.copy())
+        if len(calls) == 2:
+            _swallowed_ctrl_c()
+        return Point(w)
+
+    def evaluate(w):
+        point = Point(w)
+        return point.r, point.c
+
+    start = np.array([-1.2, 1.0])
+    assert gauss_newton.solve(evaluate, linearize, start, np.full(2, -10.0),
+                              np.full(2, 10.0)).status == gauss_newton.CONVERGED  # fmt: skip
+    calls.clear()
+    with pytest.raises(KeyboardInterrupt), errors.terminate_raises():
+        gauss_newton.solve(evaluate, linearize, start, np.full(2, -10.0), np.full(2, 10.0))
+    assert len(calls) == 2
+
+
+def test_a_command_whose_ctrl_c_casadi_dropped_exits_130_and_writes_nothing(
+    tmp_path, monkeypatch, capsys
+):
+    """Late but whole: the command stops before its file is written, with one line."""
+    from twr_symbolic.cli import commands
+
+    target = tmp_path / "out.md"
+
+    def command(args):
+        _swallowed_ctrl_c()
+        outputs.write_text(target, "written after an interrupt\n")
+
+    monkeypatch.setitem(commands.COMMANDS, "report", command)
+    assert cli.main(["report"]) == 130
+    assert capsys.readouterr().err.strip() == "twr-symbolic: interrupted"
+    assert sorted(tmp_path.iterdir()) == []

@@ -20,6 +20,7 @@ __all__ = [
     "SettingsError",
     "integer_setting",
     "number_setting",
+    "raise_if_interrupted",
     "terminate_raises",
 ]
 
@@ -85,23 +86,59 @@ def number_setting(
     return value
 
 
+#: The signals :func:`terminate_raises`' handlers received, in order.
+_RECEIVED: list[int] = []
+
+
 @contextmanager
 def terminate_raises() -> Iterator[None]:
-    """SIGTERM raises :class:`Interrupted` meanwhile, so that clean-up code runs.
+    """SIGTERM raises :class:`Interrupted` meanwhile, so that clean-up code runs; SIGINT
+    raises ``KeyboardInterrupt`` as always; both are recorded for
+    :func:`raise_if_interrupted`.
 
-    Only in the main thread, and only where SIGTERM still has its default action (a
-    program that handles it itself keeps its handler).
+    Only in the main thread, and only for a signal that still has its default handling
+    (a program that handles one itself keeps its handler). Nested, the outer one keeps
+    its handlers and its record; the record is cleared when the outer one ends.
     """
     main = threading.current_thread() is threading.main_thread()
-    if not main or signal.getsignal(signal.SIGTERM) is not signal.SIG_DFL:
-        yield
-        return
-
-    def handler(signum, _frame):
-        raise Interrupted(signum)
-
-    signal.signal(signal.SIGTERM, handler)
+    handlers = {}
+    if main and signal.getsignal(signal.SIGINT) is signal.default_int_handler:
+        handlers[signal.SIGINT] = _on_interrupt
+    if main and signal.getsignal(signal.SIGTERM) is signal.SIG_DFL:
+        handlers[signal.SIGTERM] = _on_terminate
+    if handlers:
+        _RECEIVED.clear()
+    previous = {signum: signal.signal(signum, handler) for signum, handler in handlers.items()}
     try:
         yield
     finally:
-        signal.signal(signal.SIGTERM, signal.SIG_DFL)
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
+        if handlers:
+            _RECEIVED.clear()  # what follows (a library caller's code) starts clean
+
+
+def _on_interrupt(signum, _frame):
+    _RECEIVED.append(signum)
+    raise KeyboardInterrupt
+
+
+def _on_terminate(signum, _frame):
+    _RECEIVED.append(signum)
+    raise Interrupted(signum)
+
+
+def raise_if_interrupted() -> None:
+    """Raise again the interrupt :func:`terminate_raises` received, if any.
+
+    CasADi's Python bindings clear an exception raised while they convert a call's
+    arguments: a Ctrl-C that lands there is lost (measured: about half of those sent to
+    a loop of CasADi calls on NumPy arrays). The record is not, so a long loop checks
+    it between its steps and a writer before it writes: an interrupted command stops,
+    late but whole, and writes nothing.
+    """
+    if not _RECEIVED:
+        return
+    if _RECEIVED[0] == signal.SIGINT:
+        raise KeyboardInterrupt
+    raise Interrupted(_RECEIVED[0])

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import InputError
+from .errors import InputError, raise_if_interrupted
 
 __all__ = ["OutputError", "check_file", "check_folder", "jsonable", "to_json", "write_figure",
            "write_text"]  # fmt: skip
@@ -82,6 +82,7 @@ def _atomically(path: Path, write: Callable[[Path], None]) -> Path:
     partial = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     try:
         write(partial)
+        raise_if_interrupted()  # an interrupted command writes nothing
         os.replace(partial, path)
     except OSError as exc:
         raise OutputError(f"cannot write {path}: {exc.strerror or exc}") from None

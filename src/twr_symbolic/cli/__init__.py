@@ -17,7 +17,7 @@ import os
 import sys
 
 from ..compiler import CompileError
-from ..errors import InputError, Interrupted, NotConverged, terminate_raises
+from ..errors import InputError, Interrupted, NotConverged, raise_if_interrupted, terminate_raises
 from . import commands, parser
 
 __all__ = ["main"]
@@ -36,6 +36,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         with terminate_raises():
             commands.COMMANDS[args.command](args)
+            raise_if_interrupted()  # one the command's CasADi calls lost: still 130
     except InputError as exc:
         _error(str(exc))
         return 2

@@ -30,6 +30,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..errors import raise_if_interrupted
+
 __all__ = ["CONVERGED", "ITERATION_LIMIT", "STALLED", "TIME_LIMIT", "Result", "solve"]
 
 CONVERGED = "converged"
@@ -104,6 +106,7 @@ def solve(
     search, fallback = _Merit(), _Filter(np.abs(point.c).sum())
     damping, status, iteration = 0.0, ITERATION_LIMIT, 0
     for iteration in range(1, max_iterations + 1):
+        raise_if_interrupted()  # a Ctrl-C the CasADi calls of the last iteration lost
         if deadline is not None and time.perf_counter() > deadline:
             status, iteration = TIME_LIMIT, iteration - 1
             break

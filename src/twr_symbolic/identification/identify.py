@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import layout, parameters
-from ..errors import InputError, number_setting
+from ..errors import InputError, number_setting, raise_if_interrupted
 from ..hardware import Hardware
 from ..model.identifiability import Identifiability, identifiability
 from ..runtime import log as logs
@@ -490,5 +490,10 @@ def write(path: str | Path, text: str) -> Path:
         raise InputError(f"--output {path} is a folder, not a file")
     temporary = path.with_name(path.name + ".partial")
     temporary.write_text(text)
+    try:
+        raise_if_interrupted()  # an interrupted fit writes nothing
+    except BaseException:
+        temporary.unlink()
+        raise
     os.replace(temporary, path)
     return path
