@@ -14,15 +14,14 @@ import hashlib
 import itertools
 import json
 import math
-import os
 import time
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
 
-from .. import layout, parameters
-from ..errors import InputError, number_setting, raise_if_interrupted
+from .. import layout, outputs, parameters
+from ..errors import InputError, number_setting
 from ..hardware import Hardware
 from ..model.identifiability import Identifiability, identifiability
 from ..runtime import log as logs
@@ -488,12 +487,4 @@ def write(path: str | Path, text: str) -> Path:
     path = Path(path)
     if path.exists() and path.is_dir():
         raise InputError(f"--output {path} is a folder, not a file")
-    temporary = path.with_name(path.name + ".partial")
-    temporary.write_text(text)
-    try:
-        raise_if_interrupted()  # an interrupted fit writes nothing
-    except BaseException:
-        temporary.unlink()
-        raise
-    os.replace(temporary, path)
-    return path
+    return outputs.write_text(path, text)  # atomic; nothing after an interrupt
