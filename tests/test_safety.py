@@ -23,6 +23,7 @@ import pytest
 from battery import PLANTED
 from battery import tree as _tree
 
+from twr_symbolic import cache as cache_module
 from twr_symbolic import cli, compiler, generated, outputs
 from twr_symbolic.codegen import regenerate
 from twr_symbolic.runtime import artefacts
@@ -368,6 +369,25 @@ def test_a_cache_of_another_user_is_refused(cache, copy, monkeypatch):
     monkeypatch.setattr(os, "getuid", lambda: os.stat(cache).st_uid + 1)
     with pytest.raises(generated.CacheError, match="belongs to user id"):
         generated.shared_library(copy)
+
+
+def test_an_object_key_does_not_depend_on_where_its_folders_are(cache, tmp_path):
+    """The same source and headers in the same -I order give one object, wherever the
+    folders lie (here named so that sorting their paths would swap them)."""
+    objects = []
+    for first, second in (("z", "a"), ("a", "z")):
+        root = tmp_path / f"{first}{second}"
+        (root / first).mkdir(parents=True)
+        (root / second).mkdir()
+        (root / first / "one.h").write_text("#define ONE 1\n")
+        (root / second / "two.h").write_text("#define TWO 2\n")
+        source = root / "unit.c"
+        source.write_text(
+            '#include "one.h"\n#include "two.h"\nint unit(void) { return ONE + TWO; }\n'
+        )
+        objects.append(cache_module.compiled_object(source, [root / first, root / second]))
+    assert objects[0] == objects[1]
+    assert len(list(cache.rglob("unit.o"))) == 1
 
 
 def test_the_compile_check_leaves_the_object_the_first_c_run_links(cache, tmp_path):

@@ -138,9 +138,11 @@ def compiled_object(source: Path, include_dirs: Sequence[Path]) -> Path:
     """
     source, folders = Path(source), [Path(folder) for folder in include_dirs]
     key = hashlib.sha256(" ".join([*compiler(), *object_flags()]).encode())
-    headers = sorted({h for folder in folders for h in folder.glob("*.h") if h.is_file()})
+    # Folder by folder, in the -I order: a key independent of where the folders are.
+    headers = [h for folder in folders for h in sorted(folder.glob("*.h")) if h.is_file()]
     for path in [source, *headers]:
-        key.update(path.name.encode() + path.read_bytes())
+        content = path.read_bytes()
+        key.update(f"{path.name}\0{len(content)}\0".encode() + content)
     includes = [f"-I{folder}" for folder in folders]
     return _build(
         _entry(key.hexdigest(), f"{source.stem}.o"),
