@@ -77,7 +77,7 @@ report: $(STAMP)
 
 # The suite on every core (pytest-xdist; the tests that share a module's fixture on one
 # worker), one BLAS thread each so that the workers do not fight over the cores.
-PYTEST := OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 $(PY) -m pytest -n auto --dist loadgroup
+PYTEST := OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 $(PY) -m pytest -n auto --dist loadgroup --durations=30
 
 test: lint
 	$(PYTEST)
