@@ -50,9 +50,11 @@ def _text(outputs: list[dict]) -> str:
     return "\n".join(parts)
 
 
-#: Notebooks run on the paper robot only: 10 fits and regenerates twice (a minute), and
-#: the tall robot adds nothing it does not show.
-PAPER_ONLY = {"10_identification"}
+#: Symbols only, no robot's numbers: the tall robot's run would be the same run.
+SYMBOLIC = {"01_equations_of_motion"}
+#: Notebooks run on the paper robot only: those, and 10, which fits and regenerates twice
+#: (a minute) and whose tall robot's run adds nothing it does not show.
+PAPER_ONLY = SYMBOLIC | {"10_identification"}
 CASES = [
     pytest.param(path, robot, id=f"{robot}-{path.stem}")
     for robot in ("paper", "tall")
@@ -78,7 +80,7 @@ def test_notebook_executes(path, robot, request, tmp_path, monkeypatch):
     errors = [o for o in outputs if o.get("output_type") == "error"]
     assert errors == []
     text = _text(outputs)
-    if path.stem != "01_equations_of_motion":  # symbolic only: no robot's numbers
+    if path.stem not in SYMBOLIC:
         assert f"{label} (" in text
     if robot == "tall":  # the empty cases were there to be shown
         assert {"06_closed_loop_results": "fell at", "07_robustness": "ss error —"}.get(

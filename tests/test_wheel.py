@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import shutil
 import subprocess
 import sys
@@ -70,6 +71,10 @@ def test_wheel_installs_and_loads_both_backends(tmp_path):
         f"twr_symbolic/_generated/{n}" for n in ["manifest.json", *manifest["files"]]
     }
 
+    # The suite's compile cache: what the checkout's runs compiled is not compiled again
+    # (objects are keyed by content, so the wheel's identical sources find them).
+    cache = Path(os.environ["TWR_SYMBOLIC_CACHE"])
+
     # A fresh environment; its dependencies (casadi, sympy, numpy, scipy) are borrowed from
     # the development environment through a .pth line, not installed again.
     env = tmp_path / "env"
@@ -89,14 +94,14 @@ def test_wheel_installs_and_loads_both_backends(tmp_path):
     run = subprocess.run(
         [python, "-c", USE_THE_WHEEL],
         cwd=tmp_path,
-        env={"TWR_SYMBOLIC_CACHE": str(tmp_path / "cache"), "PATH": "/usr/bin:/bin"},
+        env={"TWR_SYMBOLIC_CACHE": str(cache), "PATH": "/usr/bin:/bin"},
         capture_output=True,
         text=True,
     )
     assert run.returncode == 0, run.stderr
     a, b = (float(v) for v in run.stdout.split())
     assert a == b and abs(a) > 1.0  # the same nonzero voltage from both backends
-    assert list((tmp_path / "cache").rglob("libtwr_generated.so"))
+    assert list(cache.rglob("libtwr_generated.so"))
 
     # A user's robot, from the installed command: regenerate writes ./generated, and
     # every command then uses it and names it.
@@ -104,7 +109,7 @@ def test_wheel_installs_and_loads_both_backends(tmp_path):
     user.mkdir()
     shutil.copy(ROOT / "examples" / "tall.toml", user / "tall.toml")
     command = env / "bin" / "twr-symbolic"
-    environment = {"TWR_SYMBOLIC_CACHE": str(tmp_path / "cache"), "PATH": "/usr/bin:/bin"}
+    environment = {"TWR_SYMBOLIC_CACHE": str(cache), "PATH": "/usr/bin:/bin"}
 
     def twr(*args):
         done = subprocess.run(
