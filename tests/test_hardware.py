@@ -19,7 +19,7 @@ import pytest
 from helpers import HOBBY_ROBOT, MUJOCO_INSTALL, require, shared_folder, simulated_board
 from scipy.linalg import expm
 
-from twr_symbolic import hardware, layout, parameters, runtime
+from twr_symbolic import hardware, layout, parameters, report, runtime
 from twr_symbolic.codegen import request
 from twr_symbolic.design.estimators import constant_slices
 from twr_symbolic.runtime import artefacts, cloop
@@ -232,13 +232,15 @@ def test_the_robustness_study_runs_at_the_robots_period_and_supply(hobby_generat
     assert max(r.peak_voltage for r in result.records) <= 7.4
 
 
-def _pitch_a_by_hand(p, beta: float) -> np.ndarray:
+def _pitch_a_by_hand(p, beta: float, rotors: np.ndarray | None = None) -> np.ndarray:
     """The pitch A of the paper's eqs. (13)-(17) written out: E q̈ + F q̇ + G q = H v, with
-    the wheel's damping β relative to the body and the rotors' n² J_m."""
-    rotor = 2 * p.n**2 * p.J_m
-    E = np.array([
-        [(2 * p.m + p.M) * p.R**2 + 2 * p.J_w + rotor, p.M * p.L * p.R - rotor],
-        [p.M * p.L * p.R - rotor, p.M * p.L**2 + p.J_psi + rotor],
+    the wheel's damping β relative to the body and the rotors' mass matrix in (θ̇, ψ̇)
+    (default the paper's: ½ n² J_m (θ̇ − ψ̇)² each)."""
+    if rotors is None:
+        rotors = 2 * p.n**2 * p.J_m * np.array([[1.0, -1.0], [-1.0, 1.0]])
+    E = rotors + np.array([
+        [(2 * p.m + p.M) * p.R**2 + 2 * p.J_w, p.M * p.L * p.R],
+        [p.M * p.L * p.R, p.M * p.L**2 + p.J_psi],
     ])  # fmt: skip
     F = 2 * np.array([[beta + p.f_w, -beta], [-beta, beta]])
     G = np.array([[0.0, 0.0], [0.0, -p.M * p.g * p.L]])
@@ -274,6 +276,29 @@ def test_motor_constants_from_a_data_sheet_are_the_models_at_n_squared(tmp_path)
     assert parameters.load("paper").K_b == at_wheel.K_b  # not given: the preset's, as it is
 
 
+@pytest.mark.parametrize(("n", "change"), [(1.0, 0.0668), (30.0, 0.2383)])
+def test_rotors_spinning_in_space_give_the_pitch_written_out_by_hand(tmp_path, n, change):
+    """[motor] rotor_spin = "absolute": each rotor's energy ½ J_m (n θ̇ + (1 − n) ψ̇)²
+    (at n = 1 it turns with the wheel), against the paper's ½ n² J_m (θ̇ − ψ̇)²."""
+    path = tmp_path / "spin.toml"
+    path.write_text(f"[parameters]\nn = {n}\nJ_m = 1e-5\n[motor]\nrotor_spin = 'absolute'\n")
+    params, robot = hardware.load(path)
+    assert robot.rotor_spin == "absolute" and robot.recorded()["rotor_spin"] == "absolute"
+    given = parameters.from_mapping({"n": n, "J_m": 1e-5})  # the file's values, as given
+    J_m = given.J_m
+    spin = np.array([n, 1 - n])
+    by_hand = _pitch_a_by_hand(given, given.n * given.K_t * given.K_b / given.R_m + given.f_m,
+                               rotors=2 * J_m * np.outer(spin, spin))  # fmt: skip
+    report_ = report.build(params, robot_hardware=robot)
+    np.testing.assert_allclose(report_["pitch"]["A"], by_hand, rtol=1e-9, atol=1e-12)
+    assert "in space" in report.to_text(report_)
+    # How much the pitch rate's part of the spin moves eq. (21)'s numbers.
+    paper = _pitch_a_by_hand(given, given.n * given.K_t * given.K_b / given.R_m + given.f_m)
+    entries = paper[2:] != 0
+    moved = np.abs(by_hand - paper)[2:][entries] / np.abs(paper[2:][entries])
+    assert moved.max() == pytest.approx(change, abs=5e-4)
+
+
 def test_a_bad_motor_table_is_refused(tmp_path):
     path = tmp_path / "robot.toml"
     path.write_text("[motor]\nconstants = 'rotor'\n")
@@ -281,6 +306,12 @@ def test_a_bad_motor_table_is_refused(tmp_path):
         parameters.load(path)
     path.write_text("[motor]\nside = 'motor'\n")
     with pytest.raises(parameters.ParameterError, match=r"\[motor\] has no field 'side'"):
+        parameters.load(path)
+    path.write_text("[motor]\nrotor_spin = 'free'\n")
+    with pytest.raises(parameters.ParameterError, match=r"\[motor\] rotor_spin must be one of"):
+        parameters.load(path)
+    path.write_text("[parameters]\nn = 0.5\n[motor]\nrotor_spin = 'absolute'\n")
+    with pytest.raises(parameters.ParameterError, match=r"needs a gear ratio n >= 1"):
         parameters.load(path)
 
 

@@ -188,3 +188,22 @@ def test_exact_form_matches_sympy_lagranges_method_with_multipliers(
         # ... which the paper form, missing the turning-momentum terms, does not meet.
         paper_says = papers(np.array([th, ps, thd, psd, ph, phd]), np.zeros(2))[[2, 3, 5]]
         assert np.abs(paper_says - theirs).max() > 1e-3
+
+
+@pytest.mark.parametrize("form", mechanics.FORMS)
+def test_rotors_spinning_in_space_are_the_paper_s_rotors_with_the_model_s_inertias(form):
+    """A rotor in a stator fixed to the body turns at ψ̇ + n (θ̇_j − ψ̇); written here, its
+    energy less the paper's ½ n² J_m (θ̇_j − ψ̇)² adds a constant mass matrix. Every form
+    with the model's J_m (n − 1)/n, J_w + n J_m, J_psi + 2 (1 − n) J_m is that exactly."""
+    eom = mechanics.derive(form)
+    wheels = [theta_dot - W / (2 * R) * phi_dot, theta_dot + W / (2 * R) * phi_dot]
+    extra = sum(
+        J_m / 2 * (psi_dot + n * (w - psi_dot)) ** 2 - n**2 * J_m / 2 * (w - psi_dot) ** 2
+        for w in wheels
+    )
+    speeds = [theta_dot, psi_dot, phi_dot]
+    added = sp.hessian(extra, speeds)
+    model = {J_m: J_m * (n - 1) / n, J_w: J_w + n * J_m, J_psi: J_psi + 2 * (1 - n) * J_m}
+    assert is_zero(eom.mass_matrix.xreplace(model) - eom.mass_matrix - added)
+    assert is_zero(eom.forcing.xreplace(model) - eom.forcing)
+    assert added != sp.zeros(3, 3)  # the pitch rate does enter: [[0, nJ_m], [nJ_m, ...]]

@@ -136,6 +136,9 @@ class Hardware:
         The side of the gearbox the file gave K_t, K_b and J_m on
         (:data:`twr_symbolic.parameters.MOTOR_SIDES`; the parameters hold the model's
         values whatever it is). Default ``"paper"``.
+    rotor_spin
+        How the file's rotors spin (:data:`twr_symbolic.parameters.ROTOR_SPINS`; the
+        parameters hold the model's values whatever it is). Default ``"relative"``.
     """
 
     sample_period: float = layout.DEFAULT_SAMPLE_PERIOD
@@ -143,6 +146,7 @@ class Hardware:
     sensors: SensorSettings = field(default_factory=SensorSettings)
     motor_constants: str = parameters.DEFAULT_MOTOR_SIDE
     driver: Driver = field(default_factory=Driver)
+    rotor_spin: str = parameters.DEFAULT_ROTOR_SPIN
 
     def __post_init__(self) -> None:
         number_setting(
@@ -158,6 +162,11 @@ class Hardware:
                 f"motor_constants must be one of {', '.join(parameters.MOTOR_SIDES)}, "
                 f"got {self.motor_constants!r}"
             )
+        if self.rotor_spin not in parameters.ROTOR_SPINS:
+            raise InputError(
+                f"rotor_spin must be one of {', '.join(parameters.ROTOR_SPINS)}, "
+                f"got {self.rotor_spin!r}"
+            )
 
     def mounted(self, params: parameters.Parameters) -> Hardware:
         """The same with the IMU's mount resolved and checked on the robot ``params``."""
@@ -172,6 +181,7 @@ class Hardware:
             "v_max": float(self.v_max),
             "sensors": dataclasses.asdict(self.sensors),
             "motor_constants": self.motor_constants,
+            "rotor_spin": self.rotor_spin,
             "driver": dataclasses.asdict(self.driver),
         }
 
@@ -187,13 +197,20 @@ class Hardware:
             sensors=SensorSettings(**sensors) if isinstance(sensors, Mapping) else sensors,
             motor_constants=recorded.get("motor_constants", parameters.DEFAULT_MOTOR_SIDE),
             driver=Driver(**recorded.get("driver", {})),
+            rotor_spin=recorded.get("rotor_spin", parameters.DEFAULT_ROTOR_SPIN),
         )
 
     def tables(self) -> str:
         """The robot file's tables of this hardware (``""`` for the defaults): what
         :func:`from_document` reads back as the same ``Hardware`` (the motor constants'
-        side aside: a file that holds the model's values is on its side, ``"paper"``)."""
-        if dataclasses.replace(self, motor_constants=parameters.DEFAULT_MOTOR_SIDE) == Hardware():
+        side and the rotors' spin aside: a file that holds the model's values is on its
+        side, ``"paper"``, and in its convention, ``"relative"``)."""
+        model = dataclasses.replace(
+            self,
+            motor_constants=parameters.DEFAULT_MOTOR_SIDE,
+            rotor_spin=parameters.DEFAULT_ROTOR_SPIN,
+        )
+        if model == Hardware():
             return ""
         values = {
             "timing": {"sample_period": self.sample_period},
@@ -241,6 +258,7 @@ def from_document(document: Mapping, where: str) -> Hardware:
             **values["timing"], **values["supply"], sensors=SensorSettings(**values["sensors"]),
             driver=Driver(**values["driver"]),
             motor_constants=parameters.motor_side(document, where),
+            rotor_spin=parameters.rotor_spin(document, where),
         )  # fmt: skip
     except InputError as exc:
         section = next(

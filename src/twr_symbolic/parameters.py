@@ -40,6 +40,13 @@ both constants at the motor: say so, and the file's K_b is multiplied by n::
 
     [motor]
     constants = "motor"       # or "wheel" (at the output shaft), default "paper"
+    rotor_spin = "absolute"   # default "relative", the paper's convention
+
+The paper's rotor energy ½ n² J_m (θ̇_j − ψ̇)² counts only the rotor's spin relative to
+the body; a rotor in a stator fixed to the body turns at ψ̇ + n (θ̇_j − ψ̇) in space.
+``rotor_spin = "absolute"`` models that: the same equations with the model's
+J_m (n − 1)/n, J_w + n J_m and J_psi + 2 (1 − n) J_m (:func:`absolute_rotor_spin`;
+an exact identity for every form, see ``docs/errata.md``).
 
 The other tables of a robot file (its sample period, supply and sensors) are
 :mod:`twr_symbolic.hardware`'s.
@@ -47,6 +54,7 @@ The other tables of a robot file (its sample period, supply and sensors) are
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import math
@@ -65,6 +73,7 @@ from .errors import InputError
 __all__ = [
     "DEFAULT_MOTOR_SIDE",
     "DEFAULT_PRESET",
+    "DEFAULT_ROTOR_SPIN",
     "DERIVED",
     "DESCRIPTIONS",
     "FIT_TABLE",
@@ -74,15 +83,18 @@ __all__ = [
     "NONNEGATIVE",
     "PLAUSIBLE",
     "PRESETS",
+    "ROTOR_SPINS",
     "UNITS",
     "ParameterError",
     "Parameters",
+    "absolute_rotor_spin",
     "digest",
     "from_mapping",
     "load",
     "model_motor_constants",
     "motor_side",
     "read",
+    "rotor_spin",
 ]
 
 #: Parameter names, in the order of :meth:`Parameters.as_vector`.
@@ -365,6 +377,44 @@ def model_motor_constants(given: Mapping[str, float], n: float, side: str) -> di
     return {name: value * scale.get(name, 1.0) for name, value in given.items()}
 
 
+#: How a file's rotors spin (``[motor] rotor_spin``), and what that means for the model.
+ROTOR_SPINS: dict[str, str] = {
+    "relative": "relative to the body only, the paper's convention: ½ n² J_m (θ̇ − ψ̇)²",
+    "absolute": "in space, ψ̇ + n (θ̇ − ψ̇), the stator turning with the body: the model's "
+    "J_m is J_m (n − 1)/n, J_w is J_w + n J_m and J_psi is J_psi + 2 (1 − n) J_m",
+}
+DEFAULT_ROTOR_SPIN = "relative"
+
+
+def absolute_rotor_spin(params: Parameters, where: str | None = None) -> Parameters:
+    """The model's parameters of a robot whose rotors' spin ``params`` gives in space.
+
+    A rotor of inertia J_m behind a gearbox of ratio n turns at ψ̇ + n (θ̇_j − ψ̇); its
+    energy ½ J_m (n θ̇_j + (1 − n) ψ̇)² exceeds the paper's ½ n² J_m (θ̇_j − ψ̇)² by
+    ½ J_m (2 n θ̇_j ψ̇ + (1 − 2n) ψ̇²), constant coefficients of the velocities. So the
+    equations of every form are the paper's with J_m (n − 1)/n, J_w + n J_m and
+    J_psi + 2 (1 − n) J_m (two motors): the same mass matrix, no other term changes.
+
+    Raises
+    ------
+    ParameterError
+        A gear ratio below 1 (the model's J_m would be negative), or a model value
+        outside its plausible range.
+    """
+    where = where or params.label
+    if params.n < 1:
+        raise ParameterError(
+            f"{where}: [motor] rotor_spin = 'absolute' needs a gear ratio n >= 1 (the "
+            f"model's rotor inertia J_m (n - 1)/n would be negative), got n = {params.n!r}"
+        )
+    n, J_m = params.n, params.J_m
+    model = {"J_m": J_m * (n - 1) / n, "J_w": params.J_w + n * J_m,
+             "J_psi": params.J_psi + 2 * (1 - n) * J_m}  # fmt: skip
+    checked = {name: _check_value(name, value, f"{where} (absolute rotor spin)")
+               for name, value in model.items()}  # fmt: skip
+    return dataclasses.replace(params, **checked)
+
+
 def load(spec: str | Path = DEFAULT_PRESET) -> Parameters:
     """Parameters from a preset name (``"paper"``, ``"table-i"``) or a TOML file path.
 
@@ -430,7 +480,10 @@ def read(spec: str | Path = DEFAULT_PRESET) -> tuple[Parameters, dict]:
         }
         n = _check_value("n", table.get("n", PRESETS[preset].primary["n"]), text)
         table = {**table, **model_motor_constants(given, n, side)}
-    return from_mapping(table, preset=preset, source=text), document
+    params = from_mapping(table, preset=preset, source=text)
+    if rotor_spin(document, text) == "absolute":
+        params = absolute_rotor_spin(params, text)
+    return params, document
 
 
 def motor_side(document: Mapping, where: str) -> str:
@@ -439,9 +492,11 @@ def motor_side(document: Mapping, where: str) -> str:
     motor = document.get("motor", {})
     if not isinstance(motor, dict):
         raise ParameterError(f"{where}: 'motor' must be a table ([motor])")
-    unknown = sorted(set(motor) - {"constants"})
+    unknown = sorted(set(motor) - {"constants", "rotor_spin"})
     if unknown:
-        raise ParameterError(f"{where}: [motor] has no field {unknown[0]!r} (known: constants)")
+        raise ParameterError(
+            f"{where}: [motor] has no field {unknown[0]!r} (known: constants, rotor_spin)"
+        )
     side = motor.get("constants", DEFAULT_MOTOR_SIDE)
     if side not in MOTOR_SIDES:
         raise ParameterError(
@@ -449,6 +504,19 @@ def motor_side(document: Mapping, where: str) -> str:
             f"(the side of the gearbox K_t, K_b and J_m are given on), got {side!r}"
         )
     return side
+
+
+def rotor_spin(document: Mapping, where: str) -> str:
+    """How a robot file's rotors spin (``[motor] rotor_spin``, one of :data:`ROTOR_SPINS`;
+    default :data:`DEFAULT_ROTOR_SPIN`)."""
+    motor_side(document, where)  # the table and its fields checked
+    spin = document.get("motor", {}).get("rotor_spin", DEFAULT_ROTOR_SPIN)
+    if spin not in ROTOR_SPINS:
+        raise ParameterError(
+            f"{where}: [motor] rotor_spin must be one of {', '.join(map(repr, ROTOR_SPINS))} "
+            f"(the rotors' spin relative to the body, or in space), got {spin!r}"
+        )
+    return spin
 
 
 def recorded(values: Mapping[str, object], label: str) -> Parameters:

@@ -88,6 +88,7 @@ def build(
         "hardware": robot_hardware.recorded(),
         "motor": {
             "constants": robot_hardware.motor_constants,
+            "rotor_spin": robot_hardware.rotor_spin,
             # eqs. (13)-(17): the wheel's torque per volt and its damping, relative to the body
             "torque_per_volt": params.n * params.K_t / params.R_m,
             "back_emf_damping": params.n * params.K_t * params.K_b / params.R_m,
@@ -189,6 +190,7 @@ def to_text(report: dict) -> str:
         f"Motors, per wheel, relative to the body (constants given: "
         f"{parameters.MOTOR_SIDES[report['motor']['constants']]}):",
         *_motor_lines(report["motor"]),
+        f"  rotors' spin      {parameters.ROTOR_SPINS[report['motor']['rotor_spin']]}",
         "",
         "Linearized at the upright equilibrium (the exact and paper forms agree, and the",
         "controllers are designed on it; the rigid form differs only in the yaw inertia,",
