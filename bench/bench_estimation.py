@@ -15,13 +15,16 @@ section alone.
 
 from __future__ import annotations
 
+import ctypes
+import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 from bench_codegen import section_main, spread
 
-from twr_symbolic import generated, layout, runtime
-from twr_symbolic.runtime import cloop
+from twr_symbolic import compiler, generated, layout, runtime
+from twr_symbolic.runtime import cloop, loop
 from twr_symbolic.studies import scenarios
 
 X0 = np.array([0.0, 0.1, 0.0, 0.0, 0.3, 0.0])
@@ -63,6 +66,7 @@ def measure(quick: bool) -> dict:
             python_times[name].append(time.perf_counter() - start)
     functions = generated.manifest()["functions"]
     return {
+        "precision": float_against_double(1.0 if quick else PRECISION_RUN),
         "quick": quick,
         "duration": duration,
         "samples": n,
@@ -77,6 +81,72 @@ def measure(quick: bool) -> dict:
         },
         "sensor_instructions": functions[layout.SENSORS_FUNCTION]["instructions"],
     }
+
+
+#: The replayed run, and when the float build's distance from the double build is read.
+PRECISION_RUN, PRECISION_AT = 120.0, (1.0, 20.0, 120.0)
+
+
+def _caller(library: ctypes.CDLL, function, real):
+    """``function``'s C in ``library`` (built with ``casadi_real`` = ``real``) as a call
+    on arrays; CasADi's calling convention: argument and result pointers, no work."""
+    c_function, pointer = getattr(library, function.name()), ctypes.c_void_p
+    assert function.sz_w() <= 512 and function.sz_iw() == 0
+
+    def call(*arguments):
+        inputs = [np.ascontiguousarray(a, dtype=real).ravel() for a in arguments]
+        outputs = [np.zeros(function.nnz_out(i), dtype=real) for i in range(function.n_out())]
+        work = np.zeros(512, dtype=real)
+        status = c_function(
+            (pointer * len(inputs))(*(a.ctypes.data for a in inputs)),
+            (pointer * len(outputs))(*(o.ctypes.data for o in outputs)),
+            None, work.ctypes.data_as(pointer), 0,
+        )  # fmt: skip
+        assert status == 0
+        return outputs
+
+    return call
+
+
+def float_against_double(duration: float = PRECISION_RUN) -> dict:
+    """A float build of each estimator against its double build, on the readings of one
+    run (the sine, backstepping on the EKF, exact plant, the default sensors) replayed
+    open loop: the largest distance of each estimated state up to each time of
+    :data:`PRECISION_AT`."""
+    run = scenarios.simulate(
+        "sine", "backstepping", "exact", estimator="ekf", engine="c", duration=duration
+    )
+    p = generated.parameter_vector(scenarios.design_parameters())
+    y = loop.readings(run.trajectory, run.settings, p)
+    v = run.trajectory.v
+    source = generated.artefacts() / "c" / "twr_generated.c"
+    distances = {}
+    with tempfile.TemporaryDirectory() as folder:
+        single = compiler.compile_c([source], Path(folder) / "libfloat.so", single_precision=True)
+        libraries = {
+            np.float64: ctypes.CDLL(str(generated.shared_library())),  # what the loops load
+            np.float32: ctypes.CDLL(str(single)),
+        }
+        for estimator in ("kalman", "ekf"):
+            init_name, step_name = layout.estimator_functions(estimator)
+            e = np.array(generated.manifest()["default_inputs"][step_name]["e"])
+            estimates = {}
+            for real, library in libraries.items():
+                init = _caller(library, generated.load(init_name), real)
+                step = _caller(library, generated.load(step_name), real)
+                (z,) = init(y[: layout.INITIAL_SAMPLES].mean(axis=0), p, e)
+                rows = []
+                for k in range(1, len(v)):
+                    z, x_hat = step(z, y[k], v[k - 1], p, e)
+                    rows.append(x_hat.astype(float))
+                estimates[real] = np.array(rows)
+            apart = np.abs(estimates[np.float32] - estimates[np.float64])
+            distances[estimator] = {
+                f"{t:g}": apart[: round(t / layout.DEFAULT_SAMPLE_PERIOD)].max(axis=0).tolist()
+                for t in PRECISION_AT
+                if t <= duration
+            }
+    return {"run": duration, "state": list(layout.ESTIMATE), "distance": distances}
 
 
 def section(data: dict) -> str:
@@ -111,6 +181,32 @@ def section(data: dict) -> str:
         "No target: the figures say what an estimator adds to a 1 kHz sample on this host.",
         "",
     ]
+    precision = data.get("precision")
+    if precision:
+        state = precision["state"]
+        lines += [
+            "### Single precision",
+            "",
+            f"The readings of a {precision['run']:g} s run (the sine, backstepping on the EKF, "
+            "exact plant, default sensors) replayed open loop through a float build "
+            "(`-Dcasadi_real=float`) and a double build of the same generated C: the "
+            "largest distance of each estimated state up to a time.",
+            "",
+            "| estimator | up to | " + " | ".join(state) + " |",
+            "|---|---|" + "---|" * len(state),
+        ]
+        for name, rows in precision["distance"].items():
+            for t, row in rows.items():
+                cells = " | ".join(f"{value:.2g}" for value in row)
+                lines.append(f"| {name} | {t} s | {cells} |")
+        lines += [
+            "",
+            "No target. The steady-state Kalman filter keeps its float build within "
+            "rounding of the double one; the EKF's, whose covariance is nearly singular "
+            "(the accelerometer almost measures the disturbance that drives the state), "
+            "stays a few hundred times farther, bounded over the run.",
+            "",
+        ]
     return "\n".join(lines)
 
 

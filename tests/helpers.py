@@ -71,11 +71,13 @@ def _estimation_slot(function, slot: str, size: int, rng, params, n: int) -> np.
         return rng.uniform(low, low + np.array([2.0, 4.0, 2.0, 3.0, 3.0]), (n, size)).T
     if slot == "mount":
         return np.vstack([rng.uniform(0, params.H, n), rng.uniform(-params.D / 2, params.D / 2, n)])
-    if slot == "z" and size > len(layout.ESTIMATE):  # the EKF: [z_hat, P]
+    if slot == "z" and size > len(layout.ESTIMATE):  # the EKF: [z_hat, P's lower triangle]
         e = np.array(generated.manifest()["default_inputs"][function.name()]["e"])
-        P0 = e[-(len(layout.ESTIMATE) ** 2) :]
-        z_hat = rng.uniform(-0.3, 0.3, (len(layout.ESTIMATE), n))
-        return np.vstack([z_hat, np.tile(P0[:, None], (1, n))])
+        n_z = len(layout.ESTIMATE)
+        P0 = e[-(n_z**2) :].reshape(n_z, n_z, order="F")
+        lower = P0.T[np.triu_indices(n_z)]  # column by column (P0 is symmetric)
+        z_hat = rng.uniform(-0.3, 0.3, (n_z, n))
+        return np.vstack([z_hat, np.tile(lower[:, None], (1, n))])
     return None
 
 

@@ -160,6 +160,19 @@ def test_every_estimator_is_benchmarked_on_a_full_run(estimation):
         assert data["instructions"][name] == functions[step]["instructions"] > 0
 
 
+def test_a_float_build_of_the_estimators_stays_near_the_double_build(estimation):
+    """The replay of one run through float and double builds of the same C: the Kalman
+    filter within rounding, the EKF within a few mrad of tilt (over the quick run's 1 s)."""
+    from twr_symbolic import layout
+
+    precision = estimation["bench_estimation"]["precision"]
+    assert precision["state"] == list(layout.ESTIMATE)
+    psi = layout.ESTIMATE.index("psi")
+    kalman, ekf = (precision["distance"][name]["1"] for name in ("kalman", "ekf"))
+    assert 0 < kalman[psi] < 1e-4
+    assert kalman[psi] < ekf[psi] < 1e-2
+
+
 @pytest.mark.slow
 def test_the_firmware_counts_are_exact_and_add_up(counts):
     """The markers' own cost is their two instructions (bench_begin's return and the

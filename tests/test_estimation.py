@@ -155,6 +155,15 @@ def reference_ekf(params):
     return model, step, measure
 
 
+def _symmetric(lower: np.ndarray) -> np.ndarray:
+    """The 7×7 symmetric matrix of its lower triangle, column by column (the EKF's z[7:])."""
+    rows, columns = np.tril_indices(7)
+    order = np.lexsort((rows, columns))  # column by column
+    P = np.zeros((7, 7))
+    P[rows[order], columns[order]] = lower
+    return P + np.tril(P, -1).T
+
+
 @pytest.mark.parametrize("backend", generated.BACKENDS)
 def test_the_ekf_is_the_one_written_out_with_numerical_jacobians(
     backend, recorded, params, reference_ekf, rng
@@ -166,7 +175,7 @@ def test_the_ekf_is_the_one_written_out_with_numerical_jacobians(
     y0 = np.array([0.01, 0.0, params.g, 0.0, 0.0])
     z = np.array(init(y0, p, e)).ravel()
     np.testing.assert_allclose(z[:7], E.initial_estimate(y0[None, :], params), rtol=1e-13)
-    np.testing.assert_array_equal(z[7:].reshape(7, 7, order="F"), model.P0)
+    np.testing.assert_array_equal(_symmetric(z[7:]), model.P0)
     z_ref, P_ref = z[:7], model.P0
     for k in range(20):  # a tilted, moving robot, readings near what it would give
         v = rng.uniform(-4, 4, 2)
@@ -178,7 +187,7 @@ def test_the_ekf_is_the_one_written_out_with_numerical_jacobians(
         # The differences' Jacobians are good to ~1e-9; P, near singular, carries them on.
         tolerance = 1e-8 if k == 0 else 1e-5
         np.testing.assert_allclose(z[:7], z_ref, rtol=tolerance, atol=1e-2 * tolerance)
-        P = z[7:].reshape(7, 7, order="F")
+        P = _symmetric(z[7:])
         np.testing.assert_allclose(P, P_ref, rtol=1e-5, atol=1e-6 * np.abs(P_ref).max())
         assert np.linalg.eigvalsh(P).min() > 0
 

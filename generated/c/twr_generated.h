@@ -795,9 +795,10 @@ int twr_kalman_step_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_in
 #define twr_kalman_step_SZ_IW 0
 #define twr_kalman_step_SZ_W 0
 
-/* twr_ekf_init:(y[5],p[20],e[161])->(z[56]): z0 of the extended Kalman filter on the exact
- * form (RK4 over h), z = [z_hat[7], P[49]]: the Kalman filter's z0 and P0; e = [h,
- * mount[2], Q[7, 7], R[5, 5], N[7, 5], P0[7, 7]] (matrices column-major) */
+/* twr_ekf_init:(y[5],p[20],e[161])->(z[35]): z0 of the extended Kalman filter on the exact
+ * form (RK4 over h), z = [z_hat[7], P[28]: its covariance's lower triangle, column by
+ * column]: the Kalman filter's z0 and P0; e = [h, mount[2], Q[7, 7], R[5, 5], N[7, 5],
+ * P0[7, 7]] (matrices column-major) */
 int twr_ekf_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int twr_ekf_init_checkout(void);
 void twr_ekf_init_release(int mem);
@@ -817,11 +818,12 @@ int twr_ekf_init_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *
 #define twr_ekf_init_SZ_IW 0
 #define twr_ekf_init_SZ_W 0
 
-/* twr_ekf_step:(z[56],y[5],v[2],p[20],e[161])->(z_next[56],x_hat[7]): One sample of the
- * extended Kalman filter on the exact form (RK4 over h), z = [z_hat[7], P[49]]: (z, y_k,
- * v_(k-1)) -> (z_next, x_hat = [x, gyro_bias] estimated), Joseph-form update with the
- * process-measurement cross-covariance N; e = [h, mount[2], Q[7, 7], R[5, 5], N[7, 5],
- * P0[7, 7]] (matrices column-major) */
+/* twr_ekf_step:(z[35],y[5],v[2],p[20],e[161])->(z_next[35],x_hat[7]): One sample of the
+ * extended Kalman filter on the exact form (RK4 over h), z = [z_hat[7], P[28]: its
+ * covariance's lower triangle, column by column]: (z, y_k, v_(k-1)) -> (z_next, x_hat =
+ * [x, gyro_bias] estimated), Joseph-form update (expanded) with the process-measurement
+ * cross-covariance N; e = [h, mount[2], Q[7, 7], R[5, 5], N[7, 5], P0[7, 7]] (matrices
+ * column-major) */
 int twr_ekf_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int twr_ekf_step_checkout(void);
 void twr_ekf_step_release(int mem);

@@ -95,7 +95,7 @@
 #define TWR_N_ESTIMATE 7
 /* a row of the loops' estimation record: [theta_hat, psi_hat, theta_dot_hat, psi_dot_hat, phi_hat, phi_dot_hat, gyro_bias_hat, gyro_bias] */
 #define TWR_N_ESTIMATE_RECORD 8
-#define TWR_MAX_ESTIMATOR_STATE 56
+#define TWR_MAX_ESTIMATOR_STATE 35
 #define TWR_MAX_ESTIMATOR_CONSTANTS 161
 /* the slot of e holding the sample period the estimator was designed for */
 #define TWR_E_SAMPLE_PERIOD 0

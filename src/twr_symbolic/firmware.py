@@ -60,7 +60,7 @@ FLAGS = (
     "-ffunction-sections", "-fdata-sections",
 )  # fmt: skip
 #: The estimators a firmware links unless told otherwise: the Kalman filter (the
-#: complementary filter pulls in expf and the C library's errno, the EKF is 62 KB).
+#: complementary filter pulls in expf and the C library's errno, an EKF image is 38 KB).
 DEFAULT_ESTIMATORS = ("kalman",)
 _REPORT_FLAGS = ("-fstack-usage", "-fcallgraph-info=su")
 _LIBRARY = ("twr_generated.c", "twr_controller.c", "twr_log.c")  # the generated first

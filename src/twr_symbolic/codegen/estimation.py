@@ -12,7 +12,8 @@
 The complementary filter and the Kalman filter's step and initialisation come from
 their SymPy expressions; the EKF is composed in CasADi from the generated ``exact``
 plant and ``twr_sensors``, its Jacobians by CasADi's algorithmic differentiation. Its
-state z = [ẑ (7), P (49, column-major)].
+state z = [ẑ (7), P's lower triangle column by column (28)]: P is symmetric, so only
+that half is computed (the step's operations almost halved against the full matrix).
 """
 
 from __future__ import annotations
@@ -134,12 +135,34 @@ def _kalman() -> dict[str, Exported]:
     return _sympy_pair("kalman", z, z_next, z_next, initial, what)
 
 
+_LOWER = ca.Sparsity.lower(_N_Z)
+
+
+def _symmetric(lower: ca.SX) -> ca.SX:
+    """The symmetric matrix whose lower triangle, column by column, is ``lower``."""
+    half = ca.SX(_LOWER, lower)
+    return half + half.T - ca.diag(ca.diag(half))
+
+
+def _lower(matrix: ca.SX) -> ca.SX:
+    """A symmetric matrix's lower triangle, column by column (what is computed of it)."""
+    return ca.vertcat(*(matrix[i, j] for j in range(_N_Z) for i in range(j, _N_Z)))
+
+
+def _solve_positive_definite(S: ca.SX, B: ca.SX) -> ca.SX:
+    """S⁻¹ B for a symmetric positive definite S: S scaled to a unit diagonal, then
+    CasADi's L D Lᵀ factorization and solve (half the operations of its general solve)."""
+    d = 1 / ca.sqrt(ca.diag(S))
+    D, LT, permutation = ca.ldl((d @ d.T) * S)
+    return ca.diag(d) @ ca.ldl_solve(ca.diag(d) @ B, D, LT, permutation)
+
+
 def _ekf(plant: ca.Function, sensor: ca.Function, kalman_init: ca.Function) -> dict[str, Exported]:
     """The EKF of :func:`twr_symbolic.design.estimators.extended_kalman_model` in CasADi."""
     init_name, step_name = layout.estimator_functions("ekf")
     slices = layout.estimator_constant_slices("ekf")
     size = max(part.stop for part, _ in slices.values())
-    z = ca.SX.sym("z", _N_Z + _N_Z * _N_Z)
+    z = ca.SX.sym("z", _N_Z + _LOWER.nnz())
     y, v, p = (_named(names) for names in (layout.MEASUREMENTS, layout.INPUTS, layout.PARAMETERS))
     e = ca.SX.sym("e", size)
 
@@ -167,23 +190,24 @@ def _ekf(plant: ca.Function, sensor: ca.Function, kalman_init: ca.Function) -> d
         x = zz[:n_x]
         return sensor(x, plant(x, v, p), p, mount) + ca.vertcat(zz[n_x], ca.SX.zeros(_N_Y - 1))
 
-    estimate, P = z[:_N_Z], ca.reshape(z[_N_Z:], _N_Z, _N_Z)
+    estimate, P = z[:_N_Z], _symmetric(z[_N_Z:])
     predicted = transition(estimate)
     A = ca.jacobian(predicted, estimate)
-    P_pred = A @ P @ A.T + Q
+    P_pred = _symmetric(_lower(A @ P @ A.T + Q))
     # The measurement and its Jacobian at the prediction.
     h_pred, C_pred = ca.substitute(
         [measurement(estimate), ca.jacobian(measurement(estimate), estimate)],
         [estimate],
         [predicted],
     )
-    S = C_pred @ P_pred @ C_pred.T + R + C_pred @ N + N.T @ C_pred.T
-    gain = ca.solve(S, (P_pred @ C_pred.T + N).T).T
+    B = P_pred @ C_pred.T + N
+    S = C_pred @ B + R + N.T @ C_pred.T
+    gain = _solve_positive_definite(S, B.T).T
     corrected = predicted + gain @ (y - h_pred)
-    L = ca.SX.eye(_N_Z) - gain @ C_pred
-    P_new = L @ P_pred @ L.T + gain @ R @ gain.T - L @ N @ gain.T - gain @ N.T @ L.T
-    P_new = (P_new + P_new.T) / 2
-    z_next = ca.vertcat(corrected, ca.reshape(P_new, -1, 1))
+    # Joseph's form L P⁻ Lᵀ + K R Kᵀ − L N Kᵀ − K Nᵀ Lᵀ (L = I − K C) expanded, which
+    # for any K is P⁻ − K Bᵀ − B Kᵀ + K S Kᵀ: first order in an error of K vanishes.
+    P_new = P_pred - gain @ B.T - B @ gain.T + (gain @ S) @ gain.T
+    z_next = ca.vertcat(corrected, _lower(P_new))
     e_doc = _constants_doc("ekf")
     step = ca.Function(
         step_name,
@@ -198,18 +222,21 @@ def _ekf(plant: ca.Function, sensor: ca.Function, kalman_init: ca.Function) -> d
         [
             ca.vertcat(
                 kalman_init(y, p, ca.SX.zeros(kalman_init.nnz_in(2))),
-                ca.reshape(constant("P0"), -1, 1),
+                _lower(constant("P0")),
             )
         ],
         ["y", "p", "e"],
         ["z"],
     )
-    what = "extended Kalman filter on the exact form (RK4 over h), z = [z_hat[7], P[49]]"
+    what = (
+        "extended Kalman filter on the exact form (RK4 over h), z = [z_hat[7], P[28]: "
+        "its covariance's lower triangle, column by column]"
+    )
     return {
         init_name: Exported(init, f"z0 of the {what}: the Kalman filter's z0 and P0; {e_doc}"),
         step_name: Exported(
             step,
-            f"One sample of the {what}: {_STEP}, Joseph-form update "
+            f"One sample of the {what}: {_STEP}, Joseph-form update (expanded) "
             f"with the process-measurement cross-covariance N; {e_doc}",
         ),
     }

@@ -162,7 +162,8 @@ def extended_kalman_model(
         ẑ = ẑ⁻ + K (y − h(ẑ⁻, v)) and, in Joseph's form with L = I − K C (the short
         form P⁻ − K S Kᵀ loses its sign to rounding here: the accelerometer nearly
         measures the disturbance, so P is close to singular),
-        P = L P⁻ Lᵀ + K R Kᵀ − L N Kᵀ − K Nᵀ Lᵀ.
+        P = L P⁻ Lᵀ + K R Kᵀ − L N Kᵀ − K Nᵀ Lᵀ, which the generated step computes
+        expanded, P⁻ − K Bᵀ − B Kᵀ + K S Kᵀ with B = P⁻ Cᵀ + N (equal for any K).
     """
     settings = SensorSettings() if settings is None else settings
     h = sample_period_setting(sample_period)
