@@ -19,15 +19,30 @@ from twr_symbolic.model.symbols import PITCH_STATE, YAW_STATE
 
 def pytest_collection_modifyitems(config, items):
     """The tests that share a module's fixture run on one worker (``--dist loadgroup``):
-    that fixture (a fit, a study, a build) is made once, not once per worker."""
+    that fixture (a fit, a study, a build) is made once, not once per worker. The slow
+    tests are handed out first (the tests of one group together, in their order), so
+    that no worker is left with a long test at the end while the other waits."""
+    units: dict[str, tuple[int, bool]] = {}
+    unit_of = {item.nodeid: _shared_group(item) or item.nodeid for item in items}
+    for position, item in enumerate(items):
+        first, slow = units.get(unit_of[item.nodeid], (position, False))
+        units[unit_of[item.nodeid]] = first, slow or item.get_closest_marker("slow") is not None
+    first_slow = {unit: (not slow, first) for unit, (first, slow) in units.items()}
+    items.sort(key=lambda item: first_slow[unit_of[item.nodeid]])
     for item in items:
-        info = getattr(item, "_fixtureinfo", None)
-        shared = sorted(
-            name for name, defs in (info.name2fixturedefs.items() if info else ())
-            if defs and defs[-1].scope == "module"
-        )  # fmt: skip
-        if shared:
-            item.add_marker(pytest.mark.xdist_group(f"{item.module.__name__}:{'+'.join(shared)}"))
+        group = _shared_group(item)
+        if group:
+            item.add_marker(pytest.mark.xdist_group(group))
+
+
+def _shared_group(item) -> str | None:
+    """The name of the group of the tests that share ``item``'s module fixtures, if any."""
+    info = getattr(item, "_fixtureinfo", None)
+    shared = sorted(
+        name for name, defs in (info.name2fixturedefs.items() if info else ())
+        if defs and defs[-1].scope == "module"
+    )  # fmt: skip
+    return f"{item.module.__name__}:{'+'.join(shared)}" if shared else None
 
 
 @pytest.fixture(scope="session", autouse=True)
