@@ -314,7 +314,7 @@ def section(data: dict) -> str:
     batch = data["batch"]
     runs, workers, ours = batch["runs"], batch["workers"], batch["ours"]
     one, every = batch["floor_one"], batch["floor_all"]
-    verdict = f"{_verdict(ours[0] < 0.6, quick)} ({ours[0]:.3f} s)."
+    verdict = f"{_verdict(ours[0] < 0.25, quick)} ({ours[0]:.3f} s)."
     lines += [
         "",
         f"### Batch: {runs} runs of {duration:g} s, parameters (but g) uniform within ±20 %",
@@ -335,7 +335,7 @@ def section(data: dict) -> str:
         f"The runs that fall stop there: {100 * batch['simulated']:.1f} % of the samples are"
         " simulated (the same runs fall in every path).",
         "",
-        f"Target < 0.6 s on both cores (1000 runs of 10 s): {verdict}",
+        f"Target < 0.25 s on both cores (1000 runs of 10 s): {verdict}",
     ]
     return "\n".join(lines) + "\n"
 

@@ -238,7 +238,7 @@ def section(data: dict) -> str:
         med, lo, hi = spread(samples)
         lines.append(f"| {name} | {med:.2f} | {lo:.2f}-{hi:.2f} |")
     total = spread(data["regeneration"]["total wall time"])[0]
-    lines += ["", f"Target < 10 s: {'holds' if total < 10 else 'MISSED'} ({total:.2f} s).", ""]
+    lines += ["", f"Target < 3 s: {'holds' if total < 3 else 'MISSED'} ({total:.2f} s).", ""]
     lines += [
         "### Per-call cost",
         "",

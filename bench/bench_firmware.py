@@ -51,7 +51,7 @@ QEMU = [
 #: The optimisation levels measured: the firmware's (size) and -O2 (speed).
 LEVELS = ("-Os", "-O2")
 MHZ = 168  # a common Cortex-M4F clock (STM32F4), for the time per step
-GOALS = {"backstepping step none": 200, "backstepping step kalman": 800}
+GOALS = {"backstepping step none": 150, "backstepping step kalman": 500}
 
 
 def _image(folder: Path, level: str) -> Path:
@@ -235,7 +235,7 @@ def section(data: dict) -> str:
         "",
         "`make firmware` (estimators linked: "
         f"{', '.join(firmware.DEFAULT_ESTIMATORS)}; goals: the controller and estimator in "
-        "≤ 8 KB of flash, a step in ≤ 512 B of stack):",
+        "≤ 6 KB of flash, the record in ≤ 512 B of RAM, a step in ≤ 512 B of stack):",
         "",
         data["report"].strip(),
         "",

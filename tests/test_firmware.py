@@ -98,6 +98,11 @@ def test_make_firmware_builds_both_targets_and_reports_sizes(built):
     assert "twr_ekf_step" not in rows and "twr_complementary_step" not in rows
     flash = int(re.search(r"C library: (\d+) B of flash", arm).group(1))
     assert 2000 < flash <= 8192
+    # The record holds the Kalman filter's state, not the EKF's; the constants stay in flash.
+    ram = int(
+        re.search(r"B of flash \(code, constants, initial data\), (\d+) B of RAM", arm).group(1)
+    )
+    assert ram <= 512
     nm = subprocess.run(["arm-none-eabi-nm", str(out / "cortex-m4f" / "twr_firmware_example.elf")],
                         capture_output=True, text=True, check=True).stdout  # fmt: skip
     assert "twr_kalman_step" in nm and "twr_ekf" not in nm and "twr_plant" not in nm

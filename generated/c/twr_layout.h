@@ -95,8 +95,16 @@
 #define TWR_N_ESTIMATE 7
 /* a row of the loops' estimation record: [theta_hat, psi_hat, theta_dot_hat, psi_dot_hat, phi_hat, phi_dot_hat, gyro_bias_hat, gyro_bias] */
 #define TWR_N_ESTIMATE_RECORD 8
-#define TWR_MAX_ESTIMATOR_STATE 35
-#define TWR_MAX_ESTIMATOR_CONSTANTS 161
+/* each estimator's state z and constants e, and the largest of the linked ones */
+#define TWR_STATE_COMPLEMENTARY 6
+#define TWR_CONSTANTS_COMPLEMENTARY 3
+#define TWR_STATE_KALMAN 7
+#define TWR_CONSTANTS_KALMAN 106
+#define TWR_STATE_EKF 35
+#define TWR_CONSTANTS_EKF 161
+#define TWR_LARGER(a, b) ((a) > (b) ? (a) : (b))
+#define TWR_MAX_ESTIMATOR_STATE TWR_LARGER(TWR_LINK_EKF ? TWR_STATE_EKF : 1, TWR_LARGER(TWR_LINK_KALMAN ? TWR_STATE_KALMAN : 1, TWR_LARGER(TWR_LINK_COMPLEMENTARY ? TWR_STATE_COMPLEMENTARY : 1, 1)))
+#define TWR_MAX_ESTIMATOR_CONSTANTS TWR_LARGER(TWR_LINK_EKF ? TWR_CONSTANTS_EKF : 1, TWR_LARGER(TWR_LINK_KALMAN ? TWR_CONSTANTS_KALMAN : 1, TWR_LARGER(TWR_LINK_COMPLEMENTARY ? TWR_CONSTANTS_COMPLEMENTARY : 1, 1)))
 /* the slot of e holding the sample period the estimator was designed for */
 #define TWR_E_SAMPLE_PERIOD 0
 

@@ -242,10 +242,20 @@ def _macro(name: str) -> str:
     return re.sub(r"[^A-Za-z0-9]", "_", name).upper()
 
 
+def _linked_max(what: str, sizes: Mapping[str, tuple[int, int]]) -> str:
+    """A constant expression: the largest TWR_<what>_<NAME> of the linked estimators (1
+    when none is: an array of C has at least one element)."""
+    expression = "1"
+    for name in sizes:
+        macro = _macro(name)
+        expression = f"TWR_LARGER(TWR_LINK_{macro} ? TWR_{what}_{macro} : 1, {expression})"
+    return expression
+
+
 def layout_header(
     parameter_order: Sequence[str],
     max_lumped: int,
-    estimator_sizes: tuple[int, int] = (0, 0),
+    estimator_sizes: Mapping[str, tuple[int, int]] | None = None,
 ) -> str:
     """``twr_layout.h``: the layout contract of ``twr_symbolic.layout`` in C.
 
@@ -260,8 +270,11 @@ def layout_header(
     max_lumped
         The most lumped parameters (k) any generated pair takes.
     estimator_sizes
-        The largest state z and constants e of the generated estimators.
+        Each generated estimator's state z and constants e (default: none); the
+        header's maxima are over the estimators an image links (``TWR_LINK_<NAME>``),
+        so that a record holds no room for one it leaves out.
     """
+    estimator_sizes = dict(estimator_sizes or {})
     kinds = {"int": "int", "long": "long", "real": "casadi_real", "array": "const casadi_real *"}
     real = single_precision.constant
 
@@ -362,8 +375,15 @@ def layout_header(
         f"#define TWR_N_ESTIMATE {len(layout.ESTIMATE)}",
         "/* a row of the loops' estimation record: [" + ", ".join(layout.ESTIMATE_RECORD) + "] */",
         f"#define TWR_N_ESTIMATE_RECORD {len(layout.ESTIMATE_RECORD)}",
-        f"#define TWR_MAX_ESTIMATOR_STATE {estimator_sizes[0]}",
-        f"#define TWR_MAX_ESTIMATOR_CONSTANTS {estimator_sizes[1]}",
+        "/* each estimator's state z and constants e, and the largest of the linked ones */",
+        *(
+            f"#define TWR_{what}_{_macro(name)} {size[i]}"
+            for name, size in estimator_sizes.items()
+            for i, what in enumerate(("STATE", "CONSTANTS"))
+        ),
+        "#define TWR_LARGER(a, b) ((a) > (b) ? (a) : (b))",
+        f"#define TWR_MAX_ESTIMATOR_STATE {_linked_max('STATE', estimator_sizes)}",
+        f"#define TWR_MAX_ESTIMATOR_CONSTANTS {_linked_max('CONSTANTS', estimator_sizes)}",
         "/* the slot of e holding the sample period the estimator was designed for */",
         f"#define TWR_E_SAMPLE_PERIOD {layout.ESTIMATOR_PERIOD_SLOT}",
         "",

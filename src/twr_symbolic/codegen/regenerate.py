@@ -334,11 +334,12 @@ def _swap(staging: Path, out: Path) -> None:
 
 
 def _layout_header(functions) -> str:
-    """twr_layout.h, with the largest k of the generated lumped pairs."""
+    """twr_layout.h, with the largest k of the generated lumped pairs and each
+    estimator's state and constants."""
     sources = {layout.lumped_source(name) for name in functions} - {None}
     max_lumped = max(functions[name].function.nnz_out(0) for name in sources)
-    steps = [functions[layout.estimator_functions(e)[1]].function for e in layout.ESTIMATORS[1:]]
-    sizes = (max(f.nnz_in(0) for f in steps), max(f.nnz_in(4) for f in steps))
+    steps = {e: functions[layout.estimator_functions(e)[1]].function for e in layout.ESTIMATORS[1:]}
+    sizes = {e: (f.nnz_in(0), f.nnz_in(4)) for e, f in steps.items()}
     return c.layout_header(layout.PARAMETERS, max_lumped, sizes)
 
 

@@ -39,8 +39,7 @@ int twr_controller_init(twr_controller *c, const twr_controller_config *config) 
     pair = &ESTIMATORS[config->estimator - 1];
     if (!pair->step || !config->estimator_constants) return TWR_BAD_CONFIG; /* not linked */
     n_e = (long)pair->step_sparsity_in(TWR_ARG_STEP_E)[0];
-    if ((long)pair->step_sparsity_in(TWR_ARG_STEP_Z)[0] > TWR_MAX_ESTIMATOR_STATE ||
-        n_e > TWR_MAX_ESTIMATOR_CONSTANTS)
+    if ((long)pair->step_sparsity_in(TWR_ARG_STEP_Z)[0] > TWR_MAX_ESTIMATOR_STATE)
       return TWR_BAD_CONFIG;
     if (!CLOSE(config->estimator_constants[TWR_E_SAMPLE_PERIOD], config->sample_period))
       return TWR_BAD_PERIOD; /* constants designed for another period */
@@ -57,7 +56,7 @@ int twr_controller_init(twr_controller *c, const twr_controller_config *config) 
   c->controller = config->controller;
   c->estimator = config->estimator;
   memcpy(c->p, config->p, sizeof c->p);
-  if (n_e) memcpy(c->e, config->estimator_constants, (size_t)n_e * sizeof(casadi_real));
+  c->e = config->estimator_constants; /* read where they are: no copy in RAM */
   c->quantum = TWR_TWO_PI / (casadi_real)config->encoder_counts;
   c->v_max = config->v_max;
   c->deadband = config->deadband;

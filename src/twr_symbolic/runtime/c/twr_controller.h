@@ -49,13 +49,15 @@ enum {
 };
 
 /* One sample's readings (twr_measurement) and the design (twr_controller_config) are
- * records of twr_layout.h: twr_controller_init copies the configuration, arrays too. */
+ * records of twr_layout.h: twr_controller_init copies the configuration, arrays too,
+ * but the estimator's constants, which it reads where they are: keep them for the
+ * controller's life (twr_defaults.h's, as a static const array, stay in flash). */
 
 /* The controller's memory; its fields are the library's. */
 typedef struct {
   int configured, controller, estimator, started;
   casadi_real p[TWR_N_PARAMETERS];
-  casadi_real e[TWR_MAX_ESTIMATOR_CONSTANTS];
+  const casadi_real *e; /* the estimator's constants, the caller's */
   casadi_real k_pitch[TWR_MAX_LUMPED], k_yaw[TWR_MAX_LUMPED];
   casadi_real z[TWR_MAX_ESTIMATOR_STATE];
   casadi_real x_hat[TWR_N_ESTIMATE];
@@ -65,8 +67,9 @@ typedef struct {
 } twr_controller;
 
 /* Checks and copies the configuration (every number finite, and the hardware the
- * design is for: within 1e-6 of the design's period and supply, its encoders exactly),
- * computes the laws' coefficients once.
+ * design is for: within 1e-6 of the design's period and supply, its encoders exactly;
+ * the estimator's constants checked and kept by address), computes the laws'
+ * coefficients once.
  * Returns TWR_OK, TWR_BAD_CONFIG (also for an estimator the image was built without,
  * -DTWR_LINK_<NAME>=0), TWR_BAD_PERIOD, TWR_BAD_SUPPLY, TWR_BAD_ENCODERS or TWR_FAILED. */
 int twr_controller_init(twr_controller *c, const twr_controller_config *config);
