@@ -70,7 +70,7 @@ runs = {
 # ## Fig. 2–3: tracking a sinusoid on the flat output
 
 # %%
-show(figures.comparison_figure({c: runs["sine", c, "exact"] for c in runtime.CONTROLLERS}))
+show(figures.comparison_figure({c: runs["sine", c, "exact"] for c in runtime.CONTROLLERS}, flat))
 
 # %% [markdown]
 # ## Fig. 4: yaw ramp, and Fig. 5: the X–Y plane

@@ -279,7 +279,10 @@ def test_a_run_figure_has_its_reference_error_limits_units_and_robots(scenario, 
     volts = next(ax for ax in axes if ax.get_ylabel() == "voltage [V]")
     limits = sorted(line.get_ydata()[0] for line in volts.get_lines()[-2:])
     assert limits == [-result.settings.v_max, result.settings.v_max]
-    assert any(ax.get_ylabel().startswith("error") for ax in axes)
+    if scenario == "balance":  # its error would be ψ again: how far the axle rolled instead
+        assert "axle travel X [m]" in labels
+    else:
+        assert any(ax.get_ylabel().startswith("error") for ax in axes)
     title = fig._suptitle.get_text()
     assert "designed for tall.toml" in title and "plant: paper" in title
     if scenario == "xy":

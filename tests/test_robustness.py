@@ -196,7 +196,12 @@ def test_the_cli_prints_the_table_and_json(capsys, tmp_path):
     expected = robustness.run_study(RobustnessSettings(runs=4, seed=3))
     assert out == robustness.markdown(expected)
     for scenario in robustness.STUDY_SCENARIOS:
-        assert (tmp_path / f"robustness_{scenario}.png").stat().st_size > 10_000
+        (written,) = tmp_path.glob(f"robustness_{scenario}_*.png")
+        assert written.stat().st_size > 10_000
+    # Another study's figures go beside these, not over them.
+    assert cli.main([*argv, "--mismatch", "0.1", "--plot", str(tmp_path)]) == 0
+    capsys.readouterr()
+    assert len(list(tmp_path.glob("robustness_balance_*.png"))) == 2
 
     assert cli.main([*argv, "--json", "--encoder-counts", "0"]) == 0
     data = json.loads(capsys.readouterr().out)

@@ -3,13 +3,15 @@
 A command that writes files checks first that it can (:func:`check_file`,
 :func:`check_folder`), so that a bad path fails before a long run, and writes each
 file to a temporary name beside it that replaces the target only when complete
-(:func:`write_text`, :func:`write_figure`). Every failure is an
+(:func:`write_text`, :func:`write_figure`; :func:`options_tag` keeps the figures of
+other options apart). Every failure is an
 :class:`OutputError` naming the path. :func:`to_json` writes strict JSON: a number
 that is not finite becomes ``null``.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import os
@@ -21,8 +23,8 @@ import numpy as np
 
 from .errors import InputError, raise_if_interrupted
 
-__all__ = ["OutputError", "check_file", "check_folder", "jsonable", "to_json", "write_figure",
-           "write_text"]  # fmt: skip
+__all__ = ["OutputError", "check_file", "check_folder", "jsonable", "options_tag", "to_json",
+           "write_figure", "write_text"]  # fmt: skip
 
 
 class OutputError(InputError):
@@ -99,6 +101,13 @@ def write_text(path: str | os.PathLike, text: str) -> Path:
 def write_figure(figure, path: str | os.PathLike, dpi: int = 110) -> Path:
     """Save a Matplotlib figure as PNG at ``path``, atomically."""
     return _atomically(Path(path), lambda partial: figure.savefig(partial, dpi=dpi, format="png"))
+
+
+def options_tag(made) -> str:
+    """8 hex digits of a hash of what made an output (settings as plain values): in a
+    figure's file name, so that outputs of other options do not overwrite each other."""
+    text = json.dumps(jsonable(made), sort_keys=True, default=str)
+    return hashlib.sha256(text.encode()).hexdigest()[:8]
 
 
 def jsonable(value):

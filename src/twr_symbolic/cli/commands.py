@@ -236,8 +236,9 @@ def _simulate(args: argparse.Namespace) -> None:
     if args.plot is not None:
         from ..studies import figures
 
-        name = f"{args.scenario}_{args.controller}_{args.plant}.png"
-        outputs.write_figure(figures.run_figure(result), args.plot / name)
+        flat = scenarios.flat_coefficients(folder)
+        name = figures.file_name(result, args.backend, args.engine, args.seed)
+        outputs.write_figure(figures.run_figure(result, flat), args.plot / name)
     if args.json:
         print(outputs.to_json(summary, indent=2))
         _warn(summary["warnings"])

@@ -217,7 +217,8 @@ def figures(out: Path, engine: str = "c", directory=None) -> list[Path]:
             c: scenarios.simulate(scenario, c, "exact", engine=engine, directory=directory)
             for c in runtime.CONTROLLERS
         }
-        written.append(outputs.write_figure(figure.comparison_figure(runs), out / name))
+        flat = scenarios.flat_coefficients(directory)
+        written.append(outputs.write_figure(figure.comparison_figure(runs, flat), out / name))
     return written
 
 

@@ -1,33 +1,39 @@
 """Figures of closed-loop runs: what each scenario asks for, against what it got.
 
 Every figure has the same parts: the tracked signal with its reference (dashed), the
-tracking error, and the motor voltages with the ±v_max limit; ``xy`` shows the path
-in the plane against the reference path, with its start and end marked. Every axis
-has a unit, and the title names the robot the controllers were designed for and the
-plant's (``studies.robots``). Figures are bare Matplotlib ``Figure`` objects: no
-pyplot, so no backend is switched under a notebook.
+tracking error (for ``balance``, whose reference is 0 and whose error is the signal
+itself, the axle's travel instead), and both motors' voltages (v_l solid, v_r dashed)
+with the ±v_max limit; ``xy`` shows the path in the plane against the reference path,
+with its start and end marked. Every axis has a unit; the flat output is labelled
+with its definition y = c·x in the design's coefficients; the title names the robot
+the controllers were designed for and the plant's (``studies.robots``). Figures are
+bare Matplotlib ``Figure`` objects: no pyplot, so no backend is switched under a
+notebook.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+import dataclasses
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 
-from .. import layout
+from .. import layout, outputs
 from . import robots, scenarios
 
-__all__ = ["comparison_figure", "run_figure"]
+__all__ = ["comparison_figure", "file_name", "flat_output_label", "run_figure"]
 
 _PSI, _PHI = layout.STATE.index("psi"), layout.STATE.index("phi")
+_FLAT = "flat output y = c·x [rad]"  # without the design's coefficients
 #: The signal each scenario's figure shows: (label [unit], the reference's label,
 #: the tracking error's label [unit]).
 _SIGNAL = {
-    "balance": ("pitch ψ [rad]", "ψ = 0", "error ψ [rad]"),
-    "sine": ("flat output y = c·x [rad]", "y_d", "error y − y_d [rad]"),
+    "balance": ("pitch ψ [rad]", "ψ = 0", "axle travel X [m]"),
+    "sine": (_FLAT, "y_d", "error y − y_d [rad]"),
     "yaw-ramp": ("yaw φ [rad]", "φ_d", "error φ − φ_d [rad]"),
     "xy": ("yaw φ [rad]", "φ_d", "error φ − φ_d [rad]"),
-    "forward": ("flat output y = c·x [rad]", "y_d", "error y − y_d [rad]"),
+    "forward": (_FLAT, "y_d", "error y − y_d [rad]"),
+    "excitation": (_FLAT, "y_d (multisine)", "error y − y_d [rad]"),
 }
 _TITLES = {
     "balance": "Balance from a tilt",
@@ -37,7 +43,40 @@ _TITLES = {
     "slope": "Balance on a slope",
     "step": "Forward into a step in the floor",
     "low-friction": "X–Y motion on a low-friction floor",
+    "excitation": "Excitation for identify: multisines on the flat output and the heading",
 }
+_SYMBOLS = ("θ", "ψ", "θ̇", "ψ̇")  # the pitch state, in the order of c
+
+
+def flat_output_label(flat: Sequence[float] | None) -> str:
+    """``flat output y = 0.482 θ + ψ [rad]``: the axis label, with the design's
+    coefficients c (:func:`twr_symbolic.studies.scenarios.flat_coefficients`) if given."""
+    if flat is None:
+        return _FLAT
+    terms = [
+        (("" if abs(c - 1) < 5e-4 else f"{c:.3g} ") + symbol, c)
+        for c, symbol in zip(flat, _SYMBOLS)
+        if abs(c) > 1e-9
+    ]
+    text = " ".join(
+        (("− " if c < 0 else "+ ") if i else ("−" if c < 0 else "")) + term.lstrip("-")
+        for i, (term, c) in enumerate(terms)
+    )
+    return f"flat output y = {text} [rad]"
+
+
+def file_name(result: scenarios.Result, *extra) -> str:
+    """``<scenario>_<controller>_<plant>_<estimator>_<tag>.png``: the tag, 8 hex digits
+    of a hash of everything that made the run (its settings, start, length, robots and
+    ``extra``), so that figures of other options do not overwrite each other."""
+    s = result.settings
+    tag = outputs.options_tag({
+        "settings": dataclasses.asdict(s), "start": result.trajectory.x[0],
+        "samples": len(result.trajectory.v), "robots": result.robots, "extra": list(extra),
+    })  # fmt: skip
+    return f"{result.scenario}_{s.controller}_{s.plant}_{s.estimator}_{tag}.png"
+
+
 _WITH_PATH = ("xy", "forward")  # scenarios whose figure shows the path in the plane
 
 
@@ -48,7 +87,7 @@ def _signal(result: scenarios.Result) -> tuple[np.ndarray, np.ndarray, np.ndarra
     scenario = scenarios.follows(result.scenario)
     if scenario == "balance":
         return t, tr.x[:n, _PSI], np.zeros(n)
-    if scenario in ("sine", "forward"):
+    if scenario in ("sine", "forward", "excitation"):
         return t, tr.yd[:, 0] + result.tracked, tr.yd[:, 0]
     return t, tr.x[:n, _PHI], tr.phid[:, 0]
 
@@ -78,20 +117,22 @@ def _panels(fig, scenario: str):
     return None, *axes
 
 
-def _draw(fig, results: Mapping[str, scenarios.Result], title: str) -> None:
+def _draw(fig, results: Mapping[str, scenarios.Result], title: str, flat=None) -> None:
     """Overlay the runs (label → result) of one scenario on the figure's panels."""
     first = next(iter(results.values()))
     scenario = first.scenario
     path, signal, error, volts = _panels(fig, scenario)
     label, reference, error_label = _SIGNAL[scenarios.follows(scenario)]
+    label = flat_output_label(flat) if label == _FLAT else label
+    balance = scenarios.follows(scenario) == "balance"
     for name, result in results.items():
         t, y, y_ref = _signal(result)
         tr = result.trajectory
         signal.plot(t, y, label=f"{name}{_end(result)}")
-        error.plot(t, y - y_ref, label=name)
+        # Balance's error is ψ itself: its second panel shows how far the axle rolled.
+        error.plot(t, tr.position[: len(t), 0] if balance else y - y_ref, label=name)
         line = volts.plot(t, tr.v[:, 0], label=f"{name}: v_l")[0]
-        if scenarios.follows(scenario) in ("yaw-ramp", "xy"):  # the wheels differ when it turns
-            volts.plot(t, tr.v[:, 1], color=line.get_color(), linestyle="--", label=f"{name}: v_r")
+        volts.plot(t, tr.v[:, 1], color=line.get_color(), linestyle="--", label=f"{name}: v_r")
         if path is not None:
             path.plot(tr.position[:, 0], tr.position[:, 1], label=name, color=line.get_color())
             path.plot(*tr.position[-1], marker="s", color=line.get_color())
@@ -125,22 +166,18 @@ def _draw(fig, results: Mapping[str, scenarios.Result], title: str) -> None:
     )
 
 
-def run_figure(result: scenarios.Result):
-    """One run (``simulate --plot``): its scenario's figure."""
-    from matplotlib.figure import Figure
-
-    wide = scenarios.follows(result.scenario) in _WITH_PATH
-    fig = Figure(figsize=(11, 6.5) if wide else (8, 7.5), layout="constrained")
-    _draw(fig, {result.settings.controller: result}, _TITLES[result.scenario])
-    return fig
+def run_figure(result: scenarios.Result, flat: Sequence[float] | None = None):
+    """One run (``simulate --plot``): its scenario's figure; ``flat``, the flat output's
+    coefficients c, label its axis (:func:`flat_output_label`)."""
+    return comparison_figure({result.settings.controller: result}, flat)
 
 
-def comparison_figure(results: Mapping[str, scenarios.Result]):
-    """Both controllers (name → result) on one scenario, overlaid (``make demo``)."""
+def comparison_figure(results: Mapping[str, scenarios.Result], flat: Sequence[float] | None = None):
+    """Runs (name → result) of one scenario, overlaid (``make demo``: both controllers)."""
     from matplotlib.figure import Figure
 
     scenario = next(iter(results.values())).scenario
     wide = scenarios.follows(scenario) in _WITH_PATH
     fig = Figure(figsize=(11, 6.5) if wide else (8, 7.5), layout="constrained")
-    _draw(fig, results, _TITLES[scenario])
+    _draw(fig, results, _TITLES[scenario], flat)
     return fig

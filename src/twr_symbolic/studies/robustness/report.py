@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -99,10 +100,14 @@ def _title(s: RobustnessSettings) -> str:
 
 
 def figures(result: StudyResult, out_dir: str | Path) -> list[Path]:
-    """Write :func:`figure` of each scenario into ``out_dir``: ``robustness_<scenario>.png``."""
+    """Write :func:`figure` of each scenario into ``out_dir``:
+    ``robustness_<scenario>_<tag>.png``, the tag 8 hex digits of a hash of the study's
+    settings and robots, so that studies of other options do not overwrite each other."""
     out_dir = outputs.check_folder(out_dir)
+    tag = outputs.options_tag({"settings": dataclasses.asdict(result.settings),
+                               "robots": _designed(result)})  # fmt: skip
     return [
-        outputs.write_figure(figure(result, scenario), out_dir / f"robustness_{scenario}.png")
+        outputs.write_figure(figure(result, scenario), out_dir / f"robustness_{scenario}_{tag}.png")
         for scenario in result.settings.scenarios
     ]
 
@@ -140,8 +145,8 @@ def figure(result: StudyResult, scenario: str):
             row = rows[scenario, controller]
             ax.hist(
                 v, bins=bins, alpha=0.6,
-                label=f"{controller}: upright {100 * row['upright']:.0f} %, "
-                f"settled {100 * row['settled']:.0f} %",
+                label=f"{controller}: upright {100 * row['upright']:.1f} %, "
+                f"settled {100 * row['settled']:.1f} %",  # as the table gives them
             )  # fmt: skip
         ax.set(xlabel=label, ylabel="runs", xscale="log" if logarithmic else "linear")
         ax.yaxis.set_major_locator(MaxNLocator(integer=True))  # counts of runs
