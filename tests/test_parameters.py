@@ -195,3 +195,40 @@ def test_a_path_is_a_file_and_the_message_says_so(tmp_path, monkeypatch):
     assert parameters.load("paper").source == "preset 'paper'"
     with pytest.raises(ParameterError, match="expected a preset name or a TOML file path"):
         parameters.load(3)
+
+
+def test_a_centre_of_mass_above_the_body_is_refused(tmp_path, capsys):
+    path = tmp_path / "high.toml"
+    path.write_text("[parameters]\nL = 0.3\nH = 0.2\n")
+    with pytest.raises(ParameterError, match=r"L = 0.3 m above the axle, but the body is H = 0.2"):
+        parameters.load(path)
+    out = tmp_path / "generated"
+    assert cli.main(["regenerate", "--params", str(path), "--out", str(out)]) == 2
+    assert "centre of mass lies above the body" in capsys.readouterr().err
+    assert not out.exists()
+
+
+def test_inertias_no_body_of_that_size_could_have_are_named():
+    """By hand: Table I's J_phi = M (W² + D²)/2 = 6.36e-3 exceeds the most a 0.6 kg body
+    within 0.14 × 0.04 m can have, M ((W/2)² + (D/2)²) = 0.6 × 0.0053 = 3.18e-3."""
+    assert parameters.inertia_warnings(parameters.load("paper")) == []
+    assert parameters.inertia_warnings(parameters.load("box")) == []
+    (j_phi, j_roll) = parameters.inertia_warnings(parameters.load("table-i"))
+    assert j_phi.startswith("J_phi = 0.00636 kg m^2") and "= 0.00318 kg m^2" in j_phi
+    assert j_roll.startswith("J_roll = 0.00636 kg m^2")
+    rolled = parameters.from_mapping({"J_roll": 0.003})  # within its bound, not the others'
+    (triangle,) = parameters.inertia_warnings(rolled)
+    assert "exceeds J_psi + J_phi = 0.002097 kg m^2" in triangle
+
+
+def test_report_says_which_values_came_from_the_preset(tmp_path, capsys):
+    path = tmp_path / "robot.toml"
+    path.write_text("[parameters]\nM = 0.8\nJ_phi = 0.01\n")
+    origins = parameters.origins(path)
+    assert (origins["M"], origins["g"], origins["J_psi"]) == ("file", "preset", "preset rule")
+    assert cli.main(["report", "--params", str(path), "--generated", str(tmp_path / "g")]) == 0
+    text = capsys.readouterr().out
+    lines = {line.split()[0]: line for line in text.splitlines() if line.startswith("  ")}
+    assert lines["g"].endswith("[preset]") and lines["J_psi"].endswith("[preset rule]")
+    assert not lines["M"].endswith("]")
+    assert "  warning: J_phi = 0.01 kg m^2 is more than a body of its mass and size" in text

@@ -88,11 +88,14 @@ __all__ = [
     "ParameterError",
     "Parameters",
     "absolute_rotor_spin",
+    "check_consistent",
     "digest",
     "from_mapping",
+    "inertia_warnings",
     "load",
     "model_motor_constants",
     "motor_side",
+    "origins",
     "read",
     "rotor_spin",
 ]
@@ -106,7 +109,8 @@ DESCRIPTIONS: dict[str, str] = {
     "R": "wheel radius",
     "J_w": "wheel inertia about its axle",
     "M": "body mass",
-    "W": "body width (distance between the wheels)",
+    "W": "wheel track (the distance between the wheels; the presets' inertia rules take "
+    "the body as wide)",
     "D": "body depth",
     "H": "body height",
     "L": "distance from the wheel axle to the body centre of mass",
@@ -415,6 +419,75 @@ def absolute_rotor_spin(params: Parameters, where: str | None = None) -> Paramet
     return dataclasses.replace(params, **checked)
 
 
+def check_consistent(params: Parameters, where: str) -> None:
+    """Refuse a robot whose centre of mass lies above its body (L > H: the body spans
+    the height H from the axle up).
+
+    Raises
+    ------
+    ParameterError
+        One message naming both values.
+    """
+    if params.L > params.H:
+        raise ParameterError(
+            f"{where}: the centre of mass lies above the body: L = {params.L:g} m above the "
+            f"axle, but the body is H = {params.H:g} m high"
+        )
+
+
+def inertia_warnings(params: Parameters) -> list[str]:
+    """What no body of the robot's mass and size could have, one sentence each (empty
+    for a consistent robot; the paper's Table I has one: its J_phi, see the errata).
+
+    The bounds: a body of mass M within the track W, depth D and height H (from the axle
+    up) has about its centre of mass at L at most M (d_a² + d_b²) about an axis, with
+    d_a, d_b its largest distances to the faces across that axis (all its mass at the
+    farthest edge); a wheel at most m R² about its axle or a diameter (all on the rim;
+    a disc has m R² / 2 and m R² / 4); and each principal inertia of a rigid body is at
+    most the sum of the other two.
+    """
+    p, found = params, []
+    up, across, deep = max(p.L, p.H - p.L), p.W / 2, p.D / 2
+    bounds = {
+        "J_psi": (p.M * (up**2 + deep**2), "M (max(L, H − L)² + (D/2)²)"),
+        "J_phi": (p.M * (across**2 + deep**2), "M ((W/2)² + (D/2)²)"),
+        "J_roll": (p.M * (up**2 + across**2), "M (max(L, H − L)² + (W/2)²)"),
+        "J_w": (p.m * p.R**2, "m R²"),
+        "J_wd": (p.m * p.R**2, "m R²"),
+    }
+    for name, (bound, formula) in bounds.items():
+        if getattr(p, name) > bound * (1 + 1e-9):
+            found.append(
+                f"{name} = {getattr(p, name):.4g} {UNITS[name]} is more than a body of its "
+                f"mass and size can have: at most {formula} = {bound:.4g} {UNITS[name]}"
+            )
+    body = {"J_roll": p.J_roll, "J_psi": p.J_psi, "J_phi": p.J_phi}
+    for name, value in body.items():
+        others = [other for other in body if other != name]
+        if value > sum(body[o] for o in others) * (1 + 1e-9):
+            found.append(
+                f"{name} = {value:.4g} kg m^2 exceeds {' + '.join(others)} = "
+                f"{sum(body[o] for o in others):.4g} kg m^2: no rigid body's principal "
+                "inertias (each is at most the sum of the other two)"
+            )
+    return found
+
+
+def origins(spec: str | Path = DEFAULT_PRESET) -> dict[str, str]:
+    """Where each value of a robot file came from: ``"file"`` (its ``[parameters]``),
+    ``"preset"`` (the preset's value) or ``"preset rule"`` (derived by the preset's
+    rule from the others); ``{}`` for a preset itself (every value is its own)."""
+    if isinstance(spec, str) and spec in PRESETS:
+        return {}
+    _, document = read(spec)
+    given = set(document.get("parameters", {}))
+    preset = PRESETS[document.get("preset", DEFAULT_PRESET)]
+    return {
+        name: "file" if name in given else "preset rule" if name in preset.rules else "preset"
+        for name in NAMES
+    }
+
+
 def load(spec: str | Path = DEFAULT_PRESET) -> Parameters:
     """Parameters from a preset name (``"paper"``, ``"table-i"``) or a TOML file path.
 
@@ -481,6 +554,7 @@ def read(spec: str | Path = DEFAULT_PRESET) -> tuple[Parameters, dict]:
         n = _check_value("n", table.get("n", PRESETS[preset].primary["n"]), text)
         table = {**table, **model_motor_constants(given, n, side)}
     params = from_mapping(table, preset=preset, source=text)
+    check_consistent(params, text)
     if rotor_spin(document, text) == "absolute":
         params = absolute_rotor_spin(params, text)
     return params, document

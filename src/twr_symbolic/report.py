@@ -44,6 +44,7 @@ def build(
     params: Parameters,
     design: ControllerDesign | None = None,
     robot_hardware: Hardware | None = None,
+    origins: dict[str, str] | None = None,
 ) -> dict:
     """The report for ``params`` (what ``twr-symbolic report --json`` prints).
 
@@ -56,6 +57,9 @@ def build(
     robot_hardware
         The robot's sample period, supply and sensors (default: the defaults), under
         ``hardware`` with the IMU's mount resolved on the body.
+    origins
+        Where each value came from (:func:`twr_symbolic.parameters.origins`), under
+        ``origins`` and noted beside each value the file did not give.
 
     Returns
     -------
@@ -85,6 +89,8 @@ def build(
         "version": __version__,
         "robot": {"source": params.label, "parameter_hash": params.digest()},
         "parameters": params.as_dict(),
+        "origins": origins or {},
+        "parameter_warnings": parameters.inertia_warnings(params),
         "hardware": robot_hardware.recorded(),
         "motor": {
             "constants": robot_hardware.motor_constants,
@@ -170,6 +176,11 @@ def _motor_lines(motor: dict) -> list[str]:
     ]
 
 
+def _origin(origin: str | None) -> str:
+    """A value's note: where it came from, when the file did not give it."""
+    return "" if origin in (None, "file") else f" [{origin}]"
+
+
 def to_text(report: dict) -> str:
     """A readable summary for the terminal."""
     values, robot = report["parameters"], report["robot"]
@@ -181,8 +192,10 @@ def to_text(report: dict) -> str:
         "Parameters:",
         *(
             f"  {name:<6} {value:12.6g} {units[name]:<10} {parameters.DESCRIPTIONS[name]}"
+            + _origin(report.get("origins", {}).get(name))
             for name, value in values.items()
         ),
+        *(f"  warning: {text}" for text in report.get("parameter_warnings", [])),
         "",
         "Hardware (the robot file's [timing], [supply], [driver], [sensors]):",
         *_hardware_lines(report["hardware"]),

@@ -137,7 +137,8 @@ def _report(args: argparse.Namespace) -> None:
     folder = args.generated if args.generated is not None else default_folder()
     wanted = request.request(args.params, _overrides(args), folder)
     design = wanted.design()
-    result = report.build(wanted.params, design, wanted.hardware)
+    origins = parameters.origins(args.params) if args.params is not None else None
+    result = report.build(wanted.params, design, wanted.hardware, origins)
     warnings = design.warnings(wanted.hardware.v_max)
     if args.json:
         print(outputs.to_json({**result, "warnings": warnings}, indent=2, sort_keys=True))
