@@ -452,6 +452,31 @@ def test_the_firmware_example_writes_a_log_that_identify_fits(tmp_path):
     assert abs(result.estimate[0] / robot.J_psi - 1) < 0.005
 
 
+def test_the_firmware_example_drives_as_its_remote_says_on_the_emulated_target(tmp_path):
+    """DRIVE=1 with the stand-in remote at 0.2 m/s and 0.5 rad/s: the emulated target's
+    log is the host's float build's, and over its last second the wheels roll at the
+    speed (the mean of the encoders) and turn at the yaw rate (their difference)."""
+    require_program("qemu-system-arm", ARM_INSTALL)
+    example = runtime_sources() / "twr_firmware_example.c"
+    flags = ["-DLOG=1", "-DDRIVE=1", "-DREMOTE_SPEED=0.2", "-DREMOTE_YAW_RATE=0.5",
+             '-DBOARD="simulated_board.h"', "-DBOARD_SAMPLES=4000",
+             "-DTWR_MATH(name)=twr_##name##f", "-include", "portable_math.h"]  # fmt: skip
+    extra = [runtime_sources() / name for name in ("twr_log.c", "twr_sample.c")]
+    host, image = _programs(tmp_path, example, [*extra, C_TESTS / "portable_math.c"],
+                            flags=flags)  # fmt: skip
+    on_host, on_target = _output(host), _output(image, emulated=True)
+    assert on_target == on_host
+    path = tmp_path / "driving.csv"
+    path.write_text(on_target)
+    log = logs.read(path)
+    robot = generated.robot()
+    angle = log.counts * (2 * np.pi / log.encoder_counts)  # each wheel relative to the body
+    last = log.t >= log.t[-1] - 1.0
+    rates = np.polyfit(log.t[last], angle[last], 1)[0]  # the body upright: θ̇_l, θ̇_r
+    assert rates.mean() * robot.R == pytest.approx(0.2, rel=0.02)
+    assert (rates[1] - rates[0]) * robot.R / robot.W == pytest.approx(0.5, rel=0.02)
+
+
 def test_the_log_writer_refuses_what_does_not_fit_and_marks_what_is_not_a_number(tmp_path):
     """twr_log.h's edges: a row too long for its buffer, or a sample period that does not
     divide a second into whole microseconds, gives −1 and an empty string; a value that

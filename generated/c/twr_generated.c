@@ -80,6 +80,7 @@ extern "C" {
 #define casadi_f33 CASADI_PREFIX(f33)
 #define casadi_f34 CASADI_PREFIX(f34)
 #define casadi_f35 CASADI_PREFIX(f35)
+#define casadi_f36 CASADI_PREFIX(f36)
 #define casadi_f4 CASADI_PREFIX(f4)
 #define casadi_f5 CASADI_PREFIX(f5)
 #define casadi_f6 CASADI_PREFIX(f6)
@@ -10097,6 +10098,331 @@ CASADI_SYMBOL_EXPORT int twr_ekf_step_work(casadi_int *sz_arg, casadi_int* sz_re
 CASADI_SYMBOL_EXPORT int twr_ekf_step_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   if (sz_arg) *sz_arg = 5*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 2*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* twr_drive_references:(s[9],command[2],settings[6])->(s_next[9],yd[5],phid[3]) */
+static int casadi_f36(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)iw; (void)w; (void)mem;
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
+  casadi_real a24, a25;
+  a00=arg[0]? arg[0][0] : 0;
+  a01=arg[2]? arg[2][5] : 0;
+  a02=((casadi_real)6.);
+  a02=(a01/a02);
+  a03=arg[2]? arg[2][4] : 0;
+  a04=arg[0]? arg[0][2] : 0;
+  a05=(a03*a04);
+  a06=((casadi_real)2.);
+  a07=(a01/a06);
+  a08=arg[0]? arg[0][3] : 0;
+  a09=(a07*a08);
+  a09=(a04+a09);
+  a10=(a03*a09);
+  a10=(((casadi_real)2.)*a10);
+  a05=(a05+a10);
+  a06=(a01/a06);
+  a10=arg[0]? arg[0][4] : 0;
+  a11=(a07*a10);
+  a11=(a08+a11);
+  a12=(a06*a11);
+  a12=(a04+a12);
+  a13=(a03*a12);
+  a13=(((casadi_real)2.)*a13);
+  a05=(a05+a13);
+  a13=arg[2]? arg[2][2] : 0;
+  a14=casadi_sq(a13);
+  a14=(a13*a14);
+  a15=arg[0]? arg[0][1] : 0;
+  a16=(a15-a04);
+  a14=(a14*a16);
+  a16=((casadi_real)3.);
+  a17=casadi_sq(a13);
+  a17=(a16*a17);
+  a17=(a17*a08);
+  a14=(a14-a17);
+  a17=(a16*a13);
+  a17=(a17*a10);
+  a14=(a14-a17);
+  a17=(a07*a14);
+  a17=(a10+a17);
+  a18=(a06*a17);
+  a18=(a08+a18);
+  a19=(a01*a18);
+  a19=(a04+a19);
+  a20=(a03*a19);
+  a05=(a05+a20);
+  a05=(a02*a05);
+  a05=(a00+a05);
+  if (res[0]!=0) res[0][0]=a05;
+  a05=arg[2]? arg[2][0] : 0;
+  a05=(a05*a01);
+  a20=arg[1]? arg[1][0] : 0;
+  a20=(a20-a15);
+  a21=(a05<a20);
+  a22=(a21?a05:0);
+  a21=(!a21);
+  a23=(-a05);
+  a23=(a20<a23);
+  a05=(-a05);
+  a05=(a23?a05:0);
+  a23=(!a23);
+  a23=(a23?a20:0);
+  a05=(a05+a23);
+  a21=(a21?a05:0);
+  a22=(a22+a21);
+  a21=(a15+a22);
+  if (res[0]!=0) res[0][1]=a21;
+  a21=(((casadi_real)2.)*a11);
+  a21=(a08+a21);
+  a05=(((casadi_real)2.)*a18);
+  a21=(a21+a05);
+  a05=casadi_sq(a13);
+  a05=(a13*a05);
+  a23=((casadi_real)5.0000000000000000e-01);
+  a20=(a23*a22);
+  a20=(a15+a20);
+  a20=(a20-a09);
+  a05=(a05*a20);
+  a20=casadi_sq(a13);
+  a20=(a16*a20);
+  a20=(a20*a11);
+  a05=(a05-a20);
+  a20=(a16*a13);
+  a20=(a20*a17);
+  a05=(a05-a20);
+  a20=(a06*a05);
+  a20=(a10+a20);
+  a11=(a01*a20);
+  a11=(a08+a11);
+  a21=(a21+a11);
+  a21=(a02*a21);
+  a21=(a04+a21);
+  if (res[0]!=0) res[0][2]=a21;
+  a17=(((casadi_real)2.)*a17);
+  a17=(a10+a17);
+  a21=(((casadi_real)2.)*a20);
+  a17=(a17+a21);
+  a21=casadi_sq(a13);
+  a21=(a13*a21);
+  a09=(a23*a22);
+  a09=(a15+a09);
+  a09=(a09-a12);
+  a21=(a21*a09);
+  a09=casadi_sq(a13);
+  a09=(a16*a09);
+  a09=(a09*a18);
+  a21=(a21-a09);
+  a09=(a16*a13);
+  a09=(a09*a20);
+  a21=(a21-a09);
+  a09=(a01*a21);
+  a09=(a10+a09);
+  a17=(a17+a09);
+  a17=(a02*a17);
+  a17=(a08+a17);
+  if (res[0]!=0) res[0][3]=a17;
+  a05=(((casadi_real)2.)*a05);
+  a05=(a14+a05);
+  a21=(((casadi_real)2.)*a21);
+  a05=(a05+a21);
+  a21=casadi_sq(a13);
+  a21=(a13*a21);
+  a15=(a15+a22);
+  a15=(a15-a19);
+  a21=(a21*a15);
+  a15=casadi_sq(a13);
+  a15=(a16*a15);
+  a15=(a15*a11);
+  a21=(a21-a15);
+  a16=(a16*a13);
+  a16=(a16*a09);
+  a21=(a21-a16);
+  a05=(a05+a21);
+  a05=(a02*a05);
+  a05=(a10+a05);
+  if (res[0]!=0) res[0][4]=a05;
+  a05=arg[0]? arg[0][5] : 0;
+  a21=arg[0]? arg[0][7] : 0;
+  a16=arg[0]? arg[0][8] : 0;
+  a09=(a07*a16);
+  a09=(a21+a09);
+  a13=(((casadi_real)2.)*a09);
+  a13=(a21+a13);
+  a15=arg[2]? arg[2][3] : 0;
+  a11=casadi_sq(a15);
+  a19=arg[0]? arg[0][6] : 0;
+  a22=(a19-a21);
+  a11=(a11*a22);
+  a22=(((casadi_real)2.)*a15);
+  a22=(a22*a16);
+  a11=(a11-a22);
+  a07=(a07*a11);
+  a07=(a16+a07);
+  a22=(a06*a07);
+  a22=(a21+a22);
+  a17=(((casadi_real)2.)*a22);
+  a13=(a13+a17);
+  a17=casadi_sq(a15);
+  a20=arg[2]? arg[2][1] : 0;
+  a20=(a20*a01);
+  a18=arg[1]? arg[1][1] : 0;
+  a18=(a18-a19);
+  a12=(a20<a18);
+  a24=(a12?a20:0);
+  a12=(!a12);
+  a25=(-a20);
+  a25=(a18<a25);
+  a20=(-a20);
+  a20=(a25?a20:0);
+  a25=(!a25);
+  a25=(a25?a18:0);
+  a20=(a20+a25);
+  a12=(a12?a20:0);
+  a24=(a24+a12);
+  a12=(a23*a24);
+  a12=(a19+a12);
+  a12=(a12-a09);
+  a17=(a17*a12);
+  a12=(((casadi_real)2.)*a15);
+  a12=(a12*a07);
+  a17=(a17-a12);
+  a06=(a06*a17);
+  a06=(a16+a06);
+  a12=(a01*a06);
+  a12=(a21+a12);
+  a13=(a13+a12);
+  a13=(a02*a13);
+  a13=(a05+a13);
+  if (res[0]!=0) res[0][5]=a13;
+  a13=(a19+a24);
+  if (res[0]!=0) res[0][6]=a13;
+  a07=(((casadi_real)2.)*a07);
+  a07=(a16+a07);
+  a13=(((casadi_real)2.)*a06);
+  a07=(a07+a13);
+  a13=casadi_sq(a15);
+  a23=(a23*a24);
+  a23=(a19+a23);
+  a23=(a23-a22);
+  a13=(a13*a23);
+  a23=(((casadi_real)2.)*a15);
+  a23=(a23*a06);
+  a13=(a13-a23);
+  a01=(a01*a13);
+  a01=(a16+a01);
+  a07=(a07+a01);
+  a07=(a02*a07);
+  a07=(a21+a07);
+  if (res[0]!=0) res[0][7]=a07;
+  a17=(((casadi_real)2.)*a17);
+  a11=(a11+a17);
+  a13=(((casadi_real)2.)*a13);
+  a11=(a11+a13);
+  a13=casadi_sq(a15);
+  a19=(a19+a24);
+  a19=(a19-a12);
+  a13=(a13*a19);
+  a15=(((casadi_real)2.)*a15);
+  a15=(a15*a01);
+  a13=(a13-a15);
+  a11=(a11+a13);
+  a02=(a02*a11);
+  a02=(a16+a02);
+  if (res[0]!=0) res[0][8]=a02;
+  if (res[1]!=0) res[1][0]=a00;
+  a04=(a03*a04);
+  if (res[1]!=0) res[1][1]=a04;
+  a08=(a03*a08);
+  if (res[1]!=0) res[1][2]=a08;
+  a10=(a03*a10);
+  if (res[1]!=0) res[1][3]=a10;
+  a03=(a03*a14);
+  if (res[1]!=0) res[1][4]=a03;
+  if (res[2]!=0) res[2][0]=a05;
+  if (res[2]!=0) res[2][1]=a21;
+  if (res[2]!=0) res[2][2]=a16;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int twr_drive_references(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f36(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int twr_drive_references_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void twr_drive_references_release(int mem) {
+  (void)mem;
+}
+
+CASADI_SYMBOL_EXPORT void twr_drive_references_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void twr_drive_references_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int twr_drive_references_n_in(void) { return 3;}
+
+CASADI_SYMBOL_EXPORT casadi_int twr_drive_references_n_out(void) { return 3;}
+
+CASADI_SYMBOL_EXPORT casadi_real twr_drive_references_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* twr_drive_references_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "s";
+    case 1: return "command";
+    case 2: return "settings";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* twr_drive_references_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "s_next";
+    case 1: return "yd";
+    case 2: return "phid";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* twr_drive_references_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s9;
+    case 1: return casadi_s1;
+    case 2: return casadi_s0;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* twr_drive_references_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s9;
+    case 1: return casadi_s6;
+    case 2: return casadi_s8;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int twr_drive_references_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 3;
+  if (sz_res) *sz_res = 3;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int twr_drive_references_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 3*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 3*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
   if (sz_w) *sz_w = 0*sizeof(casadi_real);
   return 0;

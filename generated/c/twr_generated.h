@@ -842,6 +842,32 @@ int twr_ekf_step_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *
 #define twr_ekf_step_SZ_RES 2
 #define twr_ekf_step_SZ_IW 0
 #define twr_ekf_step_SZ_W 0
+
+/* twr_drive_references:(s[9],command[2],settings[6])->(s_next[9],yd[5],phid[3]): One
+ * sample of the driving commands: s = [y_d, speed_limited, speed, speed_dot, speed_ddot,
+ * phi_d, yaw_rate_limited, yaw_rate, yaw_rate_dot] (all 0 at rest), command = [speed
+ * [m/s], yaw_rate [rad/s]], settings = [acceleration, yaw_acceleration, bandwidth,
+ * yaw_bandwidth, flat_per_metre, h] -> s_next and the laws' references yd[5], phid[3]:
+ * each command followed at most at its acceleration, then smoothed (critically damped,
+ * third order for the speed, second for the yaw rate) */
+int twr_drive_references(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int twr_drive_references_checkout(void);
+void twr_drive_references_release(int mem);
+void twr_drive_references_incref(void);
+void twr_drive_references_decref(void);
+casadi_int twr_drive_references_n_in(void);
+casadi_int twr_drive_references_n_out(void);
+casadi_real twr_drive_references_default_in(casadi_int i);
+const char* twr_drive_references_name_in(casadi_int i);
+const char* twr_drive_references_name_out(casadi_int i);
+const casadi_int* twr_drive_references_sparsity_in(casadi_int i);
+const casadi_int* twr_drive_references_sparsity_out(casadi_int i);
+int twr_drive_references_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int twr_drive_references_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define twr_drive_references_SZ_ARG 3
+#define twr_drive_references_SZ_RES 3
+#define twr_drive_references_SZ_IW 0
+#define twr_drive_references_SZ_W 0
 void twr_generated_casadi_version(int* major, int* minor, int* patch);
 int twr_generated_casadi_int_size(void);
 int twr_generated_casadi_real_size(void);

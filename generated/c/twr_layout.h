@@ -134,13 +134,26 @@ enum { TWR_ESTIMATOR_NONE = 0, TWR_ESTIMATOR_COMPLEMENTARY = 1, TWR_ESTIMATOR_KA
 #define TWR_LINK_EKF 1
 #endif
 #define TWR_SENSORS twr_sensors
+/* The driving commands (twr_drive_references): command, settings and state */
+#define TWR_DRIVE twr_drive_references
+#define TWR_N_DRIVE_COMMAND 2
+#define TWR_DRIVE_SPEED 0
+#define TWR_DRIVE_YAW_RATE 1
+#define TWR_N_DRIVE_SETTINGS 6
+#define TWR_DRIVE_ACCELERATION 0
+#define TWR_DRIVE_YAW_ACCELERATION 1
+#define TWR_DRIVE_BANDWIDTH 2
+#define TWR_DRIVE_YAW_BANDWIDTH 3
+#define TWR_DRIVE_FLAT_PER_METRE 4
+#define TWR_DRIVE_H 5
+#define TWR_N_DRIVE_STATE 9
 
 /* How the runtime calls the generated functions (CasADi's convention): arrays of
  * TWR_N_ARG argument and TWR_N_RES result pointers, and no work memory (iw and w
  * NULL: regeneration refuses a function that needs more); the slot of each input
  * (arg) and output (res) of each kind of function. */
 #define TWR_N_ARG 5
-#define TWR_N_RES 2
+#define TWR_N_RES 3
 #define TWR_ARG_LUMPED_IN 0
 #define TWR_RES_LUMPED_K 0
 #define TWR_ARG_PLANT_X 0
@@ -167,6 +180,12 @@ enum { TWR_ESTIMATOR_NONE = 0, TWR_ESTIMATOR_COMPLEMENTARY = 1, TWR_ESTIMATOR_KA
 #define TWR_ARG_STEP_E 4
 #define TWR_RES_STEP_Z_NEXT 0
 #define TWR_RES_STEP_X_HAT 1
+#define TWR_ARG_DRIVE_S 0
+#define TWR_ARG_DRIVE_COMMAND 1
+#define TWR_ARG_DRIVE_SETTINGS 2
+#define TWR_RES_DRIVE_S_NEXT 0
+#define TWR_RES_DRIVE_YD 1
+#define TWR_RES_DRIVE_PHID 2
 
 /* The C loop's settings (twr_loop.h). */
 typedef struct {

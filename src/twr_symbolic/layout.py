@@ -28,10 +28,15 @@ __all__ = [
     "CALLS",
     "CONTROLLERS",
     "CONTROLLER_CONFIG",
+    "DEFAULT_DRIVE_LIMITS",
     "DEFAULT_SAMPLE_PERIOD",
     "DEFAULT_SUBSTEPS",
     "DEFAULT_V_MAX",
     "DO_NOT_EDIT",
+    "DRIVE_COMMAND",
+    "DRIVE_FUNCTION",
+    "DRIVE_SETTINGS",
+    "DRIVE_STATE",
     "ESTIMATE",
     "ESTIMATE_RECORD",
     "ESTIMATORS",
@@ -121,6 +126,26 @@ LAWS: dict[str, tuple[str, str]] = {
 }
 #: The input slot of each law's gains (manifest ``default_inputs``).
 GAIN_SLOT: dict[str, str] = {"lqr": "K", "backstepping": "c"}
+
+#: Driving commands (``twr_drive_references``): what a remote control gives each sample,
+#: a forward speed [m/s] and a yaw rate [rad/s], turned into yd and phid.
+DRIVE_FUNCTION = "twr_drive_references"
+DRIVE_COMMAND: tuple[str, ...] = ("speed", "yaw_rate")
+#: Its settings: the largest acceleration [m/s²] and yaw acceleration [rad/s²] the
+#: commands are followed with, the smoothing filters' bandwidths [rad/s], the flat
+#: output's rise per metre driven, c_θ / R [rad/m], and the sample period h [s].
+DRIVE_SETTINGS: tuple[str, ...] = (
+    "acceleration", "yaw_acceleration", "bandwidth", "yaw_bandwidth", "flat_per_metre", "h",
+)  # fmt: skip
+#: Its state: the flat output's reference, the rate-limited speed and the smoothed speed
+#: with its two derivatives; the heading's reference, the rate-limited and the smoothed
+#: yaw rate with its derivative.
+DRIVE_STATE: tuple[str, ...] = (
+    "y_d", "speed_limited", "speed", "speed_dot", "speed_ddot",
+    "phi_d", "yaw_rate_limited", "yaw_rate", "yaw_rate_dot",
+)  # fmt: skip
+#: The defaults of DRIVE_SETTINGS but the last two (the design's).
+DEFAULT_DRIVE_LIMITS: tuple[float, ...] = (0.5, 2.0, 8.0, 8.0)
 
 #: y, what the estimators read each sample: the IMU's pitch rate [rad/s] and specific
 #: force along the body's x and z [m/s²], the two motor encoders relative to the body [rad].
@@ -322,6 +347,7 @@ CALLS: dict[str, Call] = {
     "sensors": Call(("x", "xdot", "p", "mount"), ("y",)),
     "init": Call(("y", "p", "e"), ("z",)),
     "step": Call(("z", "y", "v", "p", "e"), ("z_next", "x_hat")),
+    "drive": Call(("s", "command", "settings"), ("s_next", "yd", "phid")),
 }
 N_ARG = max(len(call.inputs) for call in CALLS.values())
 N_RES = max(len(call.outputs) for call in CALLS.values())
@@ -329,7 +355,7 @@ N_RES = max(len(call.outputs) for call in CALLS.values())
 
 def runtime_calls() -> dict[str, str]:
     """Each generated function the C runtime calls, with its kind (:data:`CALLS`)."""
-    calls = {SENSORS_FUNCTION: "sensors"}
+    calls = {SENSORS_FUNCTION: "sensors", DRIVE_FUNCTION: "drive"}
     laws = [law for controller in CONTROLLERS for law in LAWS[controller]]
     for name in (*(plant_function(form) for form in PLANTS), *laws):
         of_inputs, apply = lumped_names(name)

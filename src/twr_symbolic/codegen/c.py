@@ -412,6 +412,13 @@ def layout_header(
             for name in layout.ESTIMATORS[1:]
         ),
         f"#define TWR_SENSORS {layout.SENSORS_FUNCTION}",
+        "/* The driving commands (twr_drive_references): command, settings and state */",
+        f"#define TWR_DRIVE {layout.DRIVE_FUNCTION}",
+        f"#define TWR_N_DRIVE_COMMAND {len(layout.DRIVE_COMMAND)}",
+        *indices("TWR_DRIVE_", layout.DRIVE_COMMAND),
+        f"#define TWR_N_DRIVE_SETTINGS {len(layout.DRIVE_SETTINGS)}",
+        *indices("TWR_DRIVE_", layout.DRIVE_SETTINGS),
+        f"#define TWR_N_DRIVE_STATE {len(layout.DRIVE_STATE)}",
         "",
         *calls(),
         "",

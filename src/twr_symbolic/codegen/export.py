@@ -28,6 +28,7 @@ from ..model.symbols import (
     YAW_REFERENCE,
     YAW_STATE,
 )
+from .drive import drive_function
 from .estimation import estimator_functions
 from .sx import Argument, Exported, FreeSymbolError, to_casadi
 
@@ -262,7 +263,13 @@ def yaw_flat_transform(design: ControllerDesign) -> flatness.FlatTransform:
 
 def all_functions(design: ControllerDesign) -> dict[str, Exported]:
     """Every generated function, in the order they are written out: the plants, the
-    controllers, then the sensors and the estimators (:mod:`.estimation`)."""
+    controllers, the sensors and the estimators (:mod:`.estimation`), then the driving
+    commands (:mod:`.drive`)."""
     plants = plant_functions()
     exact = plants[layout.plant_function("exact")].function
-    return {**plants, **controller_functions(design), **estimator_functions(exact)}
+    return {
+        **plants,
+        **controller_functions(design),
+        **estimator_functions(exact),
+        layout.DRIVE_FUNCTION: drive_function(),
+    }

@@ -52,7 +52,7 @@ from ..design import estimators
 from ..errors import InputError, terminate_raises
 from ..hardware import Hardware
 from ..model.mechanics import FORMS, derive
-from . import c, export, single_precision
+from . import c, drive, export, single_precision
 from .request import DesignOptions, Request, request, stale_because
 
 __all__ = ["RegenerationError", "RegenerationResult", "regenerate"]
@@ -356,6 +356,7 @@ def _defaults_header(wanted: Request, hardware: Hardware, design, estimator_cons
             "BACKSTEPPING_YAW_C": _floats(design.yaw_gains),
             **{f"{name.upper()}_E": _floats(e) for name, e in estimator_constants.items()},
             "SENSOR_MOUNT": [height, forward],
+            "DRIVE_SETTINGS": drive.drive_settings(design, hardware.sample_period),
         },
         (wanted.label, wanted.params.digest()),
         {
@@ -460,6 +461,9 @@ def _manifest(
     for estimator, e in estimator_constants.items():
         for name in layout.estimator_functions(estimator):
             defaults[name] = {"e": _floats(e)}
+    defaults[layout.DRIVE_FUNCTION] = {
+        "settings": drive.drive_settings(design, hardware.sample_period)
+    }
     linear = design.linear
     files = {
         str(p.relative_to(staging)): hashlib.sha256(p.read_bytes()).hexdigest()

@@ -7,13 +7,14 @@
 ``loop``       the CasADi engine: a whole run as one CasADi call
 ``cloop``      the plain-C engine (``runtime/c``), single runs and batches
 ``log``        robot logs: what a robot read and was driven with
+``drive``      driving commands (a speed and a yaw rate) into the laws' references
 
 It reads ``generated/`` and ``twr_symbolic.layout`` only: never SymPy, nor the model,
 design or codegen packages, so it loads fast and is what a batch worker (or, in C,
 a firmware) runs. The names of :mod:`~twr_symbolic.runtime.loop` are here too.
 """
 
-from . import artefacts, cloop, inputs, loop, sample, settings
+from . import artefacts, cloop, drive, inputs, loop, sample, settings
 from .loop import (
     CONTROLLERS,
     DEFAULT_SAMPLE_PERIOD,
@@ -57,6 +58,7 @@ __all__ = [
     "artefacts",
     "cloop",
     "controller_gains",
+    "drive",
     "estimated_inputs",
     "estimation",
     "inputs",

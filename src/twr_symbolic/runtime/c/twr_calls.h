@@ -147,4 +147,23 @@ static inline int twr_call_step(const twr_estimator_pair *pair, casadi_real *z,
   return status;
 }
 
+/* One sample of the driving commands: s <- s_next, the references yd and phid. */
+static inline int twr_call_drive(casadi_real *s, const casadi_real *command,
+                                 const casadi_real *settings, casadi_real *yd,
+                                 casadi_real *phid) {
+  casadi_real next[TWR_N_DRIVE_STATE];
+  const casadi_real *arg[TWR_N_ARG];
+  casadi_real *res[TWR_N_RES];
+  int status;
+  arg[TWR_ARG_DRIVE_S] = s;
+  arg[TWR_ARG_DRIVE_COMMAND] = command;
+  arg[TWR_ARG_DRIVE_SETTINGS] = settings;
+  res[TWR_RES_DRIVE_S_NEXT] = next;
+  res[TWR_RES_DRIVE_YD] = yd;
+  res[TWR_RES_DRIVE_PHID] = phid;
+  status = TWR_DRIVE(arg, res, NULL, NULL, 0);
+  memcpy(s, next, sizeof next);
+  return status;
+}
+
 #endif /* TWR_CALLS_H */

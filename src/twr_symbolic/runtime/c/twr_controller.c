@@ -156,3 +156,23 @@ int twr_controller_step(twr_controller *c, const twr_measurement *m, const casad
 }
 
 const casadi_real *twr_controller_estimate(const twr_controller *c) { return c->x_hat; }
+
+int twr_drive_init(twr_drive *d, const casadi_real *settings) {
+  int i;
+  if (!d || !settings) return TWR_BAD_CONFIG;
+  for (i = 0; i < TWR_N_DRIVE_SETTINGS; ++i)
+    if (!FINITE(settings[i]) || (i != TWR_DRIVE_FLAT_PER_METRE && !(settings[i] > 0)))
+      return TWR_BAD_CONFIG;
+  memset(d->s, 0, sizeof d->s);
+  memcpy(d->settings, settings, sizeof d->settings);
+  return TWR_OK;
+}
+
+int twr_drive_step(twr_drive *d, casadi_real speed, casadi_real yaw_rate, casadi_real *yd,
+                   casadi_real *phid) {
+  casadi_real command[TWR_N_DRIVE_COMMAND];
+  if (!FINITE(speed) || !FINITE(yaw_rate)) return TWR_BAD_MEASUREMENT;
+  command[TWR_DRIVE_SPEED] = speed;
+  command[TWR_DRIVE_YAW_RATE] = yaw_rate;
+  return twr_call_drive(d->s, command, d->settings, yd, phid) ? TWR_FAILED : TWR_OK;
+}

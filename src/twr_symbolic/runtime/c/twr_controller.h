@@ -104,6 +104,27 @@ int twr_controller_act(twr_controller *c, const casadi_real *x, const casadi_rea
 /* The last estimate [x_hat, gyro bias] (TWR_N_ESTIMATE values). */
 const casadi_real *twr_controller_estimate(const twr_controller *c);
 
+/* Driving commands: a remote control's forward speed [m/s] and yaw rate [rad/s] turned,
+ * once per sample, into the references yd and phid that twr_controller_step takes
+ * (each command followed at most at its acceleration, then smoothed, so that the
+ * references' derivatives are continuous). The settings (TWR_DRIVE_* order, as
+ * twr_defaults.h's TWR_DRIVE_SETTINGS gives them for the robot) are the accelerations
+ * [m/s^2, rad/s^2], the smoothing's bandwidths [rad/s], the flat output's rise per metre
+ * c_theta / R [rad/m] and the sample period [s]. */
+typedef struct {
+  casadi_real s[TWR_N_DRIVE_STATE]; /* the references' state: 0 at rest */
+  casadi_real settings[TWR_N_DRIVE_SETTINGS];
+} twr_drive;
+
+/* Copies the settings (each finite, all but flat_per_metre > 0) and starts at rest, where
+ * the robot is: TWR_OK or TWR_BAD_CONFIG. */
+int twr_drive_init(twr_drive *d, const casadi_real *settings);
+
+/* One sample: yd[TWR_N_PITCH_REFERENCE], phid[TWR_N_YAW_REFERENCE] for the commands;
+ * TWR_OK, TWR_BAD_MEASUREMENT (a command not finite: the references stay), TWR_FAILED. */
+int twr_drive_step(twr_drive *d, casadi_real speed, casadi_real yaw_rate, casadi_real *yd,
+                   casadi_real *phid);
+
 #ifdef __cplusplus
 }
 #endif

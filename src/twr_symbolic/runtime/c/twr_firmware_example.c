@@ -25,6 +25,18 @@
 #ifndef LOG
 #define LOG 0
 #endif
+/* 1: drive as a remote control says (a forward speed and a yaw rate, twr_drive_step);
+ * 0: stand still. The stand-in remote gives REMOTE_SPEED [m/s] and REMOTE_YAW_RATE
+ * [rad/s]: replace remote_read with your receiver's. */
+#ifndef DRIVE
+#define DRIVE 0
+#endif
+#ifndef REMOTE_SPEED
+#define REMOTE_SPEED 0
+#endif
+#ifndef REMOTE_YAW_RATE
+#define REMOTE_YAW_RATE 0
+#endif
 #define CONCATENATE_(a, b) a##b
 #define CONCATENATE(a, b) CONCATENATE_(a, b)
 
@@ -121,6 +133,14 @@ static void log_send(void) {
 
 /* --- the controller ------------------------------------------------------------- */
 static twr_controller controller; /* the library's memory: the application owns it */
+#if DRIVE
+static twr_drive drive; /* the references' state */
+
+static void remote_read(casadi_real *speed, casadi_real *yaw_rate) {
+  *speed = (casadi_real)REMOTE_SPEED;
+  *yaw_rate = (casadi_real)REMOTE_YAW_RATE;
+}
+#endif
 
 static int controller_init(void) {
   static const casadi_real p[TWR_N_PARAMETERS] = TWR_PARAMETERS;
@@ -138,6 +158,12 @@ static int controller_init(void) {
   config.encoder_counts = ENCODER_COUNTS;
   config.v_max = TWR_V_MAX;
   config.deadband = TWR_DEADBAND; /* make up for the driver's (the robot file's [driver]) */
+#if DRIVE
+  {
+    static const casadi_real settings[TWR_N_DRIVE_SETTINGS] = TWR_DRIVE_SETTINGS;
+    if (twr_drive_init(&drive, settings) != TWR_OK) return TWR_BAD_CONFIG;
+  }
+#endif
   return twr_controller_init(&controller, &config);
 }
 
@@ -162,13 +188,23 @@ static int controller_start(void) {
  * voltages the library returns, over the battery's, are the duty cycles. Motors off on
  * any fault. */
 void timer_interrupt(void) {
+#if DRIVE
+  casadi_real yd[TWR_N_PITCH_REFERENCE], phid[TWR_N_YAW_REFERENCE], speed, yaw_rate;
+#else
   static const casadi_real yd[TWR_N_PITCH_REFERENCE] = {0}; /* stand still */
   static const casadi_real phid[TWR_N_YAW_REFERENCE] = {0};
+#endif
   casadi_real v[TWR_N_INPUTS], battery = board_battery_voltage();
   twr_measurement m;
   int status;
   board_read(&m);
+#if DRIVE
+  remote_read(&speed, &yaw_rate);
+  status = twr_drive_step(&drive, speed, yaw_rate, yd, phid);
+  if (status == TWR_OK) status = twr_controller_step(&controller, &m, yd, phid, v);
+#else
   status = twr_controller_step(&controller, &m, yd, phid, v);
+#endif
   if ((status == TWR_OK || status == TWR_SATURATED) && battery > 0) {
     board_drive(v[TWR_INPUT_V_L] / battery, v[TWR_INPUT_V_R] / battery);
   } else {
