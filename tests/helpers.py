@@ -56,6 +56,9 @@ ESTIMATION = {
     layout.SENSORS_FUNCTION,
     *(name for e in layout.ESTIMATORS[1:] for name in layout.estimator_functions(e)),
 }
+#: The generated functions with no symbolic source of their own: checked against
+#: their own references (test_estimation.py, test_estimators.py, test_drive.py).
+OWN_REFERENCES = ESTIMATION | {layout.DRIVE_FUNCTION}
 
 
 def _estimation_slot(function, slot: str, size: int, rng, params, n: int) -> np.ndarray | None:

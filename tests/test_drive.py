@@ -54,6 +54,13 @@ def test_the_references_respect_the_limits_and_are_each_others_derivatives():
     assert yd[-1, 1] == pytest.approx(k * 1.0, rel=1e-6) and phid[-1, 1] == pytest.approx(2.0)
 
 
+def test_the_c_and_casadi_references_agree():
+    commands = _commands(3000, 0.4, -0.7)
+    casadi, c = (runtime.drive.references(commands, backend=b) for b in generated.BACKENDS)
+    for ours, theirs in zip(c, casadi):
+        np.testing.assert_allclose(ours, theirs, rtol=1e-12, atol=1e-12)
+
+
 def test_bad_commands_and_limits_are_refused():
     with pytest.raises(SettingsError, match=r"commands must be \(n, 2\)"):
         runtime.drive.references(np.zeros((5, 3)))

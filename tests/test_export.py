@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import sympy as sp
 from helpers import (
-    ESTIMATION,
+    OWN_REFERENCES,
     composite_inputs,
     evaluate_many,
     evaluate_sympy,
@@ -29,8 +29,8 @@ CONTRACT_FUNCTIONS = {
 @pytest.fixture(scope="module")
 def functions(paper_design):
     everything = export.all_functions(paper_design)
-    assert ESTIMATION <= set(everything)
-    return {name: f for name, f in everything.items() if name not in ESTIMATION}
+    assert OWN_REFERENCES <= set(everything)
+    return {name: f for name, f in everything.items() if name not in OWN_REFERENCES}
 
 
 def test_every_spec_function_is_exported_with_its_signature(functions, symbolic_sources):

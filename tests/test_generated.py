@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 import sympy as sp
 from helpers import (
-    ESTIMATION,
+    OWN_REFERENCES,
     composite_inputs,
     evaluate_many,
     evaluate_sympy,
@@ -48,8 +48,8 @@ _snapshot = tree  # every file with its bytes
 def test_artefacts_are_found_and_listed(manifest):
     assert generated.artefacts() == COMMITTED  # the editable install maps the package data here
     assert generated.names() == list(manifest["functions"])
-    # + lumped pairs (4 plants, 4 laws), the sensors and 3 estimator pairs
-    assert len(manifest["functions"]) == 13 + 4 * 2 + 4 * 2 + 1 + 3 * 2
+    # + lumped pairs (4 plants, 4 laws), the sensors, 3 estimator pairs, the driving commands
+    assert len(manifest["functions"]) == 13 + 4 * 2 + 4 * 2 + 1 + 3 * 2 + 1
     for name in manifest["functions"]:
         assert (COMMITTED / "casadi" / f"{name}.casadi").is_file()
 
@@ -62,8 +62,8 @@ def test_every_backend_agrees_with_sympy(symbolic_sources, manifest, paper_param
     """
     sources = set()
     for name in manifest["functions"]:
-        if name in ESTIMATION:
-            continue  # against their own references in test_estimation.py
+        if name in OWN_REFERENCES:
+            continue  # against their own references (test_estimation.py, test_drive.py)
         if name in {layout.lumped_source(n) for n in manifest["functions"]}:
             sources.add(name)
             continue
