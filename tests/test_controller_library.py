@@ -231,3 +231,32 @@ def test_the_deadband_compensation_gives_the_driver_what_makes_it_apply_the_laws
     status, v = made_up.act(np.array([0.0, 0.5, 0.0, 0.0, 0.0, 0.0]), yd, phid)
     assert status == STATUS["saturated"] and np.abs(v).max() == v_max
     assert Controller(library, changed={"deadband": 1.0}).status == STATUS["bad_config"]
+
+
+def test_the_librarys_driving_commands_are_the_generated_ones_and_refuse_what_is_not(library):
+    """twr_drive_step gives runtime.drive.references' yd and phid bit for bit (the same
+    generated function, double build); settings that are not numbers, or a limit of 0,
+    are a bad configuration, a command that is not a number a bad measurement."""
+    lib = library
+    lib.twr_drive_init.argtypes = [ctypes.c_void_p, _real_p]
+    lib.twr_drive_step.argtypes = [ctypes.c_void_p, ctypes.c_double, ctypes.c_double,
+                                   _real_p, _real_p]  # fmt: skip
+    record = ctypes.create_string_buffer(1 << 12)
+    settings = runtime.drive.settings()
+    for bad in (math.nan, 0.0):
+        wrong = settings.copy()
+        wrong[layout.DRIVE_SETTINGS.index("acceleration")] = bad
+        assert lib.twr_drive_init(record, pointer(wrong)) == STATUS["bad_config"]
+    assert lib.twr_drive_init(record, pointer(settings)) == STATUS["ok"]
+    n = 500
+    commands = np.column_stack([np.linspace(0, 0.4, n), np.full(n, -0.3)])
+    yd, phid = runtime.drive.references(commands, settings)
+    row, yaw = np.zeros(len(layout.PITCH_REFERENCE)), np.zeros(len(layout.YAW_REFERENCE))
+    for k, (speed, yaw_rate) in enumerate(commands):
+        assert lib.twr_drive_step(record, speed, yaw_rate, pointer(row), pointer(yaw)) == 0
+        np.testing.assert_array_equal(row, yd[k])
+        np.testing.assert_array_equal(yaw, phid[k])
+    assert (
+        lib.twr_drive_step(record, math.nan, 0.0, pointer(row), pointer(yaw))
+        == (STATUS["bad_measurement"])
+    )
