@@ -22,17 +22,19 @@ def pytest_collection_modifyitems(config, items):
     that fixture (a fit, a study, a build) is made once, not once per worker. The slow
     tests are handed out first (the tests of one group together, in their order), so
     that no worker is left with a long test at the end while the other waits."""
-    units: dict[str, tuple[int, bool]] = {}
-    unit_of = {item.nodeid: _shared_group(item) or item.nodeid for item in items}
+    groups = {item.nodeid: _shared_group(item) for item in items}
+    unit_of = {nodeid: group or nodeid for nodeid, group in groups.items()}
+    first: dict[str, int] = {}
+    slow: set[str] = set()
     for position, item in enumerate(items):
-        first, slow = units.get(unit_of[item.nodeid], (position, False))
-        units[unit_of[item.nodeid]] = first, slow or item.get_closest_marker("slow") is not None
-    first_slow = {unit: (not slow, first) for unit, (first, slow) in units.items()}
-    items.sort(key=lambda item: first_slow[unit_of[item.nodeid]])
+        unit = unit_of[item.nodeid]
+        first.setdefault(unit, position)
+        if item.get_closest_marker("slow"):
+            slow.add(unit)
+    items.sort(key=lambda item: (unit_of[item.nodeid] not in slow, first[unit_of[item.nodeid]]))
     for item in items:
-        group = _shared_group(item)
-        if group:
-            item.add_marker(pytest.mark.xdist_group(group))
+        if groups[item.nodeid]:
+            item.add_marker(pytest.mark.xdist_group(groups[item.nodeid]))
 
 
 def _shared_group(item) -> str | None:

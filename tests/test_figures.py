@@ -58,6 +58,7 @@ def test_the_flat_output_is_labelled_with_its_definition():
     assert figures.flat_output_label([1.0, -0.25, 0.0, 0.01]) == (
         "flat output y = θ − 0.25 ψ + 0.01 ψ̇ [rad]"
     )
+    assert figures.flat_output_label([-1.0, 2.0, 0.0, 0.0]) == "flat output y = −θ + 2 ψ [rad]"
     assert figures.flat_output_label(None) == "flat output y = c·x [rad]"
 
 

@@ -423,20 +423,26 @@ def test_the_whole_closed_loop_on_an_emulated_cortex_m4f_is_the_hosts_float_buil
     assert np.all(deviation <= tolerance), deviation
 
 
+def _example_log(tmp_path: Path, *flags: str) -> tuple[str, str]:
+    """The log the example firmware (LOG=1, with ``flags``) sends on the simulated board:
+    from its host float build and from its image on the emulated target."""
+    require_program("qemu-system-arm", ARM_INSTALL)
+    example = runtime_sources() / "twr_firmware_example.c"
+    flags = ["-DLOG=1", *flags, '-DBOARD="simulated_board.h"', "-DTWR_MATH(name)=twr_##name##f",
+             "-include", "portable_math.h"]  # fmt: skip
+    extra = [runtime_sources() / name for name in ("twr_log.c", "twr_sample.c")]
+    host, image = _programs(tmp_path, example, [*extra, C_TESTS / "portable_math.c"],
+                            flags=flags)  # fmt: skip
+    return _output(host), _output(image, emulated=True)
+
+
 @pytest.mark.slow
 def test_the_firmware_example_writes_a_log_that_identify_fits(tmp_path):
     """The example firmware with its log (LOG=1) on a simulated board (the design robot
     released from a 0.2 rad tilt, ideal sensors), on the host in float and as an image
     for the emulated target: both send the same log over their serial line, it reads as
     a log, and the fit from a guess with the pitch inertia 30 % off finds it again."""
-    require_program("qemu-system-arm", ARM_INSTALL)
-    example = runtime_sources() / "twr_firmware_example.c"
-    flags = ["-DLOG=1", '-DBOARD="simulated_board.h"', "-DTWR_MATH(name)=twr_##name##f",
-             "-include", "portable_math.h"]  # fmt: skip
-    extra = [runtime_sources() / name for name in ("twr_log.c", "twr_sample.c")]
-    host, image = _programs(tmp_path, example, [*extra, C_TESTS / "portable_math.c"],
-                            flags=flags)  # fmt: skip
-    on_host, on_target = _output(host), _output(image, emulated=True)
+    on_host, on_target = _example_log(tmp_path)
     assert on_target == on_host
     path = tmp_path / "firmware.csv"
     path.write_text(on_target)
@@ -452,19 +458,14 @@ def test_the_firmware_example_writes_a_log_that_identify_fits(tmp_path):
     assert abs(result.estimate[0] / robot.J_psi - 1) < 0.005
 
 
+@pytest.mark.slow
 def test_the_firmware_example_drives_as_its_remote_says_on_the_emulated_target(tmp_path):
     """DRIVE=1 with the stand-in remote at 0.2 m/s and 0.5 rad/s: the emulated target's
     log is the host's float build's, and over its last second the wheels roll at the
     speed (the mean of the encoders) and turn at the yaw rate (their difference)."""
-    require_program("qemu-system-arm", ARM_INSTALL)
-    example = runtime_sources() / "twr_firmware_example.c"
-    flags = ["-DLOG=1", "-DDRIVE=1", "-DREMOTE_SPEED=0.2", "-DREMOTE_YAW_RATE=0.5",
-             '-DBOARD="simulated_board.h"', "-DBOARD_SAMPLES=4000",
-             "-DTWR_MATH(name)=twr_##name##f", "-include", "portable_math.h"]  # fmt: skip
-    extra = [runtime_sources() / name for name in ("twr_log.c", "twr_sample.c")]
-    host, image = _programs(tmp_path, example, [*extra, C_TESTS / "portable_math.c"],
-                            flags=flags)  # fmt: skip
-    on_host, on_target = _output(host), _output(image, emulated=True)
+    on_host, on_target = _example_log(
+        tmp_path, "-DDRIVE=1", "-DREMOTE_SPEED=0.2", "-DREMOTE_YAW_RATE=0.5", "-DBOARD_SAMPLES=4000"
+    )
     assert on_target == on_host
     path = tmp_path / "driving.csv"
     path.write_text(on_target)

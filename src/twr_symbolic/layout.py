@@ -35,6 +35,7 @@ __all__ = [
     "DO_NOT_EDIT",
     "DRIVE_COMMAND",
     "DRIVE_FUNCTION",
+    "DRIVE_LIMITS",
     "DRIVE_SETTINGS",
     "DRIVE_STATE",
     "ESTIMATE",
@@ -134,9 +135,8 @@ DRIVE_COMMAND: tuple[str, ...] = ("speed", "yaw_rate")
 #: Its settings: the largest acceleration [m/s²] and yaw acceleration [rad/s²] the
 #: commands are followed with, the smoothing filters' bandwidths [rad/s], the flat
 #: output's rise per metre driven, c_θ / R [rad/m], and the sample period h [s].
-DRIVE_SETTINGS: tuple[str, ...] = (
-    "acceleration", "yaw_acceleration", "bandwidth", "yaw_bandwidth", "flat_per_metre", "h",
-)  # fmt: skip
+DRIVE_LIMITS: tuple[str, ...] = ("acceleration", "yaw_acceleration", "bandwidth", "yaw_bandwidth")
+DRIVE_SETTINGS: tuple[str, ...] = (*DRIVE_LIMITS, "flat_per_metre", "h")
 #: Its state: the flat output's reference, the rate-limited speed and the smoothed speed
 #: with its two derivatives; the heading's reference, the rate-limited and the smoothed
 #: yaw rate with its derivative.
@@ -144,8 +144,9 @@ DRIVE_STATE: tuple[str, ...] = (
     "y_d", "speed_limited", "speed", "speed_dot", "speed_ddot",
     "phi_d", "yaw_rate_limited", "yaw_rate", "yaw_rate_dot",
 )  # fmt: skip
-#: The defaults of DRIVE_SETTINGS but the last two (the design's).
+#: The defaults of DRIVE_LIMITS (the other settings are the design's).
 DEFAULT_DRIVE_LIMITS: tuple[float, ...] = (0.5, 2.0, 8.0, 8.0)
+assert len(DEFAULT_DRIVE_LIMITS) == len(DRIVE_LIMITS)
 
 #: y, what the estimators read each sample: the IMU's pitch rate [rad/s] and specific
 #: force along the body's x and z [m/s²], the two motor encoders relative to the body [rad].

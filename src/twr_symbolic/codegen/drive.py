@@ -23,7 +23,7 @@ from __future__ import annotations
 import casadi as ca
 
 from .. import layout
-from .sx import Exported
+from .sx import Exported, named_column
 
 __all__ = ["drive_function", "drive_settings"]
 
@@ -36,18 +36,13 @@ def drive_settings(design, sample_period: float) -> list[float]:
     return [*layout.DEFAULT_DRIVE_LIMITS, c_theta / design.params.R, float(sample_period)]
 
 
-def _named(names) -> ca.SX:
-    return ca.vertcat(*(ca.SX.sym(name) for name in names))
-
-
 def drive_function() -> Exported:
     """``twr_drive_references``: one sample of the driving commands' references."""
-    s = _named(layout.DRIVE_STATE)
-    command = _named(layout.DRIVE_COMMAND)
-    settings = _named(layout.DRIVE_SETTINGS)
+    s = named_column(layout.DRIVE_STATE)
+    command = named_column(layout.DRIVE_COMMAND)
+    settings = named_column(layout.DRIVE_SETTINGS)
     get = dict(zip(layout.DRIVE_SETTINGS, ca.vertsplit(settings)))
-    a, alpha, w, w_yaw = (get[k] for k in ("acceleration", "yaw_acceleration", "bandwidth",
-                                           "yaw_bandwidth"))  # fmt: skip
+    a, alpha, w, w_yaw = (get[name] for name in layout.DRIVE_LIMITS)
     k, h = get["flat_per_metre"], get["h"]
     x = dict(zip(layout.DRIVE_STATE, ca.vertsplit(s)))
 

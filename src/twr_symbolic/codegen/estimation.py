@@ -25,7 +25,7 @@ from .. import layout
 from ..design import estimators
 from ..model import mechanics, sensors
 from ..model.symbols import INPUTS, STATE, SYMBOLS
-from .sx import Argument, Exported, to_casadi
+from .sx import Argument, Exported, named_column, to_casadi
 
 __all__ = ["estimator_functions", "sensor_function"]
 
@@ -163,7 +163,9 @@ def _ekf(plant: ca.Function, sensor: ca.Function, kalman_init: ca.Function) -> d
     slices = layout.estimator_constant_slices("ekf")
     size = max(part.stop for part, _ in slices.values())
     z = ca.SX.sym("z", _N_Z + _LOWER.nnz())
-    y, v, p = (_named(names) for names in (layout.MEASUREMENTS, layout.INPUTS, layout.PARAMETERS))
+    y, v, p = (
+        named_column(names) for names in (layout.MEASUREMENTS, layout.INPUTS, layout.PARAMETERS)
+    )
     e = ca.SX.sym("e", size)
 
     def constant(name):
@@ -240,11 +242,6 @@ def _ekf(plant: ca.Function, sensor: ca.Function, kalman_init: ca.Function) -> d
             f"with the process-measurement cross-covariance N; {e_doc}",
         ),
     }
-
-
-def _named(names) -> ca.SX:
-    """A column of SX symbols named as the layout names its entries (the loader checks)."""
-    return ca.vertcat(*(ca.SX.sym(name) for name in names))
 
 
 def estimator_functions(plant_exact: ca.Function) -> dict[str, Exported]:

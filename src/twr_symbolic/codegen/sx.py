@@ -16,7 +16,7 @@ from typing import NamedTuple
 import casadi as ca
 import sympy as sp
 
-__all__ = ["Argument", "Exported", "FreeSymbolError", "convert", "to_casadi"]
+__all__ = ["Argument", "Exported", "FreeSymbolError", "convert", "named_column", "to_casadi"]
 
 _FUNCTIONS = {
     sp.sin: ca.sin,
@@ -42,6 +42,11 @@ class Argument:
     name: str
     entries: tuple
     doc: str = ""
+
+
+def named_column(names) -> ca.SX:
+    """A column of SX symbols named as the layout names its entries (the loader checks)."""
+    return ca.vertcat(*(ca.SX.sym(name) for name in names))
 
 
 def convert(expr: sp.Expr, env: dict) -> ca.SX:

@@ -24,9 +24,9 @@ def settings(directory=None, **limits: float) -> np.ndarray:
     recorded = artefacts.manifest(directory)["default_inputs"][layout.DRIVE_FUNCTION]
     values = np.array(recorded["settings"], dtype=float)
     for name, value in limits.items():
-        if name not in layout.DRIVE_SETTINGS[:4]:
+        if name not in layout.DRIVE_LIMITS:
             raise SettingsError(
-                f"unknown driving limit {name!r} (known: {', '.join(layout.DRIVE_SETTINGS[:4])})"
+                f"unknown driving limit {name!r} (known: {', '.join(layout.DRIVE_LIMITS)})"
             )
         if not (np.isfinite(value) and value > 0):
             raise SettingsError(f"driving limit {name} must be finite and > 0, got {value!r}")

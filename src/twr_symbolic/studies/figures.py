@@ -53,16 +53,14 @@ def flat_output_label(flat: Sequence[float] | None) -> str:
     coefficients c (:func:`twr_symbolic.studies.scenarios.flat_coefficients`) if given."""
     if flat is None:
         return _FLAT
-    terms = [
-        (("" if abs(c - 1) < 5e-4 else f"{c:.3g} ") + symbol, c)
-        for c, symbol in zip(flat, _SYMBOLS)
-        if abs(c) > 1e-9
-    ]
-    text = " ".join(
-        (("− " if c < 0 else "+ ") if i else ("−" if c < 0 else "")) + term.lstrip("-")
-        for i, (term, c) in enumerate(terms)
-    )
-    return f"flat output y = {text} [rad]"
+    terms: list[str] = []
+    for c, symbol in zip(flat, _SYMBOLS):
+        if abs(c) <= 1e-9:
+            continue
+        sign = ("− " if c < 0 else "+ ") if terms else ("−" if c < 0 else "")
+        size = "" if abs(abs(c) - 1) < 5e-4 else f"{abs(c):.3g} "
+        terms.append(sign + size + symbol)
+    return f"flat output y = {' '.join(terms)} [rad]"
 
 
 def file_name(result: scenarios.Result, *extra) -> str:
