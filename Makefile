@@ -43,11 +43,16 @@ model: $(STAMP)
 demo: model
 	$(TWR) demo --generated $(GENERATED) --out $(BUILD)/demo
 
-# Refresh the copies of the demo figures the README shows.
+# Refresh the copies of the demo and analysis figures the README shows.
 docs-figures: demo
 	mkdir -p docs/figures
 	cp $(BUILD)/demo/balance.png $(BUILD)/demo/sine.png $(BUILD)/demo/yaw_ramp.png \
 	  $(BUILD)/demo/xy.png docs/figures/
+	rm -rf $(BUILD)/analysis
+	$(TWR) analyze --generated $(GENERATED) --controller backstepping --estimator kalman \
+	  --plot $(BUILD)/analysis > /dev/null
+	cp $(BUILD)/analysis/nyquist_backstepping_kalman_*.png \
+	  docs/figures/nyquist_backstepping_kalman.png
 
 # Derive, design and write the generated folder (CasADi functions, C, manifest) for
 # PARAMS (else the robot it holds), atomically: on any failure it stays as it was.

@@ -53,7 +53,7 @@ import numpy as np
 from IPython.display import Image, Markdown, display
 
 from twr_symbolic import generated, parameters, runtime
-from twr_symbolic.studies import demo, robots, robustness, scenarios
+from twr_symbolic.studies import analysis, demo, robots, robustness, scenarios
 from twr_symbolic.studies.robustness import RobustnessSettings
 
 
@@ -230,6 +230,24 @@ for c, k in K.items():
         f"{c:<13} stable {span}, phase margin {margins[c]['phase']:.0f}° "
         f"at ω = {margins[c]['omega']:.1f} rad/s"
     )
+
+# %% [markdown]
+# The same margins in the loop as the robot runs it, as `twr-symbolic analyze` gives them
+# (`twr_symbolic.studies.analysis`): sampled at h with the voltage held, broken at u1 with
+# the yaw loop closed; then with the study's one sample of delay, which costs
+# ω h of phase at the crossover ω.
+
+# %%
+for delay in (0, settings.delay):
+    sampled = analysis.analyze(delay=delay)
+    for c in K:
+        m = sampled.controllers[c].margins["pitch"]
+        upper = "∞" if m.gain_upper is None else f"{m.gain_upper:.3g}"
+        print(
+            f"{c:<13} delay {delay}: gain ×{m.gain_lower:.3g} … ×{upper}, phase margin "
+            f"{m.phase:.1f}° at {2 * np.pi * m.crossover:.1f} rad/s, delay margin "
+            f"{1e3 * m.delay:.3g} ms"
+        )
 
 # %% [markdown]
 # Which parameters push backstepping over the edge: the correlation of each factor u

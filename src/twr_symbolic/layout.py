@@ -62,6 +62,7 @@ __all__ = [
     "MEASUREMENTS",
     "MEASUREMENT_RECORD",
     "MEASUREMENT_UNITS",
+    "MIXING",
     "MOUNT",
     "NOISE",
     "N_ARG",
@@ -104,6 +105,8 @@ INPUTS: tuple[str, ...] = ("v_l", "v_r")
 #: u = [u1, u2], what the pitch and the yaw law give; mixed into v_l = (u1 − u2)/2 and
 #: v_r = (u1 + u2)/2.
 LAW_OUTPUTS: tuple[str, ...] = ("u1", "u2")
+#: v = MIXING · u, the mixing of the laws' outputs into the motors' voltages.
+MIXING: tuple[tuple[float, float], tuple[float, float]] = ((0.5, -0.5), (0.5, 0.5))
 #: The pitch / drive subsystem (driven by u1) and the yaw subsystem (driven by u2).
 PITCH_STATE: tuple[str, ...] = STATE[:4]
 YAW_STATE: tuple[str, ...] = STATE[4:]

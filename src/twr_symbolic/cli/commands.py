@@ -19,6 +19,7 @@ from pathlib import Path
 from .. import hardware, outputs, parameters
 from ..errors import InputError, NotConverged, SettingsError, number_setting
 from ..layout import (
+    CONTROLLERS,
     MAX_SAMPLES,
     STATE,
     default_folder,
@@ -344,6 +345,29 @@ def _robustness(args: argparse.Namespace) -> None:
         print(robustness.markdown(result), end="")
 
 
+def _analyze(args: argparse.Namespace) -> None:
+    from ..studies import analysis
+
+    runtime.Sensors(delay=args.delay)  # checked before a regeneration
+    if args.plot is not None:
+        _require_matplotlib()
+        outputs.check_folder(args.plot)
+    folder = _folder(args)
+    controllers = CONTROLLERS if args.controller == "both" else (args.controller,)
+    result = analysis.analyze(controllers, args.estimator, args.delay, args.form, folder)
+    if args.plot is not None:
+        from ..studies.analysis import figures
+
+        for path in figures.figures(result, args.plot):
+            print(f"analyze: wrote {path}", file=sys.stderr)
+    if args.json:
+        print(outputs.to_json({**result.to_json(), "artefacts": artefacts.provenance(folder)},
+                              indent=2))  # fmt: skip
+    else:
+        print(analysis.to_text(result), end="")
+    _warn(result.warnings())
+
+
 def _mjcf(args: argparse.Namespace) -> None:
     from ..physics.mjcf import mjcf
 
@@ -386,4 +410,5 @@ COMMANDS = {
     "robustness": _robustness,
     "mjcf": _mjcf,
     "identify": _identify,
+    "analyze": _analyze,
 }

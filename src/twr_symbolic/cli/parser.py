@@ -151,16 +151,17 @@ def build() -> argparse.ArgumentParser:
     )  # fmt: skip
     loop.add_argument(
         "--delay", type=int, default=None, metavar="SAMPLES",
-        help=f"samples between measuring and acting, below {MAX_DELAY} and the run's length "
-        f"(default: 0, robustness {study.delay})",
+        help=f"samples between measuring and acting, 0 … {MAX_DELAY - 1} (default: 0, "
+        f"robustness {study.delay}; below the run's length)",
     )  # fmt: skip
     imu = SensorSettings()  # the simulated sensors' defaults, in one place
-    loop.add_argument(
-        "--estimator", choices=ESTIMATORS, default="none",
+    estimator_option = dict(
+        choices=ESTIMATORS, default="none",
         help="what the controllers read: the true state (none), or the estimate of a "
         "complementary, Kalman or extended Kalman filter from the simulated IMU and "
         "encoders (default: none)",
     )  # fmt: skip
+    loop.add_argument("--estimator", **estimator_option)
     loop.add_argument(
         "--gyro-noise-density", type=float, default=None, metavar="RAD_PER_S_SQRT_HZ",
         help="with an estimator: the gyro's rate noise density [rad/s/√Hz] "
@@ -187,10 +188,11 @@ def build() -> argparse.ArgumentParser:
         help="with an estimator: the IMU's height above the axle, in [0, H] [m] "
         "(default: the robot's, else the body's centre of mass, L)",
     )  # fmt: skip
-    loop.add_argument(
-        "--plot", type=Path, default=None, metavar="DIR",
+    plot_option = dict(
+        type=Path, default=None, metavar="DIR",
         help="write the figures into DIR (PNG; needs matplotlib; default: none)",
     )  # fmt: skip
+    loop.add_argument("--plot", **plot_option)
     loop.add_argument("--json", action="store_true", help="print one JSON object instead of text")
 
     rep = commands.add_parser(
@@ -334,6 +336,26 @@ def build() -> argparse.ArgumentParser:
         "--threads", type=int, default=None, metavar="N",
         help="worker threads (default: one per core; the result does not depend on it)",
     )  # fmt: skip
+    ana = commands.add_parser(
+        "analyze", parents=[robot, folder],
+        help="stability margins and frequency responses of the sampled loop, each controller",
+    )  # fmt: skip
+    ana.add_argument(
+        "--controller", choices=(*CONTROLLERS, "both"), default="both",
+        help="the control laws (default: both)",
+    )  # fmt: skip
+    ana.add_argument("--estimator", **estimator_option)
+    ana.add_argument(
+        "--delay", type=int, default=0, metavar="SAMPLES",
+        help=f"samples between measuring and acting, 0 … {MAX_DELAY - 1} (default: 0)",
+    )  # fmt: skip
+    ana.add_argument(
+        "--form", choices=PLANTS, default="exact",
+        help="the generated plant form linearized at rest (default: exact)",
+    )  # fmt: skip
+    ana.add_argument("--plot", **plot_option)
+    ana.add_argument("--json", action="store_true", help="print one JSON object instead of text")
+
     model = commands.add_parser(
         "mjcf", parents=[robot],
         help="write the robot as a MuJoCo model (MJCF): free body, hinged wheels, motors",

@@ -1,9 +1,10 @@
-"""Studies over closed-loop runs: scenarios, metrics, robustness, estimation, the demo.
+"""Studies over closed-loop runs: scenarios, metrics, robustness, estimation, margins, the demo.
 
 ``scenarios``   the paper's scenarios, region of attraction, equal-peak tuning
 ``metrics``     settling time, errors, voltages
 ``robustness``  Monte Carlo over plant mismatch and sensors, both controllers
 ``estimation``  what estimating the state costs, estimator by estimator
+``analysis``    the sampled loop's margins and frequency responses, controller by controller
 ``robots``      which robot a run's controllers and plant are, in every output
 ``figures``     the figure of a run
 ``demo``        ``make demo``: the table and the figures
