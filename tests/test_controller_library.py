@@ -260,3 +260,48 @@ def test_the_librarys_driving_commands_are_the_generated_ones_and_refuse_what_is
         lib.twr_drive_step(record, math.nan, 0.0, pointer(row), pointer(yaw))
         == (STATUS["bad_measurement"])
     )
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("estimator", ["kalman", "ekf", "complementary"])
+def test_a_rebase_moves_the_origin_by_whole_turns_and_leaves_the_voltages(library, estimator):
+    """Driving at 0.4 m/s for 6 s (about 10 wheel turns), turning: the library rebased
+    every sample (twr_drive_rebase, the references from its own drive) gives the
+    voltages of the library never rebased (the generated references), to 1e-9 V; its
+    origin moved by whole turns, each once the wheels were TWR_REBASE_TURNS from it."""
+    lib = library
+    lib.twr_drive_init.argtypes = [ctypes.c_void_p, _real_p]
+    lib.twr_drive_step.argtypes = [ctypes.c_void_p, ctypes.c_double, ctypes.c_double,
+                                   _real_p, _real_p]  # fmt: skip
+    lib.twr_drive_rebase.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
+    lib.twr_drive_rebase.restype = ctypes.c_long
+    n = 6000
+    controller = "lqr" if estimator == "complementary" else "backstepping"
+    commands = np.column_stack([np.full(n, 0.4), np.full(n, 0.3)])
+    yd, phid = runtime.drive.references(commands)
+    settings = runtime.LoopSettings(
+        controller=controller, estimator=estimator, sensors=runtime.Sensors(seed=3)
+    )
+    run = cloop.run(np.zeros(6), yd, phid, settings, generated.robot(),
+                    runtime.controller_gains(controller))  # fmt: skip
+    assert run.status == "ok"
+    start, rows = loop_readings(run, settings, n)
+    plain, moved = Controller(library, estimator, controller), Controller(library, estimator,
+                                                                           controller)  # fmt: skip
+    assert plain.start(*start) == 0 and moved.start(*start) == 0
+    drive = ctypes.create_string_buffer(1 << 12)
+    assert lib.twr_drive_init(drive, pointer(runtime.drive.settings())) == 0
+    row, yaw = np.zeros(len(layout.PITCH_REFERENCE)), np.zeros(len(layout.YAW_REFERENCE))
+    turns, apart = [], []
+    for i, (counts, imu) in enumerate(rows):
+        _, v = plain.step(counts, imu, yd[i], phid[i])
+        turns.append(lib.twr_drive_rebase(drive, moved.record))
+        assert lib.twr_drive_step(drive, *commands[i], pointer(row), pointer(yaw)) == 0
+        _, w = moved.step(counts, imu, row, yaw)
+        apart.append(np.abs(v - w).max())
+    moves = [(i, k) for i, k in enumerate(turns) if k]
+    assert len(moves) >= 4 and all(k == layout.REBASE_TURNS for _, k in moves), moves
+    # The wheels roll about 0.4 / R rad/s: a move every REBASE_TURNS turns.
+    period = layout.REBASE_TURNS * 2 * np.pi * generated.robot().R / 0.4 / H
+    assert np.diff([i for i, _ in moves]).mean() == pytest.approx(period, rel=0.1)
+    assert max(apart) < 1e-9, max(apart)

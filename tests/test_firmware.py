@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 from helpers import ARM_INSTALL, loop_readings, require_program, shared_folder
 
-from twr_symbolic import firmware, generated, log_format
+from twr_symbolic import firmware, generated, layout, log_format
 from twr_symbolic.identification import identify
 from twr_symbolic.runtime import log as logs
 from twr_symbolic.runtime.cloop import library_sources, runtime_sources
@@ -170,7 +170,7 @@ def _replay_data(n: int) -> str:
     backstepping, released upright but moving), as C initializers; exact (hexadecimal)
     literals. Upright at rest the initial tilt, atan2(−0, g) = 0, is exact in every C
     library (newlib's and glibc's atan2f may differ by an ulp elsewhere)."""
-    from twr_symbolic import layout, runtime
+    from twr_symbolic import runtime
     from twr_symbolic.runtime import cloop
 
     settings = runtime.LoopSettings(
@@ -302,11 +302,45 @@ def test_a_float_build_reads_a_counter_at_a_hundred_million_as_one_at_zero(tmp_p
     assert np.abs(single - double).max() < 1e-3
 
 
+def _long_drive(tmp_path, real: str, counts: int, rebase: bool):
+    """tests/c/long_drive.c's voltages (every 1000th sample) and the whole turns moved: a
+    robot rolling at 0.5 m/s for ``counts`` encoder counts."""
+    flags = [f"-DDRIVE_COUNTS={counts}L", f"-DREBASE={int(rebase)}"]
+    host, _ = _programs(tmp_path, "long_drive.c", real=real, image=False, program_flags=flags)
+    return subprocess.Popen([str(host)], stdout=subprocess.PIPE, text=True)
+
+
+def _drive_output(process) -> tuple[np.ndarray, int]:
+    out, _ = process.communicate(timeout=600)
+    assert process.returncode == 0, process.returncode
+    *rows, last = out.splitlines()
+    voltages = np.array([[float(word) for word in row.split()[1:]] for row in rows])
+    return voltages, int(last.split()[1])
+
+
+@pytest.mark.slow
+def test_a_float_build_driven_for_a_hundred_million_counts_stays_with_the_double_build(tmp_path):
+    """10^8 counts (277 776 wheel turns of 360, 70 km at 0.5 m/s: 1.3 * 10^8 samples) of
+    the Kalman filter and backstepping, the origin rebased by whole turns with the
+    references: the float build's voltages stay within 1e-3 V of the double build's over
+    the whole drive. Never rebased, a float build is 0.1 V off within 10^6 counts."""
+    far = 100_000_002
+    runs = [_long_drive(tmp_path, real, far, True) for real in ("float", "double")]
+    (single, turns), (double, turns_double) = (_drive_output(run) for run in runs)
+    assert turns == turns_double
+    assert 0 <= far / 360 - turns < layout.REBASE_TURNS + 1  # the wheels near the origin
+    assert len(single) == len(double) == (far // 3 * 4 + 999) // 1000
+    assert np.abs(single - double).max() < 1e-3
+    stale = [_long_drive(tmp_path, real, 1_000_002, False) for real in ("float", "double")]
+    (single, _), (double, _) = (_drive_output(run) for run in stale)
+    assert np.abs(single - double).max() > 0.1
+
+
 def _closed_loop_data(n: int, x0, encoder_counts: int, directory=None) -> str:
     """A backstepping robot on the Kalman filter with the default (noisy, biased)
     sensors: the design (of ``directory``), the robot and the noise rows, as exact C
     initializers."""
-    from twr_symbolic import layout, runtime
+    from twr_symbolic import runtime
     from twr_symbolic.runtime import loop
 
     robot = generated.hardware(directory)  # the loop at the robot's period, supply, driver

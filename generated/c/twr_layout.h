@@ -67,6 +67,7 @@
 #define TWR_FALL_ANGLE ((casadi_real)1.5707963267948966)
 #define TWR_TWO_PI ((casadi_real)6.283185307179586)
 #define TWR_MAX_DELAY 64
+#define TWR_REBASE_TURNS 2L
 
 /* y = [gyro_y, acc_x, acc_z, enc_l, enc_r], what the estimators read */
 #define TWR_N_MEASUREMENTS 5
@@ -146,6 +147,15 @@ enum { TWR_ESTIMATOR_NONE = 0, TWR_ESTIMATOR_COMPLEMENTARY = 1, TWR_ESTIMATOR_KA
 #define TWR_DRIVE_YAW_BANDWIDTH 3
 #define TWR_DRIVE_FLAT_PER_METRE 4
 #define TWR_DRIVE_H 5
+#define TWR_DRIVE_STATE_Y_D 0
+#define TWR_DRIVE_STATE_SPEED_LIMITED 1
+#define TWR_DRIVE_STATE_SPEED 2
+#define TWR_DRIVE_STATE_SPEED_DOT 3
+#define TWR_DRIVE_STATE_SPEED_DDOT 4
+#define TWR_DRIVE_STATE_PHI_D 5
+#define TWR_DRIVE_STATE_YAW_RATE_LIMITED 6
+#define TWR_DRIVE_STATE_YAW_RATE 7
+#define TWR_DRIVE_STATE_YAW_RATE_DOT 8
 #define TWR_N_DRIVE_STATE 9
 
 /* How the runtime calls the generated functions (CasADi's convention): arrays of

@@ -72,6 +72,7 @@ __all__ = [
     "PITCH_REFERENCE",
     "PITCH_STATE",
     "PLANTS",
+    "REBASE_TURNS",
     "SENSORS_FUNCTION",
     "SENSOR_BIAS",
     "STATE",
@@ -238,6 +239,11 @@ MAX_DELAY = 64
 MAX_SAMPLES = 600_000
 #: The largest encoder resolution [counts per wheel revolution] (a C ``long`` anywhere).
 MAX_ENCODER_COUNTS = 2**31 - 1
+#: The whole wheel turns from its origin after which the controller library's
+#: ``twr_controller_rebase`` moves the origin (with the estimate and the references) by
+#: whole turns: the wheel angles a float build holds stay within about this many turns,
+#: however far the robot drives.
+REBASE_TURNS = 2
 #: The IMU's full scales: a reading beyond them is a fault, not a measurement. Those of an
 #: MPU-6050 at its widest ranges (±2000 °/s, ±16 g: InvenSense PS-MPU-6000A-00 §6.1–6.2).
 GYRO_FULL_SCALE = math.radians(2000.0)  # rad/s

@@ -107,6 +107,9 @@ int twr_controller_start(twr_controller *c, const casadi_real *imu, long enc_l, 
   if (!readings(c, imu[TWR_IMU_GYRO_Y], imu[TWR_IMU_ACC_X], imu[TWR_IMU_ACC_Z], enc_l, enc_r, y))
     return TWR_BAD_MEASUREMENT;
   if (twr_call_init(&ESTIMATORS[c->estimator - 1], y, c->p, c->e, c->z)) return TWR_FAILED;
+  c->last_l = enc_l;
+  c->last_r = enc_r;
+  memcpy(c->y, y, sizeof c->y);
   memset(c->v_before, 0, sizeof c->v_before);
   c->started = 1;
   return TWR_OK;
@@ -152,10 +155,45 @@ int twr_controller_step(twr_controller *c, const twr_measurement *m, const casad
     return off(c, v, TWR_BAD_MEASUREMENT);
   if (twr_call_step(&ESTIMATORS[c->estimator - 1], c->z, y, c->v_before, c->p, c->e, c->x_hat))
     return off(c, v, TWR_FAILED);
+  c->last_l = m->enc_l;
+  c->last_r = m->enc_r;
+  memcpy(c->y, y, sizeof c->y);
   return twr_controller_act(c, c->x_hat, yd, phid, v);
 }
 
 const casadi_real *twr_controller_estimate(const twr_controller *c) { return c->x_hat; }
+
+long twr_controller_rebase(twr_controller *c) {
+  const long per_turn = TWR_ENCODER_COUNTS; /* the configuration's (init checks it) */
+  const twr_estimator_pair *pair;
+  casadi_real z0[TWR_MAX_ESTIMATOR_STATE] = {0}, z1[TWR_MAX_ESTIMATOR_STATE] = {0};
+  casadi_real y[TWR_N_MEASUREMENTS];
+  long mean, k, r;
+  unsigned long shift;
+  int i;
+  if (!c || !c->configured || !c->started) return 0;
+  /* in whole counts, halves first: no overflow */
+  mean = since(c->last_l, c->base_l) / 2 + since(c->last_r, c->base_r) / 2;
+  k = mean / per_turn;
+  if (k < TWR_REBASE_TURNS && k > -TWR_REBASE_TURNS) return 0;
+  r = mean % per_turn;
+  if (r > per_turn / 2) ++k;
+  if (r < -(per_turn / 2)) --k;
+  shift = (unsigned long)k * (unsigned long)per_turn;
+  memcpy(y, c->y, sizeof y);
+  y[TWR_Y_ENC_L] = (casadi_real)since(c->last_l, (long)((unsigned long)c->base_l + shift)) *
+                   c->quantum;
+  y[TWR_Y_ENC_R] = (casadi_real)since(c->last_r, (long)((unsigned long)c->base_r + shift)) *
+                   c->quantum;
+  pair = &ESTIMATORS[c->estimator - 1];
+  if (twr_call_init(pair, c->y, c->p, c->e, z0) || twr_call_init(pair, y, c->p, c->e, z1))
+    return 0; /* nothing moved */
+  for (i = 0; i < TWR_MAX_ESTIMATOR_STATE; ++i) c->z[i] += z1[i] - z0[i];
+  c->base_l = (long)((unsigned long)c->base_l + shift);
+  c->base_r = (long)((unsigned long)c->base_r + shift);
+  memcpy(c->y, y, sizeof c->y);
+  return k;
+}
 
 int twr_drive_init(twr_drive *d, const casadi_real *settings) {
   int i;
@@ -175,4 +213,13 @@ int twr_drive_step(twr_drive *d, casadi_real speed, casadi_real yaw_rate, casadi
   command[TWR_DRIVE_SPEED] = speed;
   command[TWR_DRIVE_YAW_RATE] = yaw_rate;
   return twr_call_drive(d->s, command, d->settings, yd, phid) ? TWR_FAILED : TWR_OK;
+}
+
+long twr_drive_rebase(twr_drive *d, twr_controller *c) {
+  long k = twr_controller_rebase(c);
+  /* y = c_theta theta + ...: a turn moves it by 2 pi c_theta = 2 pi R flat_per_metre */
+  if (k)
+    d->s[TWR_DRIVE_STATE_Y_D] -=
+        (casadi_real)k * TWR_TWO_PI * c->p[TWR_P_R] * d->settings[TWR_DRIVE_FLAT_PER_METRE];
+  return k;
 }

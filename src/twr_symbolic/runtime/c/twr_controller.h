@@ -62,7 +62,9 @@ typedef struct {
   casadi_real z[TWR_MAX_ESTIMATOR_STATE];
   casadi_real x_hat[TWR_N_ESTIMATE];
   casadi_real v_before[TWR_N_INPUTS];
-  long base_l, base_r; /* the whole turns at the start: angles are measured from them */
+  long base_l, base_r; /* the whole turns the wheels' angles are measured from */
+  long last_l, last_r;  /* the counts of the last step, and its reading: */
+  casadi_real y[TWR_N_MEASUREMENTS]; /* what twr_controller_rebase moves from */
   casadi_real quantum, v_max, deadband;
 } twr_controller;
 
@@ -104,6 +106,16 @@ int twr_controller_act(twr_controller *c, const casadi_real *x, const casadi_rea
 /* The last estimate [x_hat, gyro bias] (TWR_N_ESTIMATE values). */
 const casadi_real *twr_controller_estimate(const twr_controller *c);
 
+/* Keeps the wheel angles small however far the robot drives: once their mean since the
+ * origin is TWR_REBASE_TURNS whole turns or more, moves the origin by the k whole turns
+ * nearest it, and the estimator's state with it (as its initialisation moves with the
+ * encoders), so that a float build holds angles within a few turns after 10^8 counts as
+ * after 10^3. Call it between samples, at most once each; then move the pitch
+ * references' flat output back by k 2 pi R c_theta, as twr_drive_rebase does for the
+ * driving commands' (the heading is not moved). Returns k (0: nothing moved, also before
+ * a start). */
+long twr_controller_rebase(twr_controller *c);
+
 /* Driving commands: a remote control's forward speed [m/s] and yaw rate [rad/s] turned,
  * once per sample, into the references yd and phid that twr_controller_step takes
  * (each command followed at most at its acceleration, then smoothed, so that the
@@ -124,6 +136,10 @@ int twr_drive_init(twr_drive *d, const casadi_real *settings);
  * TWR_OK, TWR_BAD_MEASUREMENT (a command not finite: the references stay), TWR_FAILED. */
 int twr_drive_step(twr_drive *d, casadi_real speed, casadi_real yaw_rate, casadi_real *yd,
                    casadi_real *phid);
+
+/* twr_controller_rebase(c), and the references moved with it: once a sample, before
+ * twr_drive_step. Returns the whole turns moved. */
+long twr_drive_rebase(twr_drive *d, twr_controller *c);
 
 #ifdef __cplusplus
 }

@@ -200,6 +200,7 @@ void timer_interrupt(void) {
   board_read(&m);
 #if DRIVE
   remote_read(&speed, &yaw_rate);
+  twr_drive_rebase(&drive, &controller); /* the wheel angles stay small, however far */
   status = twr_drive_step(&drive, speed, yaw_rate, yd, phid);
   if (status == TWR_OK) status = twr_controller_step(&controller, &m, yd, phid, v);
 #else
