@@ -66,6 +66,7 @@ def measure(quick: bool) -> dict:
             python_times[name].append(time.perf_counter() - start)
     functions = generated.manifest()["functions"]
     return {
+        "mujoco": on_mujoco(0.5 if quick else 10.0, 1 if quick else 7),
         "precision": float_against_double(1.0 if quick else PRECISION_RUN),
         "quick": quick,
         "duration": duration,
@@ -81,6 +82,36 @@ def measure(quick: bool) -> dict:
         },
         "sensor_instructions": functions[layout.SENSORS_FUNCTION]["instructions"],
     }
+
+
+#: The goal for an estimator on the MuJoCo plant: its run at most this many times the
+#: run without one.
+MUJOCO_GOAL = 1.3
+
+
+def on_mujoco(duration: float, rounds: int) -> dict | None:
+    """The Python loop on MuJoCo (balance, LQR) with each estimator, against the same run
+    without one, with each backend of the generated functions: wall times of
+    interleaved rounds, and each round's ratio (``None`` without MuJoCo installed)."""
+    import importlib.util
+
+    if importlib.util.find_spec("mujoco") is None:
+        return None
+    cases = [(name, backend) for backend in ("casadi", "c") for name in layout.ESTIMATORS]
+    times: dict[tuple[str, str], list[float]] = {case: [] for case in cases}
+    for warm_up in (True, *([False] * rounds)):
+        for name, backend in cases:
+            start = time.perf_counter()
+            scenarios.simulate("balance", "lqr", "mujoco", estimator=name, duration=duration,
+                               engine="python", backend=backend)  # fmt: skip
+            if not warm_up:
+                times[name, backend].append(time.perf_counter() - start)
+    rows = []
+    for (name, backend), t in times.items():
+        ratio = (np.array(t) / np.array(times["none", backend])).tolist()
+        rows.append({"estimator": name, "backend": backend, "seconds": spread(t),
+                     "ratio": None if name == "none" else spread(ratio)})  # fmt: skip
+    return {"duration": duration, "rounds": rounds, "rows": rows}
 
 
 #: The replayed run, and when the float build's distance from the double build is read.
@@ -181,6 +212,30 @@ def section(data: dict) -> str:
         "No target: the figures say what an estimator adds to a 1 kHz sample on this host.",
         "",
     ]
+    mujoco = data.get("mujoco")
+    if mujoco:
+        lines += [
+            "### On the MuJoCo plant (the Python loop)",
+            "",
+            f"Balance, LQR, {mujoco['duration']:g} s at 1 kHz; medians of {mujoco['rounds']} "
+            "interleaved rounds (min-max in brackets), the ratio taken round by round against "
+            "the run without an estimator on the same backend. One call a sample: the "
+            "sensors' errors, the estimator and the laws are one CasADi function (expanded "
+            "to one SX graph on the casadi backend; on c it calls the compiled functions).",
+            "",
+            "| estimator | backend | run [s] | against none | goal |",
+            "|---|---|---|---|---|",
+        ]
+        for row in mujoco["rows"]:
+            med, lo, hi = row["seconds"]
+            shown = f"| {row['estimator']} | {row['backend']} | {med:.3f} ({lo:.3f}-{hi:.3f}) |"
+            if row["ratio"] is None:
+                lines.append(f"{shown} — | — |")
+                continue
+            r, rlo, rhi = row["ratio"]
+            met = "met" if r <= MUJOCO_GOAL else "MISSED"
+            lines.append(f"{shown} {r:.2f}× ({rlo:.2f}-{rhi:.2f}) | ≤ {MUJOCO_GOAL:g}× ({met}) |")
+        lines.append("")
     precision = data.get("precision")
     if precision:
         state = precision["state"]

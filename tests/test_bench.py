@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import MUJOCO_INSTALL, require
 
 from twr_symbolic import parameters
 
@@ -214,3 +215,18 @@ def test_the_identification_benchmark_fits_its_logs(identification):
         wanted = {"K_t", "L"} | ({"J_psi"} if run["source"] != "twr_demo (C library)" else set())
         assert wanted <= set(run["determined"]) and run["worst"] < 0.05, run
     assert set(data["coverage"]) <= set(parameters.NAMES) and data["repetitions"] == 1
+
+
+def test_every_estimator_is_timed_on_mujoco_against_the_run_without_one(estimation):
+    """The MuJoCo loop's table: each estimator on each backend, its ratio taken against
+    the run without an estimator on the same backend."""
+    from twr_symbolic import layout
+
+    require("mujoco", MUJOCO_INSTALL)
+    rows = estimation["bench_estimation"]["mujoco"]["rows"]
+    assert [(r["estimator"], r["backend"]) for r in rows] == [
+        (name, backend) for backend in ("casadi", "c") for name in layout.ESTIMATORS
+    ]
+    for row in rows:
+        assert row["seconds"][1] > 0
+        assert (row["ratio"] is None) == (row["estimator"] == "none")

@@ -14,8 +14,9 @@ instead of RK4 over a generated plant:
    through the motor driver (``sample.driven``: its PWM steps, deadband and sag);
 6. a fall, |ψ| > π/2, ends the run (as does a numerical blow-up: ``"diverged"``).
 
-The controller's side is one CasADi function per sample, evaluated through a
-preallocated buffer (~1 µs): nearly all the time is MuJoCo's.
+The controller's side (with an estimator, the sensors' errors and the gyro bias's walk
+too) is one CasADi function per sample, evaluated through a preallocated buffer: nearly
+all the time is MuJoCo's.
 """
 
 from __future__ import annotations
@@ -179,19 +180,28 @@ def run(
 
 
 @functools.cache
-def _estimated_sample(controller, estimator, v_max, delay, backend, directory):
-    """The controller's side of a sample on an estimate, for a preallocated buffer:
-    z = [the estimator's z, the line of (reading, voltage) pairs, the reading, the voltage
-    held while it was taken, yd, phid] and k = [p_est, e, pitch gains, yaw gains] →
-    [z⁺, the line after this sample, v, x̂]."""
+def _estimated_sample(controller, estimator, v_max, delay, counts, backend, directory):
+    """The sensors' errors and the controller's side of a sample on an estimate, for a
+    preallocated buffer: z = [the estimator's z, the line of (reading, voltage) pairs,
+    the engine's reading, the voltage held while it was taken, yd, phid, the sample's
+    noise row, the gyro's bias] and k = [p_est, e, pitch gains, yaw gains, the
+    accelerometer's offsets] → [z⁺, the line after this sample, v, x̂, the reading with
+    its errors, the bias after the sample]: one call a sample."""
     control = sample.estimated_sample(controller, estimator, v_max, delay, backend, directory)
+    errors = sample.sensor_errors(counts)  # the generated loops' sensor errors
     sizes = [control.nnz_in(i) for i in range(control.n_in())]
-    z, k = ca.MX.sym("z", sum(sizes[:6])), ca.MX.sym("k", sum(sizes[6:]))
-    parts = [
-        *ca.vertsplit(z, np.cumsum([0, *sizes[:6]]).tolist()),
-        *ca.vertsplit(k, np.cumsum([0, *sizes[6:]]).tolist()),
-    ]
-    one = ca.Function("twr_estimate_control", [z, k], [ca.vertcat(*control(*parts))])
+    n_noise, n_acc = len(layout.NOISE), 2
+    z = ca.MX.sym("z", sum(sizes[:6]) + n_noise + 1)
+    k = ca.MX.sym("k", sum(sizes[6:]) + n_acc)
+    z_parts = ca.vertsplit(z, np.cumsum([0, *sizes[:6], n_noise, 1]).tolist())
+    k_parts = ca.vertsplit(k, np.cumsum([0, *sizes[6:], n_acc]).tolist())
+    (*ahead, raw, held, yd, phid, row, bias), (*given, acc_bias) = z_parts, k_parts
+    reading = errors(raw, *sample.imu_errors(bias, acc_bias, row))
+    out = control(*ahead, reading, held, yd, phid, *given)
+    one = ca.Function(
+        "twr_estimate_control", [z, k],
+        [ca.vertcat(*out, reading, sample.walked_bias(bias, row))],
+    )  # fmt: skip
     return one.expand() if backend == "casadi" else one
 
 
@@ -207,7 +217,6 @@ def _run_estimated(x0, yd, phid, settings, p, pv, gains, directory, backend, giv
     )  # fmt: skip
     drive = _drive(settings, pv, directory)
     counts, delay = sensors.estimated_counts(), sensors.delay
-    errors = sample.sensor_errors(counts)  # the generated loops' sensor errors
     p_est, e = chosen.p, chosen.constants
     gyro_bias, acc_bias = bias[0], bias[1:]
     # The initialisation: the mean of readings with the robot held still at x0 (the
@@ -215,12 +224,13 @@ def _run_estimated(x0, yd, phid, settings, p, pv, gains, directory, backend, giv
     start = sample.estimator_start(settings.estimator, counts, backend, directory)
     z_0 = np.array(start(x0, noise[0], pv, p_est, e, mount, gyro_bias, acc_bias)).ravel()
     one = _estimated_sample(
-        settings.controller, settings.estimator, float(settings.v_max), delay, backend, directory
-    )
+        settings.controller, settings.estimator, float(settings.v_max), delay, counts, backend,
+        directory,
+    )  # fmt: skip
     n_z, width = len(z_0), (len(layout.MEASUREMENTS) + len(layout.INPUTS)) * delay
     z = np.zeros(one.nnz_in(0))
     z[:n_z] = z_0
-    k = np.concatenate([p_est, e, *gains])
+    k = np.concatenate([p_est, e, *gains, acc_bias])
     out = np.zeros(one.nnz_out(0))
     buffer, evaluate = one.buffer()
     buffer.set_arg(0, memoryview(z))
@@ -230,8 +240,11 @@ def _run_estimated(x0, yd, phid, settings, p, pv, gains, directory, backend, giv
     line_slot = slice(n_z, n_z + width)
     reading_slot = slice(n_z + width, n_z + width + n_y)
     voltage_slot = slice(reading_slot.stop, reading_slot.stop + n_u)
-    reference_slot = slice(voltage_slot.stop, len(z))
+    reference_slot = slice(voltage_slot.stop, voltage_slot.stop + _N_YD + _N_PHID)
+    noise_slot = slice(reference_slot.stop, reference_slot.stop + len(layout.NOISE))
     v_out = slice(n_z + width, n_z + width + n_u)
+    x_hat_out = slice(v_out.stop, v_out.stop + len(layout.ESTIMATE))
+    reading_out = slice(x_hat_out.stop, x_hat_out.stop + n_y)
 
     states = np.full((n + 1, _N_LOOP), np.nan)
     voltages = np.zeros((n, n_u))
@@ -242,18 +255,17 @@ def _run_estimated(x0, yd, phid, settings, p, pv, gains, directory, backend, giv
     states[0, :_N_STATE], states[0, _N_STATE:] = x0, plant.position()
     done, fell = (0, True) if sample.fallen(x0) else (n, False)
     for i in range(0 if fell else n):
-        row = noise[i + 1]
-        reading = errors(plant.readings(), *sample.imu_errors(gyro_bias, acc_bias, row))
-        measured[i] = np.array(reading).ravel()
-        z[reading_slot] = measured[i]
-        if i == 0:  # before the first `delay` samples the estimator sees the first reading
-            z[line_slot] = np.tile(z[reading_slot.start : voltage_slot.stop], delay)
+        z[reading_slot] = plant.readings()
+        z[noise_slot], z[-1] = noise[i + 1], gyro_bias
+        if i == 0 and delay:  # until then the estimator sees the first reading
+            z[line_slot] = np.tile(_first_pair(one, z, k, reading_out, n_u), delay)
         z[reference_slot] = references[i]
         evaluate()
         z[:n_z], z[line_slot] = out[:n_z], out[n_z : n_z + width]
         voltages[i] = z[voltage_slot] = out[v_out]
-        records[i, : len(layout.ESTIMATE)], records[i, -1] = out[v_out.stop :], gyro_bias
-        gyro_bias = sample.walked_bias(gyro_bias, row)
+        measured[i] = out[reading_out]
+        records[i, : len(layout.ESTIMATE)], records[i, -1] = out[x_hat_out], gyro_bias
+        gyro_bias = out[-1]
         x = plant.step(drive(voltages[i], states[i, :_N_STATE]))
         states[i + 1, :_N_STATE], states[i + 1, _N_STATE:] = x, plant.position()
         if sample.fallen(x):
@@ -262,3 +274,10 @@ def _run_estimated(x0, yd, phid, settings, p, pv, gains, directory, backend, giv
     trajectory = runtime.Trajectory.from_loop(states, voltages, yd, phid, done, fell, h, records,
                                               measured)  # fmt: skip
     return trajectory, plant.contact_log().cut(done)
+
+
+def _first_pair(one, z, k, reading_out, n_u) -> np.ndarray:
+    """The first (reading with its errors, voltage held) pair: what the line holds
+    before the first ``delay`` samples (the sample's function evaluated once for it)."""
+    reading = np.array(one(z, k)).ravel()[reading_out]
+    return np.concatenate([reading, np.zeros(n_u)])
