@@ -109,7 +109,6 @@ int twr_controller_start(twr_controller *c, const casadi_real *imu, long enc_l, 
   if (twr_call_init(&ESTIMATORS[c->estimator - 1], y, c->p, c->e, c->z)) return TWR_FAILED;
   c->last_l = enc_l;
   c->last_r = enc_r;
-  memcpy(c->y, y, sizeof c->y);
   memset(c->v_before, 0, sizeof c->v_before);
   c->started = 1;
   return TWR_OK;
@@ -157,7 +156,6 @@ int twr_controller_step(twr_controller *c, const twr_measurement *m, const casad
     return off(c, v, TWR_FAILED);
   c->last_l = m->enc_l;
   c->last_r = m->enc_r;
-  memcpy(c->y, y, sizeof c->y);
   return twr_controller_act(c, c->x_hat, yd, phid, v);
 }
 
@@ -167,7 +165,7 @@ long twr_controller_rebase(twr_controller *c) {
   const long per_turn = TWR_ENCODER_COUNTS; /* the configuration's (init checks it) */
   const twr_estimator_pair *pair;
   casadi_real z0[TWR_MAX_ESTIMATOR_STATE] = {0}, z1[TWR_MAX_ESTIMATOR_STATE] = {0};
-  casadi_real y[TWR_N_MEASUREMENTS];
+  casadi_real y0[TWR_N_MEASUREMENTS] = {0}, y1[TWR_N_MEASUREMENTS] = {0};
   long mean, k, r;
   unsigned long shift;
   int i;
@@ -180,18 +178,22 @@ long twr_controller_rebase(twr_controller *c) {
   if (r > per_turn / 2) ++k;
   if (r < -(per_turn / 2)) --k;
   shift = (unsigned long)k * (unsigned long)per_turn;
-  memcpy(y, c->y, sizeof y);
-  y[TWR_Y_ENC_L] = (casadi_real)since(c->last_l, (long)((unsigned long)c->base_l + shift)) *
-                   c->quantum;
-  y[TWR_Y_ENC_R] = (casadi_real)since(c->last_r, (long)((unsigned long)c->base_r + shift)) *
-                   c->quantum;
+  /* The initialisations at the last counts from the old and the new origin, upright: an
+   * initialisation is affine in the encoders, with coefficients the IMU does not change,
+   * so their difference is how the state moves with the origin. */
+  y0[TWR_Y_ACC_Z] = y1[TWR_Y_ACC_Z] = c->p[TWR_P_g];
+  y0[TWR_Y_ENC_L] = (casadi_real)since(c->last_l, c->base_l) * c->quantum;
+  y0[TWR_Y_ENC_R] = (casadi_real)since(c->last_r, c->base_r) * c->quantum;
+  y1[TWR_Y_ENC_L] = (casadi_real)since(c->last_l, (long)((unsigned long)c->base_l + shift)) *
+                    c->quantum;
+  y1[TWR_Y_ENC_R] = (casadi_real)since(c->last_r, (long)((unsigned long)c->base_r + shift)) *
+                    c->quantum;
   pair = &ESTIMATORS[c->estimator - 1];
-  if (twr_call_init(pair, c->y, c->p, c->e, z0) || twr_call_init(pair, y, c->p, c->e, z1))
+  if (twr_call_init(pair, y0, c->p, c->e, z0) || twr_call_init(pair, y1, c->p, c->e, z1))
     return 0; /* nothing moved */
   for (i = 0; i < TWR_MAX_ESTIMATOR_STATE; ++i) c->z[i] += z1[i] - z0[i];
   c->base_l = (long)((unsigned long)c->base_l + shift);
   c->base_r = (long)((unsigned long)c->base_r + shift);
-  memcpy(c->y, y, sizeof c->y);
   return k;
 }
 

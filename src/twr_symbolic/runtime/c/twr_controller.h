@@ -63,8 +63,7 @@ typedef struct {
   casadi_real x_hat[TWR_N_ESTIMATE];
   casadi_real v_before[TWR_N_INPUTS];
   long base_l, base_r; /* the whole turns the wheels' angles are measured from */
-  long last_l, last_r;  /* the counts of the last step, and its reading: */
-  casadi_real y[TWR_N_MEASUREMENTS]; /* what twr_controller_rebase moves from */
+  long last_l, last_r;  /* the counts of the last step (what twr_controller_rebase moves) */
   casadi_real quantum, v_max, deadband;
 } twr_controller;
 
