@@ -287,3 +287,15 @@ def test_analyze_refuses_bad_input_in_one_line(argv, message, capsys, tmp_path, 
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and message in err[0], err
     assert not list(tmp_path.iterdir())
+
+
+@pytest.mark.parametrize("h", [0.001, 0.002, 1 / 300, 0.004, 0.005])
+def test_the_responses_end_at_the_nyquist_frequency_never_above(h):
+    # python-control warns above π/h (an error in this suite): 10^log10(π/h) rounds up
+    # for some h, 4 ms among them.
+    omega = analysis.margins.frequencies(h)
+    assert omega[-1] <= np.pi / h and omega[-1] == pytest.approx(np.pi / h, rel=1e-12)
+    values = analysis.margins.response(np.array([[0.5]]), np.array([[1.0]]), np.array([[1.0]]),
+                                       h, omega)  # fmt: skip
+    # L(z) = 1 / (z − 0.5) at z = e^{jωh}: at the Nyquist frequency z = −1.
+    assert values[-1] == pytest.approx(1 / (-1 - 0.5), rel=1e-9)

@@ -32,7 +32,8 @@ _NYQUIST_VIEW = ((-3.5, 1.5), (-2.5, 2.5))  # around −1 [re, im]
 
 def _title(analysis: Analysis, controller: str, what: str) -> str:
     reads = "true state" if analysis.estimator == "none" else f"{analysis.estimator} estimate"
-    return (f"{what}: {controller} on the {reads}, delay {analysis.delay} samples, "
+    samples = "sample" if analysis.delay == 1 else "samples"
+    return (f"{what}: {controller} on the {reads}, delay {analysis.delay} {samples}, "
             f"h = {1e3 * analysis.sample_period:g} ms\n{analysis.robot}, linearized "
             f"{analysis.plant} plant, loop broken at the plant input")  # fmt: skip
 

@@ -46,10 +46,11 @@ _HALF_POWER = 1 / math.sqrt(2)
 
 
 def frequencies(sample_period: float) -> np.ndarray:
-    """ω [rad/s]: log-spaced from :data:`LOWEST_FREQUENCY` to the Nyquist frequency π/h."""
-    return np.logspace(
-        math.log10(2 * math.pi * LOWEST_FREQUENCY), math.log10(math.pi / sample_period), _POINTS
-    )
+    """ω [rad/s]: log-spaced from :data:`LOWEST_FREQUENCY` to the Nyquist frequency π/h
+    (never above it: 10^log10 may round up)."""
+    nyquist = math.pi / sample_period
+    omega = np.logspace(math.log10(2 * math.pi * LOWEST_FREQUENCY), math.log10(nyquist), _POINTS)
+    return np.minimum(omega, np.nextafter(nyquist, 0.0))
 
 
 def response(a, b, c, sample_period: float, omega: np.ndarray) -> np.ndarray:

@@ -155,7 +155,8 @@ def to_text(analysis: Analysis) -> str:
     reads = "the true state" if estimator == "none" else f"the {estimator} estimate"
     lines = [
         f"Sampled loop at h = {1e3 * analysis.sample_period:g} ms, {reads}, "
-        f"{analysis.delay} samples of delay, linearized {analysis.plant} plant of "
+        f"{analysis.delay} sample{'' if analysis.delay == 1 else 's'} of delay, linearized "
+        f"{analysis.plant} plant of "
         f"{analysis.robot};",
         "broken at the plant input (the other channel closed), as 1 + L",
     ]
