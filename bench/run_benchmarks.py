@@ -11,6 +11,7 @@ import time
 from pathlib import Path
 
 import bench_backstepping
+import bench_campaign
 import bench_closed_loop
 import bench_codegen
 import bench_estimation
@@ -23,6 +24,7 @@ ROOT = Path(__file__).resolve().parents[1]
 BENCHMARKS = (
     bench_codegen,
     bench_closed_loop,
+    bench_campaign,
     bench_estimation,
     bench_backstepping,
     bench_firmware,

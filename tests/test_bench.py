@@ -67,11 +67,16 @@ def identification():
     return _measured("bench_identification")
 
 
+@pytest.fixture(scope="module")
+def campaigns():
+    return _measured("bench_campaign")
+
+
 def test_every_benchmark_has_a_fixture():
     """Each benchmark of ``make bench`` runs here, in its reduced form."""
     run_benchmarks = _benchmarks()
     measured = {"bench_codegen", "bench_closed_loop", "bench_estimation", "bench_backstepping",
-                "bench_firmware", "bench_identification"}  # fmt: skip
+                "bench_firmware", "bench_identification", "bench_campaign"}  # fmt: skip
     assert {module.__name__ for module in run_benchmarks.BENCHMARKS} == measured
 
 
@@ -230,3 +235,12 @@ def test_every_estimator_is_timed_on_mujoco_against_the_run_without_one(estimati
     for row in rows:
         assert row["seconds"][1] > 0
         assert (row["ratio"] is None) == (row["estimator"] == "none")
+
+
+def test_the_campaign_benchmark_times_every_engine_on_the_same_batch(campaigns):
+    """Each engine of the campaign table timed (each call's result checked against the
+    batch's in the benchmark itself), and a task's overhead measured."""
+    data = campaigns["bench_campaign"]
+    for name in ("batch_1", "batch_2", "campaign_1", "campaign_2", "ratio_2", "task_overhead"):
+        median, low, high = data[name]
+        assert 0 < low <= median <= high, name

@@ -331,11 +331,12 @@ def _robustness(args: argparse.Namespace) -> None:
     if args.plot is not None:
         _require_matplotlib()
         outputs.check_folder(args.plot)
+    engine = _campaign_engine(args)
     folder = _folder(args)
     settings = robustness.RobustnessSettings(
         imu=_imu(args, artefacts.hardware(folder).sensors), **options
     )
-    result = robustness.run_study(settings, threads=args.threads, directory=folder)
+    result = robustness.run_study(settings, threads=args.threads, directory=folder, engine=engine)
     if args.plot is not None:
         robustness.figures(result, args.plot)
     if args.json:
@@ -366,6 +367,30 @@ def _analyze(args: argparse.Namespace) -> None:
     else:
         print(analysis.to_text(result), end="")
     _warn(result.warnings())
+
+
+def _campaign_engine(args: argparse.Namespace):
+    """The engine of a study's runs: this process's threads, or Dask (checked here)."""
+    from ..studies import campaign
+
+    on_dask = args.dask or args.scheduler is not None
+    if not on_dask:
+        given = [f"--{name}" for name in ("workers", "checkpoint") if getattr(args, name)]
+        if given:
+            raise InputError(f"{', '.join(given)}: for a study on Dask (--dask or --scheduler)")
+        return None
+    if args.threads is not None:
+        raise InputError("--threads is this process's; on Dask a worker is a process (--workers)")
+    if args.workers is not None and args.scheduler is not None:
+        raise InputError("--workers sizes the LocalCluster; a --scheduler's cluster has its own")
+    if importlib.util.find_spec("distributed") is None:
+        raise InputError("--dask needs dask.distributed: pip install 'twr-symbolic[dask]'")
+    if args.checkpoint is not None and args.checkpoint.exists() and not args.checkpoint.is_dir():
+        raise InputError(f"--checkpoint {args.checkpoint} is a file, not a folder")
+    return campaign.Dask(
+        scheduler=args.scheduler, workers=args.workers, checkpoint=args.checkpoint,
+        progress=campaign.progress_to_stderr,
+    )  # fmt: skip
 
 
 def _mjcf(args: argparse.Namespace) -> None:

@@ -336,6 +336,25 @@ def build() -> argparse.ArgumentParser:
         "--threads", type=int, default=None, metavar="N",
         help="worker threads (default: one per core; the result does not depend on it)",
     )  # fmt: skip
+    rob.add_argument(
+        "--dask", action="store_true",
+        help="run the study as tasks of Dask distributed, on a LocalCluster of this machine's "
+        "cores (pip install 'twr-symbolic[dask]'; the result does not depend on it)",
+    )  # fmt: skip
+    rob.add_argument(
+        "--workers", type=int, default=None, metavar="N",
+        help="with --dask: the LocalCluster's worker processes (default: one per core)",
+    )  # fmt: skip
+    rob.add_argument(
+        "--scheduler", default=None, metavar="ADDRESS",
+        help="run on the Dask cluster whose scheduler is at ADDRESS, e.g. tcp://host:8786 "
+        "(default: none; implies --dask)",
+    )  # fmt: skip
+    rob.add_argument(
+        "--checkpoint", type=Path, default=None, metavar="DIR",
+        help="with --dask: keep each finished block of runs in DIR, and take them from there "
+        "when the same study starts again (default: none)",
+    )  # fmt: skip
     ana = commands.add_parser(
         "analyze", parents=[robot, folder],
         help="stability margins and frequency responses of the sampled loop, each controller",

@@ -2,6 +2,7 @@
 
 ``scenarios``   the paper's scenarios, region of attraction, equal-peak tuning
 ``metrics``     settling time, errors, voltages
+``campaign``    many runs in blocks, on this process's threads or on Dask distributed
 ``robustness``  Monte Carlo over plant mismatch and sensors, both controllers
 ``estimation``  what estimating the state costs, estimator by estimator
 ``analysis``    the sampled loop's margins and frequency responses, controller by controller

@@ -45,6 +45,7 @@ the settled ones).
 from __future__ import annotations
 
 import dataclasses
+import functools
 from collections.abc import Mapping
 from dataclasses import dataclass
 
@@ -55,11 +56,11 @@ from ...errors import SettingsError, integer_setting, number_setting
 from ...hardware import Hardware
 from ...layout import DEFAULT_SAMPLE_PERIOD, DEFAULT_V_MAX
 from ...physics import ModelError
-from ...runtime import artefacts, cloop
+from ...runtime import artefacts
 from ...runtime import loop as runtime
 from ...runtime.loop import CONTROLLERS, PLANTS, LoopSettings, Sensors, Trajectory
 from ...sensor_settings import SensorSettings
-from .. import metrics, robots, scenarios
+from .. import campaign, metrics, robots, scenarios
 
 __all__ = [
     "DEFAULT_ENCODER_COUNTS",
@@ -272,8 +273,9 @@ def draw_samples(
 
 
 def run_study(
-    settings: RobustnessSettings | None = None, *, threads: int | None = None, directory=None
-) -> StudyResult:
+    settings: RobustnessSettings | None = None, *, threads: int | None = None, directory=None,
+    engine=None,
+) -> StudyResult:  # fmt: skip
     """Run the Monte Carlo study in the C loop.
 
     Parameters
@@ -283,6 +285,9 @@ def run_study(
     threads
         Worker threads of :func:`cloop.run_many` (default: one per core); the result
         does not depend on it.
+    engine
+        Where the runs go (:mod:`twr_symbolic.studies.campaign`): this process's
+        ``threads`` (default), or ``campaign.Dask(...)``; the result does not depend on it.
     directory
         Generated artefacts (default: the installed or checked-out ones).
 
@@ -296,6 +301,7 @@ def run_study(
     driver = robot.driver  # each sample's motors are the robot's
     if threads is not None:
         integer_setting("threads", threads, 1, 1024)
+    engine = campaign.Threads(threads) if engine is None else engine
     nominal = scenarios.design_parameters(directory)  # the model the controllers assume
     plants, seeds = draw_samples(settings, nominal)
     given = settings.gains or {}
@@ -317,31 +323,15 @@ def run_study(
         for c in settings.controllers
     }
     flat = scenarios.flat_coefficients(directory)  # loaded here, not in the worker threads
-    records, left_out = [], set()
-    for scenario in settings.scenarios:
-        psi0 = scenarios.DEFAULT_PSI0 if scenario == "balance" else 0.0
-        h = settings.sample_period
-        n = round(scenarios.DURATION[scenario] / h)
-        # The references are the design model's: the controllers plan with it.
-        yd, phid = scenarios.references(scenario, np.arange(n) * h, nominal, directory)
-        x0 = np.zeros(len(layout.STATE))
-        x0[layout.STATE.index("psi")] = psi0
-        batch = [(x0, yd, phid, loop, plants[i], gains[c]) for (i, c), loop in loops.items()]
-
-        def reduce(tr: Trajectory, scenario=scenario, psi0=psi0) -> dict:
-            return _measure(tr, scenario, psi0, flat)
-
-        if settings.plant in layout.PHYSICS_PLANTS:
-            trajectories = [_sample_on_physics(run, tuple(nominal), directory) for run in batch]
-            left_out |= {i for (i, _), tr in zip(loops, trajectories) if tr is None}
-            results = [None if tr is None else reduce(tr) for tr in trajectories]
-        else:
-            results = cloop.run_many(batch, reduce=reduce, threads=threads, directory=directory)
-        records += [
-            RunRecord(c, scenario, i, **fields)
-            for (i, c), fields in zip(loops, results)
-            if fields is not None
-        ]
+    if isinstance(engine, campaign.Dask) and settings.plant in layout.PHYSICS_PLANTS:
+        raise SettingsError(
+            f"the {settings.plant} plant's runs stay in this process (the engine steps in "
+            "Python, one run at a time): a campaign on Dask runs the generated plants"
+        )
+    left_out: set[int] = set()
+    with campaign.session(engine):
+        records = _scenarios(settings, loops, plants, gains, nominal, flat, engine, directory,
+                             left_out)  # fmt: skip
     if len(left_out) == settings.runs:
         raise SettingsError(
             f"no sample of ±{settings.mismatch:g} mismatch is a rigid body the "
@@ -356,6 +346,38 @@ def run_study(
         settings, order, nominal_vector, plants, tuple(seeds), tuple(records), designed,
         tuple(sorted(left_out)),
     )  # fmt: skip
+
+
+def _scenarios(settings, loops, plants, gains, nominal, flat, engine, directory, left_out):
+    """The records of every scenario's runs (the samples a physics engine cannot model
+    added to ``left_out``)."""
+    records = []
+    for scenario in settings.scenarios:
+        psi0 = scenarios.DEFAULT_PSI0 if scenario == "balance" else 0.0
+        h = settings.sample_period
+        n = round(scenarios.DURATION[scenario] / h)
+        # The references are the design model's: the controllers plan with it.
+        yd, phid = scenarios.references(scenario, np.arange(n) * h, nominal, directory)
+        x0 = np.zeros(len(layout.STATE))
+        x0[layout.STATE.index("psi")] = psi0
+        items = [(loop, plants[i], gains[c]) for (i, c), loop in loops.items()]
+        reduce = functools.partial(_measure, scenario=scenario, psi0=psi0, flat=flat)
+        if settings.plant in layout.PHYSICS_PLANTS:
+            trajectories = [
+                _sample_on_physics((x0, yd, phid, *item), tuple(nominal), directory)
+                for item in items
+            ]  # fmt: skip
+            left_out |= {i for (i, _), tr in zip(loops, trajectories) if tr is None}
+            results = [None if tr is None else reduce(tr) for tr in trajectories]
+        else:
+            results = campaign.run((x0, yd, phid), items, reduce, engine=engine,
+                                   directory=directory)  # fmt: skip
+        records += [
+            RunRecord(c, scenario, i, **fields)
+            for (i, c), fields in zip(loops, results)
+            if fields is not None
+        ]
+    return records
 
 
 def _sample_on_physics(run: tuple, names: tuple[str, ...], directory) -> Trajectory | None:
