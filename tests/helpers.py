@@ -152,6 +152,7 @@ def worst_relative_error(ours: np.ndarray, reference: np.ndarray) -> float:
 
 #: How to install the physics engine the MuJoCo tests need.
 MUJOCO_INSTALL = "pip install 'twr-symbolic[mujoco]' (make setup installs it)"
+DASK_INSTALL = "pip install 'twr-symbolic[dask]' (make setup installs it)"
 
 
 def require(module: str, install: str):

@@ -9,13 +9,14 @@ import threading
 
 import numpy as np
 import pytest
+from helpers import DASK_INSTALL, require
 
 from twr_symbolic import cli, layout, runtime
 from twr_symbolic.runtime import artefacts, cloop
 from twr_symbolic.studies import campaign, robustness, scenarios
 from twr_symbolic.studies.robustness import study
 
-pytest.importorskip("distributed")  # a dev dependency: CI has it
+require("distributed", DASK_INSTALL)  # a dev dependency: in CI its absence is a failure
 
 
 @pytest.fixture(scope="module")
