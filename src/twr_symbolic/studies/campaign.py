@@ -238,6 +238,8 @@ def _campaign_key(task, common, blocks, digest: str) -> str:
 def _on_dask(task, common, blocks: list, engine: Dask, folder: Path) -> list:
     """``task(folder, common, block)`` of every block, in the blocks' order."""
     distributed = _distributed()
+    if not blocks:
+        return []
     digest, data = _folder_payload(folder)
     key = _campaign_key(task, common, blocks, digest)
     done = _read_checkpoint(engine.checkpoint, key, len(blocks))
