@@ -32,6 +32,7 @@ import pickle
 import sys
 import tarfile
 import tempfile
+import uuid
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
@@ -250,10 +251,13 @@ def _on_dask(task, common, blocks: list, engine: Dask, folder: Path) -> list:
         with contextlib.nullcontext(opened) if opened else _client(distributed, engine) as client:
             # Held by the scheduler as tasks, not scattered: a worker lost with them is no
             # data lost (the scheduler runs them again), and each travels once a worker.
-            payload = client.submit(_given, (digest, data), key=f"twr-folder-{digest[:16]}")
-            shared = client.submit(_given, common, key=f"twr-common-{key}")
+            # Keys of this submission alone: the same campaign again is new tasks, never
+            # ones the scheduler may still be forgetting.
+            tag = f"{key}-{uuid.uuid4().hex[:8]}"
+            payload = client.submit(_given, (digest, data), key=f"twr-folder-{tag}")
+            shared = client.submit(_given, common, key=f"twr-common-{tag}")
             futures = {
-                client.submit(task, payload, shared, blocks[i], key=f"twr-block-{key}-{i}"): i
+                client.submit(task, payload, shared, blocks[i], key=f"twr-block-{tag}-{i}"): i
                 for i in range(len(blocks)) if i not in done
             }  # fmt: skip
             workers = len(client.scheduler_info()["workers"])
