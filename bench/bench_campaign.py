@@ -15,6 +15,7 @@ section alone.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import functools
 import time
 
@@ -79,14 +80,10 @@ def measure(quick: bool) -> dict:
         out.update({name: spread(t) for name, t in times.items()})
         out["ratio_2"] = spread([c / b for c, b in zip(times["campaign_2"], times["batch_2"])])
         # A task's overhead: one-sample runs, one a task.
-        tiny = campaign.Dask(workers=1, block=1)
-        campaign._OPEN[tiny] = campaign._OPEN[engines[1]]
-        try:
-            few = _batch_inputs(64, layout.DEFAULT_SAMPLE_PERIOD)
-            campaign.run_batch(*few, engine=tiny)
-            overhead, _ = _timed(lambda: campaign.run_batch(*few, engine=tiny), repeats)
-        finally:
-            del campaign._OPEN[tiny]
+        tiny = dataclasses.replace(engines[1], block=1)  # the 1-worker cluster
+        few = _batch_inputs(64, layout.DEFAULT_SAMPLE_PERIOD)
+        campaign.run_batch(*few, engine=tiny)
+        overhead, _ = _timed(lambda: campaign.run_batch(*few, engine=tiny), repeats)
         out["task_overhead"] = spread([t / 64 for t in overhead])
         if large:
             big = _batch_inputs(large, 10.0, seed=1)

@@ -130,18 +130,43 @@ def test_the_delay_margin_is_the_extra_delay_the_closed_loop_takes(paper):
     assert _scaled_radius(c.loop, "left", 1.0, int(samples) + 1) > 1
 
 
-def test_the_nominal_backstepping_loop_has_the_thin_margins_the_robustness_study_reports(paper):
-    # The paper robot's backstepping pitch loop, true state, no delay: a factor
-    # 0.67–1.25 and an 11° phase margin; LQR's lower gain margin 0.4, phase 77°.
-    bs, lqr = paper.controllers["backstepping"].margins, paper.controllers["lqr"].margins
-    assert bs["pitch"].gain_lower == pytest.approx(0.674, abs=2e-3)
-    assert bs["pitch"].gain_upper == pytest.approx(1.255, abs=2e-3)
-    assert bs["pitch"].phase == pytest.approx(10.5, abs=0.1)
-    assert lqr["pitch"].gain_lower == pytest.approx(0.40, abs=5e-3)
-    assert lqr["pitch"].phase == pytest.approx(76.7, abs=0.1)
+def _continuous_margins(K):
+    """The continuous pitch loop K (sI − A)⁻¹ B of the manifest's linear model, as the
+    robustness notebook computes it: the factors κ that keep A − κ B K Hurwitz (an upper
+    one if there is one below 50), the last gain crossover and its phase margin."""
+    model = artefacts.recorded()["linear_model"]
+    a, b = np.array(model["pitch_A"]), np.array(model["pitch_B"])
+    rightmost = lambda k: np.linalg.eigvals(a - k * b @ K).real.max()  # noqa: E731
+    low = scipy.optimize.brentq(rightmost, 0.05, 1.0, xtol=1e-12)
+    high = scipy.optimize.brentq(rightmost, 1.0, 50.0, xtol=1e-12) if rightmost(50) > 0 else None
+    L = lambda w: (K @ np.linalg.solve(1j * w * np.eye(4) - a, b)).item()  # noqa: E731
+    grid = np.geomspace(0.1, 1e3, 20_000)
+    i = np.flatnonzero(np.diff(np.sign(np.abs([L(w) for w in grid]) - 1)))[-1]
+    wc = scipy.optimize.brentq(lambda w: abs(L(w)) - 1, grid[i], grid[i + 1], xtol=1e-12)
+    return low, high, wc, 180 + np.degrees(np.angle(L(wc)))
+
+
+def test_the_nominal_loops_margins_are_the_continuous_ones_less_the_hold_s_lag(paper, paper_design):
+    # The sampled loop (true state, no delay) against the continuous one of the symbolic
+    # design's gains: the same gain margins within 2 % and, at the crossover ω_c, the
+    # phase margin less the zero-order hold's lag ω_c h / 2. Backstepping's is thin
+    # (×0.67–1.27, 11° continuous), LQR's wide.
+    h = paper.sample_period
+    lqr_k = np.array(artefacts.recorded()["default_inputs"]["twr_state_feedback_pitch"]["K"])
+    for name, K in (("backstepping", paper_design.pitch_equivalent_gain()),
+                    ("lqr", lqr_k[None, :])):  # fmt: skip
+        low, high, wc, phase = _continuous_margins(K)
+        m = paper.controllers[name].margins["pitch"]
+        assert m.gain_lower == pytest.approx(low, rel=0.02), name
+        assert (m.gain_upper is None) == (high is None), name
+        if high is not None:
+            assert m.gain_upper == pytest.approx(high, rel=0.02), name
+        assert 2 * np.pi * m.crossover == pytest.approx(wc, rel=0.01), name
+        assert m.phase == pytest.approx(phase - np.degrees(wc * h / 2), abs=0.1), name
     warned = paper.warnings()
-    assert any(w.startswith("backstepping, pitch u1 = v_l + v_r: ") and "phase margin 10.5° is "
-               "below 30°" in w for w in warned), warned  # fmt: skip
+    bs = paper.controllers["backstepping"].margins["pitch"]
+    assert any(w.startswith("backstepping, pitch u1 = v_l + v_r: ") and f"phase margin "
+               f"{bs.phase:.1f}° is below 30°" in w for w in warned), warned  # fmt: skip
     assert not any(w.startswith("lqr") for w in warned), warned
 
 

@@ -3,6 +3,7 @@ a worker killed mid-campaign loses no run; a checkpoint survives the client."""
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import os
 import threading
@@ -20,11 +21,17 @@ require("distributed", DASK_INSTALL)  # a dev dependency: in CI its absence is a
 
 
 @pytest.fixture(scope="module")
-def engine():
-    """A LocalCluster of 2 worker processes, kept for the module's campaigns."""
+def session():
+    """(engine, client): a LocalCluster of 2 worker processes, kept for the module's
+    campaigns (every engine of 2 local workers uses it)."""
     dask = campaign.Dask(workers=2, block=8)
-    with campaign.session(dask):
-        yield dask
+    with campaign.session(dask) as client:
+        yield dask, client
+
+
+@pytest.fixture
+def engine(session):
+    return session[0]
 
 
 def _final_psi(trajectory) -> tuple[float, int]:
@@ -57,10 +64,10 @@ def test_a_study_on_two_worker_processes_is_the_study_in_one(engine):
     assert robustness.summary_table(spread) == robustness.summary_table(alone)
 
 
-def test_a_worker_killed_mid_campaign_loses_no_run_and_counts_none_twice(engine):
+def test_a_worker_killed_mid_campaign_loses_no_run_and_counts_none_twice(session):
+    engine, client = session
     common, items = _campaign(64, duration=8.0)
     expected = campaign.run(common, items, _final_psi)
-    client = campaign._OPEN[engine]
     killed = []
 
     def exit_soon():  # on the worker: its process ends a moment after it answers
@@ -72,12 +79,8 @@ def test_a_worker_killed_mid_campaign_loses_no_run_and_counts_none_twice(engine)
             client.run(exit_soon, workers=[worker])
             killed.append(worker)
 
-    dying = campaign.Dask(workers=2, block=8, progress=kill_one)
-    campaign._OPEN[dying] = client  # the same cluster
-    try:
-        got = campaign.run(common, items, _final_psi, engine=dying)
-    finally:
-        del campaign._OPEN[dying]
+    dying = dataclasses.replace(engine, progress=kill_one)  # the same cluster
+    got = campaign.run(common, items, _final_psi, engine=dying)
     assert killed and got == expected and len(got) == 64
 
 
@@ -91,22 +94,14 @@ def test_a_campaign_started_again_takes_its_finished_blocks_from_the_checkpoint(
         if line.startswith("2/"):
             raise KeyboardInterrupt  # the client dies
 
-    first = campaign.Dask(workers=2, block=8, checkpoint=tmp_path, progress=stop_after_two)
-    campaign._OPEN[first] = campaign._OPEN[engine]
-    try:
-        with pytest.raises(KeyboardInterrupt):
-            campaign.run(common, items, _final_psi, engine=first)
-    finally:
-        del campaign._OPEN[first]
+    first = dataclasses.replace(engine, checkpoint=tmp_path, progress=stop_after_two)
+    with pytest.raises(KeyboardInterrupt):
+        campaign.run(common, items, _final_psi, engine=first)
     assert len(list(tmp_path.glob("campaign-*-block-*.pickle"))) == 2
     assert not list(tmp_path.glob(".*"))  # nothing half-written
     lines.clear()
-    again = campaign.Dask(workers=2, block=8, checkpoint=tmp_path, progress=lines.append)
-    campaign._OPEN[again] = campaign._OPEN[engine]
-    try:
-        got = campaign.run(common, items, _final_psi, engine=again)
-    finally:
-        del campaign._OPEN[again]
+    again = dataclasses.replace(engine, checkpoint=tmp_path, progress=lines.append)
+    got = campaign.run(common, items, _final_psi, engine=again)
     assert got == expected
     assert lines[0].startswith("5 blocks (2 from the checkpoint) on ")
     assert lines[1:] == [f"{k}/5 blocks" for k in range(3, 6)]

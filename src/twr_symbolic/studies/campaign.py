@@ -75,6 +75,11 @@ class Dask:
     checkpoint: Path | None = None
     progress: Callable[[str], None] | None = None
 
+    @property
+    def cluster(self) -> tuple[str | None, int | None]:
+        """What names the cluster: engines that differ in nothing else share a session's."""
+        return self.scheduler, self.workers
+
     def __post_init__(self):
         if self.workers is not None:
             integer_setting("workers", self.workers, 1, 1024)
@@ -144,23 +149,27 @@ def _engine(engine):
     return engine
 
 
-#: The clients of the engines of the sessions open (:func:`session`).
+#: The clients of the sessions open (:func:`session`), by :attr:`Dask.cluster`.
 _OPEN: dict = {}
 
 
 @contextlib.contextmanager
 def session(engine):
-    """Keeps a :class:`Dask` engine's cluster and client for the campaigns run inside
-    (one cluster for a study's scenarios); nothing for :class:`Threads`."""
-    if not isinstance(engine, Dask) or engine in _OPEN:
-        yield
+    """Keeps a :class:`Dask` engine's cluster and client (yielded) for the campaigns run
+    inside, on that engine or any other of the same :attr:`~Dask.cluster` (one cluster
+    for a study's scenarios); nothing (``None``) for :class:`Threads`."""
+    if not isinstance(engine, Dask):
+        yield None
+        return
+    if engine.cluster in _OPEN:
+        yield _OPEN[engine.cluster]
         return
     with _client(_distributed(), engine) as client:
-        _OPEN[engine] = client
+        _OPEN[engine.cluster] = client
         try:
-            yield
+            yield client
         finally:
-            del _OPEN[engine]
+            del _OPEN[engine.cluster]
 
 
 def _distributed():
@@ -247,7 +256,7 @@ def _on_dask(task, common, blocks: list, engine: Dask, folder: Path) -> list:
     say = engine.progress or (lambda line: None)
     if len(done) < len(blocks):
         cloop.library(folder)  # compiled once here: the workers of this machine share it
-        opened = _OPEN.get(engine)
+        opened = _OPEN.get(engine.cluster)
         with contextlib.nullcontext(opened) if opened else _client(distributed, engine) as client:
             # Held by the scheduler as tasks, not scattered: a worker lost with them is no
             # data lost (the scheduler runs them again), and each travels once a worker.

@@ -46,6 +46,7 @@ def bode_figure(analysis: Analysis, controller: str):
     """|L| [dB] and its phase [deg] against frequency [Hz] up to the Nyquist frequency,
     each break's gain crossover marked; 0 dB and −180° drawn."""
     from matplotlib.figure import Figure
+    from matplotlib.ticker import MultipleLocator
 
     c = analysis.controllers[controller]
     fig = Figure(figsize=(9, 6.5), constrained_layout=True)
@@ -69,19 +70,13 @@ def bode_figure(analysis: Analysis, controller: str):
     gain.set_ylabel("|L| [dB]")
     phase.set_ylabel("phase of L [deg]")
     phase.set_xlabel("frequency [Hz] (up to the Nyquist frequency)")
-    phase.yaxis.set_major_locator(_degrees_locator())
+    phase.yaxis.set_major_locator(MultipleLocator(90))
     for axis in (gain, phase):
         axis.grid(True, which="both", alpha=0.3)
         axis.set_xlim(f[0], f[-1])
     gain.legend(fontsize=8, loc="lower left")
     fig.suptitle(_title(analysis, controller, "Bode plot of the loop gain L"), fontsize=10)
     return fig
-
-
-def _degrees_locator():
-    from matplotlib.ticker import MultipleLocator
-
-    return MultipleLocator(90)
 
 
 def nyquist_figure(analysis: Analysis, controller: str):

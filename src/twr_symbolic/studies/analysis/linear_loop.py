@@ -11,11 +11,11 @@ commands; the loop is closed by d = v. ξ holds the plant's state, the voltage h
 over the sample before (the accelerometer reads the acceleration it makes), the
 estimator's state, the line of delayed readings and the command of the sample before
 (the estimator is given the commanded voltage, as on a robot). The plant moves on by
-its exact zero-order-hold discretization ``expm`` of the generated plant's Jacobians;
-the sensors are the generated ``twr_sensors`` without their errors (the encoders'
-quantization and the IMU's noise and bias are not linear); the motor driver is ideal
-(its PWM steps and deadband are not linear either). The controllers' linearization is
-backstepping's equivalent linear law u = −K x (LQR's is its own K).
+the exact zero-order hold of the generated plant's Jacobians (the sampled LQR's
+``zoh_discretize``); the sensors are the generated ``twr_sensors`` without their errors
+(the encoders' quantization and the IMU's noise and bias are not linear); the motor
+driver is ideal (its PWM steps and deadband are not linear either). The controllers'
+linearization is backstepping's equivalent linear law u = −K x (LQR's is its own K).
 
 States the loop never changes (the complementary filter's gyro bias, held from its
 start) are left out of the closed loop's eigenvalues: an eigenvalue 1 of a constant
@@ -29,15 +29,15 @@ import functools
 
 import casadi as ca
 import numpy as np
-import scipy.linalg
 
 from ... import layout
+from ...design.lqr import zoh_discretize
 from ...errors import SettingsError
 from ...runtime import artefacts, sample
 from ...runtime.inputs import controller_gains, estimation, sensor_mount
 from ...runtime.settings import LoopSettings, Sensors
 
-__all__ = ["BREAKS", "LinearLoop", "channels", "linear_loop", "zero_order_hold"]
+__all__ = ["BREAKS", "LinearLoop", "linear_loop"]
 
 _N_STATE, _N_U, _N_Y = len(layout.STATE), len(layout.INPUTS), len(layout.MEASUREMENTS)
 _N_YD, _N_PHID = len(layout.PITCH_REFERENCE), len(layout.YAW_REFERENCE)
@@ -100,26 +100,12 @@ class LinearLoop:
         """(A_L, B_L, C_L) of the SISO loop transfer function L(z) = C_L (zI − A_L)⁻¹ B_L
         broken at ``at`` (:data:`BREAKS`), the other channel closed; the feedback is
         negative: the loop is stable as 1 + L."""
-        return channels(self.A, self.B, self.C, at)
-
-
-def channels(A, B, C, at: str):
-    """The SISO loop of :meth:`LinearLoop.broken_at` from the open loop's matrices."""
-    row, T = BREAKS[at]
-    other = 1 - row
-    inverse = np.linalg.inv(T)
-    # The plant gets v = T⁻¹ w with w_row = d (the input) and w_other = (T v_cmd)_other.
-    a = A + B @ inverse[:, [other]] @ (T[[other]] @ C)
-    return a, B @ inverse[:, [row]], -(T[[row]] @ C)
-
-
-def zero_order_hold(a: np.ndarray, b: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
-    """(Φ, Γ) = (e^{a h}, ∫₀ʰ e^{a s} ds b): the plant sampled with its input held."""
-    n, m = b.shape
-    block = np.zeros((n + m, n + m))
-    block[:n, :n], block[:n, n:] = a, b
-    held = scipy.linalg.expm(block * h)
-    return held[:n, :n], held[:n, n:]
+        row, T = BREAKS[at]
+        other = 1 - row
+        inverse = np.linalg.inv(T)
+        # The plant gets v = T⁻¹ w with w_row = d (the input), w_other = (T v_cmd)_other.
+        a = self.A + self.B @ inverse[:, [other]] @ (T[[other]] @ self.C)
+        return a, self.B @ inverse[:, [row]], -(T[[row]] @ self.C)
 
 
 def _jacobians(f: ca.Function, at: list) -> list[np.ndarray]:
@@ -163,7 +149,7 @@ def linear_loop(
         v_max=artefacts.hardware(directory).v_max, sensors=Sensors(delay=delay),
     )  # fmt: skip
     h = settings.sample_period
-    phi, gamma = zero_order_hold(*_plant(plant, directory), h)
+    phi, gamma = zoh_discretize(*_plant(plant, directory), h)
     gains = controller_gains(controller, directory)
     build = _true_state if estimator == "none" else _estimated
     step, xi0 = build(settings, phi, gamma, gains, directory)

@@ -328,10 +328,9 @@ def run_study(
             f"the {settings.plant} plant's runs stay in this process (the engine steps in "
             "Python, one run at a time): a campaign on Dask runs the generated plants"
         )
-    left_out: set[int] = set()
     with campaign.session(engine):
-        records = _scenarios(settings, loops, plants, gains, nominal, flat, engine, directory,
-                             left_out)  # fmt: skip
+        records, left_out = _scenarios(settings, loops, plants, gains, nominal, flat, engine,
+                                       directory)  # fmt: skip
     if len(left_out) == settings.runs:
         raise SettingsError(
             f"no sample of ±{settings.mismatch:g} mismatch is a rigid body the "
@@ -348,10 +347,9 @@ def run_study(
     )  # fmt: skip
 
 
-def _scenarios(settings, loops, plants, gains, nominal, flat, engine, directory, left_out):
-    """The records of every scenario's runs (the samples a physics engine cannot model
-    added to ``left_out``)."""
-    records = []
+def _scenarios(settings, loops, plants, gains, nominal, flat, engine, directory):
+    """(the records of every scenario's runs, the samples a physics engine cannot model)."""
+    records, left_out = [], set()
     for scenario in settings.scenarios:
         psi0 = scenarios.DEFAULT_PSI0 if scenario == "balance" else 0.0
         h = settings.sample_period
@@ -377,7 +375,7 @@ def _scenarios(settings, loops, plants, gains, nominal, flat, engine, directory,
             for (i, c), fields in zip(loops, results)
             if fields is not None
         ]
-    return records
+    return records, left_out
 
 
 def _sample_on_physics(run: tuple, names: tuple[str, ...], directory) -> Trajectory | None:
