@@ -50,7 +50,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
-from helpers import TALL_ROBOT, tree
+from helpers import TALL_ROBOT, interruptible, tree
 
 from twr_symbolic import cli, generated, parameters
 from twr_symbolic.runtime import artefacts
@@ -871,7 +871,7 @@ def check_crash(rng: random.Random, tally: Tally, tmp: Path) -> str:
     how = rng.choice(["SIGTERM", "SIGINT", "mid-swap", "after-first-rename"])
     if how.startswith("SIG"):
         delay = rng.uniform(0.5, 4.0)
-        with subprocess.Popen(
+        with interruptible(
             [sys.executable, "-m", "twr_symbolic", "regenerate", "--generated", str(target)],
             stderr=subprocess.PIPE, text=True,
         ) as process:  # fmt: skip

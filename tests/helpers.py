@@ -5,6 +5,8 @@ from __future__ import annotations
 import importlib
 import math
 import os
+import signal
+import subprocess
 from pathlib import Path
 
 import numpy as np
@@ -186,6 +188,18 @@ def require_program(program: str, install: str) -> str:
             pytest.fail(message, pytrace=False)
         pytest.skip(message)
     return path
+
+
+def interruptible(argv: list[str], **popen) -> subprocess.Popen:
+    """``argv`` started as from a terminal, with Ctrl-C and SIGTERM at their default
+    handling: a suite started in the background of a script (``cmd &``) ignores SIGINT,
+    and its children would inherit that and never see the test's Ctrl-C."""
+
+    def defaults() -> None:
+        for signum in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(signum, signal.SIG_DFL)
+
+    return subprocess.Popen(argv, preexec_fn=defaults, **popen)
 
 
 def loop_readings(run, settings, n):

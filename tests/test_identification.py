@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import sympy as sp
-from helpers import MUJOCO_INSTALL, c_demo_settings, require
+from helpers import MUJOCO_INSTALL, c_demo_settings, interruptible, require
 
 from twr_symbolic import cli, generated, parameters, runtime
 from twr_symbolic.identification import fit, identify
@@ -317,7 +317,7 @@ def long_log(tmp_path_factory):
 
 def _running_identify(log, out, *extra):
     """``identify`` in its own process, once it has started iterating."""
-    process = subprocess.Popen(
+    process = interruptible(
         [sys.executable, "-m", "twr_symbolic", "identify", "--log", str(log), "--output",
          str(out), *extra], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip

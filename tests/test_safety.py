@@ -22,6 +22,7 @@ import numpy as np
 import pytest
 from battery import PLANTED
 from battery import tree as _tree
+from helpers import interruptible
 
 from twr_symbolic import cache as cache_module
 from twr_symbolic import cli, compiler, generated, outputs
@@ -166,7 +167,7 @@ def test_a_crash_between_the_renames_is_recovered_by_the_next_run(copy, tmp_path
 @pytest.mark.slow
 @pytest.mark.parametrize("signum, status", [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
 def test_a_signal_during_regeneration_removes_the_staging(signum, status, copy, tmp_path):
-    with subprocess.Popen(
+    with interruptible(
         [sys.executable, "-m", "twr_symbolic", "regenerate", "--generated", str(copy)],
         stderr=subprocess.PIPE,
         text=True,
@@ -446,7 +447,7 @@ def test_a_run_that_blows_up_is_valid_json_with_a_status(capsys):
 
 
 def test_ctrl_c_is_one_line_and_status_130(tmp_path):
-    with subprocess.Popen(
+    with interruptible(
         [sys.executable, "-m", "twr_symbolic", "robustness", "--runs", "5000"],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
@@ -471,6 +472,19 @@ def test_a_closed_pipe_ends_quietly():
     assert result.stderr == ""
 
 
+@pytest.fixture
+def default_signals():
+    """Ctrl-C and SIGTERM at Python's default handling, as in a command at a terminal
+    (a suite started in the background of a script ignores SIGINT)."""
+    previous = {
+        signal.SIGINT: signal.signal(signal.SIGINT, signal.default_int_handler),
+        signal.SIGTERM: signal.signal(signal.SIGTERM, signal.SIG_DFL),
+    }
+    yield
+    for signum, handler in previous.items():
+        signal.signal(signum, handler)
+
+
 def _swallowed_ctrl_c():
     """A Ctrl-C that lands where CasADi's bindings clear the exception (raised by the
     handler, caught and dropped, as they do while converting a call's arguments)."""
@@ -481,7 +495,7 @@ def _swallowed_ctrl_c():
         pass
 
 
-def test_a_ctrl_c_casadi_drops_is_raised_again_and_the_handlers_restored():
+def test_a_ctrl_c_casadi_drops_is_raised_again_and_the_handlers_restored(default_signals):
     """Sent to a loop of CasADi calls on NumPy arrays, about half of the Ctrl-C are lost
     in the bindings; the record is kept, and the next check raises it again."""
     from twr_symbolic import errors
@@ -494,7 +508,7 @@ def test_a_ctrl_c_casadi_drops_is_raised_again_and_the_handlers_restored():
     errors.raise_if_interrupted()  # the record ended with the command: nothing to raise
 
 
-def test_a_fit_whose_ctrl_c_casadi_dropped_stops_at_its_next_iteration():
+def test_a_fit_whose_ctrl_c_casadi_dropped_stops_at_its_next_iteration(default_signals):
     """The Gauss-Newton iterations check the record between steps."""
     from twr_symbolic import errors
     from twr_symbolic.identification import gauss_newton
@@ -538,7 +552,7 @@ def test_a_fit_whose_ctrl_c_casadi_dropped_stops_at_its_next_iteration():
 
 
 def test_a_command_whose_ctrl_c_casadi_dropped_exits_130_and_writes_nothing(
-    tmp_path, monkeypatch, capsys
+    tmp_path, monkeypatch, capsys, default_signals
 ):
     """Late but whole: the command stops before its file is written, with one line."""
     from twr_symbolic.cli import commands
