@@ -22,7 +22,7 @@ def pytest_collection_modifyitems(config, items):
     that fixture (a fit, a study, a build) is made once, not once per worker. The slow
     tests are handed out first (the tests of one group together, in their order), so
     that no worker is left with a long test at the end while the other waits."""
-    groups = {item.nodeid: _shared_group(item) for item in items}
+    groups = _shared_groups(items)
     unit_of = {nodeid: group or nodeid for nodeid, group in groups.items()}
     first: dict[str, int] = {}
     slow: set[str] = set()
@@ -37,14 +37,31 @@ def pytest_collection_modifyitems(config, items):
             item.add_marker(pytest.mark.xdist_group(groups[item.nodeid]))
 
 
-def _shared_group(item) -> str | None:
-    """The name of the group of the tests that share ``item``'s module fixtures, if any."""
-    info = getattr(item, "_fixtureinfo", None)
-    shared = sorted(
-        name for name, defs in (info.name2fixturedefs.items() if info else ())
-        if defs and defs[-1].scope == "module"
-    )  # fmt: skip
-    return f"{item.module.__name__}:{'+'.join(shared)}" if shared else None
+def _shared_groups(items) -> dict[str, str | None]:
+    """Each test's group: the tests of a module joined by the module fixtures they use,
+    directly or through another test (a test of fixtures a and b joins a's and b's
+    groups); ``None`` for a test that uses none."""
+    parent: dict[tuple, tuple] = {}
+
+    def root(key):
+        while parent.setdefault(key, key) != key:
+            key = parent[key]
+        return key
+
+    shared = {}
+    for item in items:
+        info = getattr(item, "_fixtureinfo", None)
+        names = sorted(
+            name for name, defs in (info.name2fixturedefs.items() if info else ())
+            if defs and defs[-1].scope == "module"
+        )  # fmt: skip
+        shared[item.nodeid] = [(item.module.__name__, name) for name in names]
+        for key in shared[item.nodeid][1:]:
+            parent[root(key)] = root(shared[item.nodeid][0])
+    return {
+        nodeid: f"{keys[0][0]}:{root(keys[0])[1]}" if keys else None
+        for nodeid, keys in shared.items()
+    }
 
 
 @pytest.fixture(scope="session", autouse=True)

@@ -76,6 +76,7 @@ __all__ = [
     "DEFAULT_ROTOR_SPIN",
     "DERIVED",
     "DESCRIPTIONS",
+    "DESIGN_TABLE",
     "FIT_TABLE",
     "HARDWARE_TABLES",
     "MOTOR_SIDES",
@@ -84,6 +85,7 @@ __all__ = [
     "PLAUSIBLE",
     "PRESETS",
     "ROTOR_SPINS",
+    "TUNING_TABLE",
     "UNITS",
     "ParameterError",
     "Parameters",
@@ -356,6 +358,11 @@ HARDWARE_TABLES: tuple[str, ...] = ("timing", "supply", "driver", "sensors")
 #: The table ``identify`` writes its statistics to (estimates, intervals, the log it
 #: fitted); a robot file's reader ignores it.
 FIT_TABLE = "fit"
+#: The table of the design options a robot file may carry (the gains and weights
+#: ``regenerate`` bakes in as defaults; ``tune`` writes it), which regeneration reads.
+DESIGN_TABLE = "design"
+#: The table ``tune`` writes its statistics to; a robot file's reader ignores it.
+TUNING_TABLE = "tuning"
 
 #: On which side of the gearbox a file's motor constants K_t, K_b, J_m are given
 #: (``[motor] constants``), and what that means for the model's values.
@@ -532,7 +539,8 @@ def read(spec: str | Path = DEFAULT_PRESET) -> tuple[Parameters, dict]:
         document = tomllib.loads(raw.decode("utf-8"))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise ParameterError(f"{text}: not valid TOML: {exc}") from None
-    known = ("preset", "parameters", "motor", *HARDWARE_TABLES, FIT_TABLE)
+    known = ("preset", "parameters", "motor", *HARDWARE_TABLES, FIT_TABLE, DESIGN_TABLE,
+             TUNING_TABLE)  # fmt: skip
     unknown = sorted(set(document) - set(known))
     if unknown:
         tables = ", ".join(f"[{name}]" for name in known[1:])

@@ -346,6 +346,35 @@ def _robustness(args: argparse.Namespace) -> None:
         print(robustness.markdown(result), end="")
 
 
+def _tune(args: argparse.Namespace) -> None:
+    from ..studies import uncertainty
+    from ..studies.tuning import report, search
+
+    robots = (uncertainty.Uncertainty.mismatch(0.2) if args.uncertainty is None
+              else uncertainty.load(args.uncertainty))  # fmt: skip
+    settings = search.TuneSettings(
+        controller=args.controller, uncertainty=robots, runs=args.robots,
+        held_out=args.held_out, seed=args.seed, estimator=args.estimator,
+        generations=args.generations,
+    )  # fmt: skip
+    if args.output is not None:
+        outputs.check_file(args.output)
+    if args.plot is not None:
+        _require_matplotlib()
+        outputs.check_folder(args.plot)
+    engine = _campaign_engine(args)
+    folder = _folder(args)
+    progress = lambda line: print(line, file=sys.stderr, flush=True)  # noqa: E731
+    result = search.tune(settings, engine=engine, directory=folder, progress=progress)
+    print(report.text(result), end="")
+    if args.plot is not None:
+        path = report.figure(result, Path(args.plot) / f"tune_{args.controller}.png")
+        print(f"tune: wrote {path}", file=sys.stderr)
+    if args.output is not None:
+        path = outputs.write_text(args.output, report.robot_file(result, folder))
+        print(f"tune: wrote {path}: make regenerate-model PARAMS={path}", file=sys.stderr)
+
+
 def _analyze(args: argparse.Namespace) -> None:
     from ..studies import analysis
 
@@ -433,6 +462,7 @@ COMMANDS = {
     "simulate": _simulate,
     "demo": _demo,
     "robustness": _robustness,
+    "tune": _tune,
     "mjcf": _mjcf,
     "identify": _identify,
     "analyze": _analyze,

@@ -33,6 +33,7 @@ from ..studies.scenarios import (
     IDENTIFICATION_SCENARIOS,
     SCENARIOS,
 )
+from ..studies.tuning.search import TuneSettings
 
 __all__ = ["build", "glued"]
 
@@ -318,8 +319,34 @@ def build() -> argparse.ArgumentParser:
     )  # fmt: skip
     dem.add_argument("--no-plots", action="store_true", help="write the metrics only")
 
+    # Where a study's runs go: this process's threads, or Dask distributed.
+    engine = argparse.ArgumentParser(add_help=False)
+    engine.add_argument(
+        "--threads", type=int, default=None, metavar="N",
+        help="worker threads (default: one per core; the result does not depend on it)",
+    )  # fmt: skip
+    engine.add_argument(
+        "--dask", action="store_true",
+        help="run the runs as tasks of Dask distributed, on a LocalCluster of this machine's "
+        "cores (pip install 'twr-symbolic[dask]'; the result does not depend on it)",
+    )  # fmt: skip
+    engine.add_argument(
+        "--workers", type=int, default=None, metavar="N",
+        help="with --dask: the LocalCluster's worker processes (default: one per core)",
+    )  # fmt: skip
+    engine.add_argument(
+        "--scheduler", default=None, metavar="ADDRESS",
+        help="run on the Dask cluster whose scheduler is at ADDRESS, e.g. tcp://host:8786 "
+        "(default: none; implies --dask)",
+    )  # fmt: skip
+    engine.add_argument(
+        "--checkpoint", type=Path, default=None, metavar="DIR",
+        help="with --dask: keep each finished block of runs in DIR, and take them from there "
+        "when the same runs start again (default: none)",
+    )  # fmt: skip
+
     rob = commands.add_parser(
-        "robustness", parents=[robot, folder, loop],
+        "robustness", parents=[robot, folder, loop, engine],
         help="Monte Carlo over plant mismatch and sensor imperfections, both controllers",
     )  # fmt: skip
     rob.add_argument(
@@ -332,29 +359,51 @@ def build() -> argparse.ArgumentParser:
         f"(default: {study.mismatch:g})",
     )  # fmt: skip
     rob.add_argument("--plant", **plant_option)
-    rob.add_argument(
-        "--threads", type=int, default=None, metavar="N",
-        help="worker threads (default: one per core; the result does not depend on it)",
+
+    tuning = TuneSettings()  # the search's defaults, in one place
+    tun = commands.add_parser(
+        "tune", parents=[robot, folder, engine],
+        help="search the gains that keep the most sampled robots upright; check them on others",
     )  # fmt: skip
-    rob.add_argument(
-        "--dask", action="store_true",
-        help="run the study as tasks of Dask distributed, on a LocalCluster of this machine's "
-        "cores (pip install 'twr-symbolic[dask]'; the result does not depend on it)",
+    tun.add_argument(
+        "--controller", choices=CONTROLLERS, default=tuning.controller,
+        help=f"the control laws (default: {tuning.controller}: its pitch and yaw c's; lqr: "
+        "its pitch weights q)",
     )  # fmt: skip
-    rob.add_argument(
-        "--workers", type=int, default=None, metavar="N",
-        help="with --dask: the LocalCluster's worker processes (default: one per core)",
+    tun.add_argument(
+        "--estimator", choices=ESTIMATORS, default=tuning.estimator,
+        help=estimator_option["help"].split(" (default")[0]
+        + f" (default: {tuning.estimator}, on the robot's sensors)",
     )  # fmt: skip
-    rob.add_argument(
-        "--scheduler", default=None, metavar="ADDRESS",
-        help="run on the Dask cluster whose scheduler is at ADDRESS, e.g. tcp://host:8786 "
-        "(default: none; implies --dask)",
+    tun.add_argument(
+        "--uncertainty", type=Path, default=None, metavar="FILE",
+        help="the robots: a TOML file of parameter spreads, delays and supplies, or identify's "
+        "fit (default: every parameter ±20 %% uniform, one sample of delay)",
     )  # fmt: skip
-    rob.add_argument(
-        "--checkpoint", type=Path, default=None, metavar="DIR",
-        help="with --dask: keep each finished block of runs in DIR, and take them from there "
-        "when the same study starts again (default: none)",
+    tun.add_argument(
+        "--robots", type=int, default=tuning.runs, metavar="N",
+        help=f"robots each candidate is scored on, 10 … 100000 (default: {tuning.runs})",
     )  # fmt: skip
+    tun.add_argument(
+        "--held-out", type=int, default=tuning.held_out, metavar="N",
+        help="other robots the result is checked on, 0 … 100000 "
+        f"(default: {tuning.held_out})",
+    )  # fmt: skip
+    tun.add_argument(
+        "--generations", type=int, default=tuning.generations, metavar="N",
+        help=f"CMA-ES generations (default: {tuning.generations})",
+    )  # fmt: skip
+    tun.add_argument(
+        "--seed", type=int, default=tuning.seed, metavar="N",
+        help="seed of every random draw, ≥ 0 (default: 0; of the robots and of the search, "
+        "whatever the engine)",
+    )  # fmt: skip
+    tun.add_argument(
+        "--output", type=Path, default=None, metavar="FILE",
+        help="the file to write (default: none; the robot with the tuned gains as its "
+        "[design], which regenerate --params takes)",
+    )  # fmt: skip
+    tun.add_argument("--plot", **plot_option)
     ana = commands.add_parser(
         "analyze", parents=[robot, folder],
         help="stability margins and frequency responses of the sampled loop, each controller",

@@ -36,6 +36,7 @@ __all__ = [
     "ENTRY",
     "DesignOptions",
     "Request",
+    "file_options",
     "is_current",
     "of_manifest",
     "recorded",
@@ -241,7 +242,8 @@ def request(
     named. A robot file's hardware tables come with it (a preset's or a
     :class:`~twr_symbolic.parameters.Parameters`' is the default hardware);
     ``hardware`` replaces it. ``options`` is a :class:`DesignOptions`, or a
-    mapping of the options to change over those ``out`` records (else the defaults).
+    mapping of the options to change over those of the robot file's ``[design]``
+    (:func:`file_options`), else over those ``out`` records, else the defaults.
     """
     out = Path(out or layout.default_folder())
     found = recorded(out)
@@ -254,6 +256,7 @@ def request(
             f"{out / 'manifest.json'}: unreadable or incomplete, so the robot this folder "
             "holds is unknown; name it (--params, or PARAMS= for make) to regenerate"
         )
+    designed = None
     if params_source is None and kept is not None:
         params, label, held = kept.params, kept.label, kept.hardware
     elif isinstance(params_source, parameters.Parameters):
@@ -262,12 +265,43 @@ def request(
         source = parameters.DEFAULT_PRESET if params_source is None else params_source
         params, held = load_robot(source)
         label = params.label
+        designed = file_options(source)
     if hardware is None:
         hardware = held
     if not isinstance(options, DesignOptions):
-        base = DesignOptions() if kept is None else kept.options
+        # What is asked for, over the robot file's [design], over the folder's options.
+        base = designed or (DesignOptions() if kept is None else kept.options)
         options = dataclasses.replace(base, **dict(options or {}))
     return Request(params, label, options, hardware)
+
+
+def file_options(source) -> DesignOptions | None:
+    """The design options of a robot file's ``[design]`` table (``None`` without one, or
+    for a preset): the pitch and yaw gains, the pitch LQR's q's and r, the flat output's
+    normalization; the others at their defaults.
+
+    Raises
+    ------
+    twr_symbolic.errors.DesignError
+        An unknown key, or a value the design refuses (the message names the file).
+    """
+    if isinstance(source, str) and source in parameters.PRESETS:
+        return None
+    _, document = parameters.read(source)
+    table = document.get(parameters.DESIGN_TABLE)
+    if table is None:
+        return None
+    known = [f.name for f in dataclasses.fields(DesignOptions)]
+    if not isinstance(table, dict) or sorted(set(table) - set(known)):
+        extra = sorted(set(table) - set(known)) if isinstance(table, dict) else ["(not a table)"]
+        raise DesignError(
+            f"{source}: [{parameters.DESIGN_TABLE}] unknown key {extra[0]!r} "
+            f"(expected any of {', '.join(known)})"
+        )
+    try:
+        return DesignOptions(**table)
+    except (DesignError, TypeError, ValueError) as exc:
+        raise DesignError(f"{source}: [{parameters.DESIGN_TABLE}] {exc}") from None
 
 
 def of_manifest(manifest: Mapping) -> Request:

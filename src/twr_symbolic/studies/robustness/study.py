@@ -61,6 +61,7 @@ from ...runtime import loop as runtime
 from ...runtime.loop import CONTROLLERS, PLANTS, LoopSettings, Sensors, Trajectory
 from ...sensor_settings import SensorSettings
 from .. import campaign, metrics, robots, scenarios
+from ..uncertainty import UNCERTAIN, Draw, Uncertainty
 
 __all__ = [
     "DEFAULT_ENCODER_COUNTS",
@@ -77,8 +78,6 @@ __all__ = [
     "summary_table",
 ]
 
-#: The parameters the mismatch perturbs (all but gravity and the gear ratio).
-UNCERTAIN: tuple[str, ...] = tuple(name for name in layout.PARAMETERS if name not in ("g", "n"))
 #: The scenarios of the study: regulation (settling of ψ) and tracking (flat output).
 STUDY_SCENARIOS = ("balance", "sine")
 DEFAULT_GYRO_NOISE = 0.02  # rad/s
@@ -123,6 +122,11 @@ class RobustnessSettings:
         artefacts were designed for).
     sample_period, v_max
         The loops' period [s] and voltage limit [V] (default ``None``: the robot's).
+    uncertainty
+        The robots, drawn from a :class:`~twr_symbolic.studies.uncertainty.Uncertainty`
+        (its parameters' spreads, delays and supplies) instead of ``mismatch`` and
+        ``delay`` (default ``None``: ``Uncertainty.mismatch(mismatch, delay)``, the same
+        robots).
     """
 
     runs: int = 200
@@ -139,10 +143,13 @@ class RobustnessSettings:
     imu: SensorSettings | None = None
     sample_period: float | None = None
     v_max: float | None = None
+    uncertainty: Uncertainty | None = None
 
     def __post_init__(self):
         if self.imu is not None and not isinstance(self.imu, SensorSettings):
             raise SettingsError(f"imu must be a SensorSettings, got {self.imu!r}")
+        if self.uncertainty is not None and not isinstance(self.uncertainty, Uncertainty):
+            raise SettingsError(f"uncertainty must be an Uncertainty, got {self.uncertainty!r}")
         if self.sample_period is not None or self.v_max is not None:
             LoopSettings(
                 sample_period=self.sample_period or DEFAULT_SAMPLE_PERIOD,
@@ -171,11 +178,19 @@ class RobustnessSettings:
                 f"gains given for controllers not in the study: {', '.join(unknown)}"
             )
 
-    def sensors(self, seed: int) -> Sensors:
-        """The sensor model of one sample (its noise drawn from ``seed``)."""
+    def sensors(self, seed: int, delay: int | None = None) -> Sensors:
+        """The sensor model of one sample (its noise drawn from ``seed``; ``delay``:
+        the sample's own, default :attr:`delay`)."""
         gyro_noise = float(self.gyro_noise) if self.estimator == "none" else 0.0
         imu = SensorSettings() if self.imu is None else self.imu
-        return Sensors(self.encoder_counts, gyro_noise, self.delay, seed, imu)
+        return Sensors(self.encoder_counts, gyro_noise, self.delay if delay is None else delay,
+                       seed, imu)  # fmt: skip
+
+    def robots(self) -> Uncertainty:
+        """The distribution the samples are drawn from."""
+        if self.uncertainty is not None:
+            return self.uncertainty
+        return Uncertainty.mismatch(self.mismatch, self.delay)
 
     def on_hardware(self, designed: Hardware) -> RobustnessSettings:
         """These settings with what they leave open (``None``) at the robot's ``designed``."""
@@ -258,18 +273,11 @@ def draw_samples(
 
     The columns are ``nominal``'s names, in its order. Sample i uses only the i-th
     child of ``SeedSequence(settings.seed)``: first the factors u of
-    :data:`UNCERTAIN` (in that order), then the sensor seed.
+    :data:`UNCERTAIN` (in that order), then the sensor seed
+    (:meth:`Uncertainty.draw <twr_symbolic.studies.uncertainty.Uncertainty.draw>`).
     """
-    order = list(nominal)
-    uncertain = np.array([order.index(name) for name in UNCERTAIN])
-    plants = np.tile(np.array(list(nominal.values()), dtype=float), (settings.runs, 1))
-    seeds = []
-    for i, child in enumerate(np.random.SeedSequence(settings.seed).spawn(settings.runs)):
-        rng = np.random.default_rng(child)
-        u = rng.uniform(-1.0, 1.0, len(UNCERTAIN))
-        plants[i, uncertain] *= 1 + settings.mismatch * u
-        seeds.append(int(rng.integers(2**63)))
-    return plants, seeds
+    drawn = settings.robots().draw(settings.runs, settings.seed)
+    return drawn.plants(nominal), list(drawn.sensor_seeds)
 
 
 def run_study(
@@ -303,7 +311,8 @@ def run_study(
         integer_setting("threads", threads, 1, 1024)
     engine = campaign.Threads(threads) if engine is None else engine
     nominal = scenarios.design_parameters(directory)  # the model the controllers assume
-    plants, seeds = draw_samples(settings, nominal)
+    drawn: Draw = settings.robots().draw(settings.runs, settings.seed)
+    plants, seeds = drawn.plants(nominal), drawn.sensor_seeds
     given = settings.gains or {}
     gains = {
         c: given[c] if c in given else runtime.controller_gains(c, directory)
@@ -314,9 +323,9 @@ def run_study(
             plant=settings.plant,
             controller=c,
             sample_period=settings.sample_period,
-            v_max=settings.v_max,
+            v_max=settings.v_max if drawn.v_max[i] is None else drawn.v_max[i],
             driver=driver,
-            sensors=settings.sensors(seed),
+            sensors=settings.sensors(seed, drawn.delays[i]),
             estimator=settings.estimator,
         )
         for i, seed in enumerate(seeds)
