@@ -129,7 +129,7 @@ def test_the_wilson_interval():
 
 @pytest.fixture(scope="module")
 def small_tuning():
-    settings = search.TuneSettings(runs=20, held_out=40, generations=2, seed=3)
+    settings = search.TuneSettings(robots=20, held_out=40, generations=2, seed=3)
     return settings, search.tune(settings)
 
 
@@ -140,7 +140,7 @@ def test_a_tuning_is_no_worse_than_the_default_and_reproducible(small_tuning):
     for tuned, default in zip(result.tuned.rows, result.default.rows):
         assert tuned["upright"] >= default["upright"]
     # The tuned gains on the tuning robots: the study of those gains, run on its own.
-    again = robustness.run_study(settings.study(settings.runs, settings.seed, result.tuned.gains))
+    again = robustness.run_study(settings.study(settings.robots, settings.seed, result.tuned.gains))
     assert tuple(robustness.summary_table(again)) == result.tuned.rows
     assert len(result.progress) == 2 and result.held_out_tuned.rows[0]["runs"] == 40
 

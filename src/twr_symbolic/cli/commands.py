@@ -353,7 +353,7 @@ def _tune(args: argparse.Namespace) -> None:
     robots = (uncertainty.Uncertainty.mismatch(0.2) if args.uncertainty is None
               else uncertainty.load(args.uncertainty))  # fmt: skip
     settings = search.TuneSettings(
-        controller=args.controller, uncertainty=robots, runs=args.robots,
+        controller=args.controller, uncertainty=robots, robots=args.robots,
         held_out=args.held_out, seed=args.seed, estimator=args.estimator,
         generations=args.generations,
     )  # fmt: skip

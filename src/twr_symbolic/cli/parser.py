@@ -381,8 +381,8 @@ def build() -> argparse.ArgumentParser:
         "fit (default: every parameter ±20 %% uniform, one sample of delay)",
     )  # fmt: skip
     tun.add_argument(
-        "--robots", type=int, default=tuning.runs, metavar="N",
-        help=f"robots each candidate is scored on, 10 … 100000 (default: {tuning.runs})",
+        "--robots", type=int, default=tuning.robots, metavar="N",
+        help=f"robots each candidate is scored on, 10 … 100000 (default: {tuning.robots})",
     )  # fmt: skip
     tun.add_argument(
         "--held-out", type=int, default=tuning.held_out, metavar="N",

@@ -38,7 +38,7 @@ def text(result: TuneResult) -> str:
     95th percentile of the peak voltage, per scenario."""
     s = result.settings
     lines = [
-        f"tune: {s.controller} on the {s.estimator} estimator, {s.runs} robots "
+        f"tune: {s.controller} on the {s.estimator} estimator, {s.robots} robots "
         f"(seed {s.seed}), {result.evaluations} candidates in {len(result.progress)} "
         f"generations, {result.seconds:.1f} s",
         "uncertainty: " + "; ".join(s.uncertainty.describe()),
@@ -50,7 +50,7 @@ def text(result: TuneResult) -> str:
         "| robots | scenario | gains | upright [95 % CI] | settled [95 % CI] | peak |v| p95 [V] |",
         "|---|---|---|---|---|---|",
     ]
-    groups = [(f"tuning ({s.runs})", result.default, result.tuned)]
+    groups = [(f"tuning ({s.robots})", result.default, result.tuned)]
     if result.held_out_tuned is not None:
         groups.append((f"held out ({s.held_out})", result.held_out_default,
                        result.held_out_tuned))  # fmt: skip
@@ -73,7 +73,7 @@ def robot_file(result: TuneResult, directory=None) -> str:
     s = result.settings
     lines = [
         f"# Tuned by twr-symbolic tune: {s.controller} gains for {robot.label}, over "
-        f"{s.runs} robots drawn from {s.uncertainty.source}.",
+        f"{s.robots} robots drawn from {s.uncertainty.source}.",
         "",
         "[parameters]",
         *(f"{name} = {values[name]!r}" for name in parameters.NAMES),
@@ -88,7 +88,7 @@ def robot_file(result: TuneResult, directory=None) -> str:
         f"controller = {json.dumps(s.controller)}",
         f"estimator = {json.dumps(s.estimator)}",
         f"uncertainty = {json.dumps(s.uncertainty.source)}",
-        f"runs = {s.runs}",
+        f"runs = {s.robots}",
         f"held_out = {s.held_out}",
         f"seed = {s.seed}",
         f"score_default = {result.default.score!r}",
@@ -119,7 +119,7 @@ def figure(result: TuneResult, path: str | Path) -> Path:
     s = result.settings
     default = result.held_out_default or result.default
     tuned = result.held_out_tuned or result.tuned
-    robots = s.held_out if result.held_out_tuned is not None else s.runs
+    robots = s.held_out if result.held_out_tuned is not None else s.robots
     fig, axes = plt.subplots(2, 2, figsize=(11, 7.5))
     ax = axes[0, 0]
     x = np.arange(len(s.scenarios))
@@ -154,7 +154,7 @@ def figure(result: TuneResult, path: str | Path) -> Path:
     ax.xaxis.set_major_locator(matplotlib.ticker.MaxNLocator(integer=True))
     ax.set_xlabel("generation")
     ax.set_ylabel("score J (lower is better)")
-    ax.set_title(f"the search ({s.runs} tuning robots)")
+    ax.set_title(f"the search ({s.robots} tuning robots)")
     fig.suptitle(f"tune: {s.controller} on the {s.estimator} estimator, designed for "
                  f"{result.robot['designed_for']['source']}")  # fmt: skip
     fig.tight_layout()

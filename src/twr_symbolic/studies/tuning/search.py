@@ -39,7 +39,7 @@ from ...design.lqr import lqr
 from ...errors import SettingsError, integer_setting
 from ...runtime import artefacts
 from ...runtime import loop as runtime
-from .. import robots
+from ..robots import of_run
 from ..robustness import RobustnessSettings, run_study, summary_table
 from ..uncertainty import Uncertainty
 
@@ -72,7 +72,7 @@ class TuneSettings:
         ``"backstepping"`` (pitch and yaw c's) or ``"lqr"`` (the pitch weights q).
     uncertainty
         The robots (default: every parameter ±20 % uniform, one sample of delay).
-    runs, held_out
+    robots, held_out
         Robots a candidate is scored on, and robots the result is checked on.
     seed
         Of both draws (tuning: ``seed``; held out: ``seed + 1``) and of the search.
@@ -86,7 +86,7 @@ class TuneSettings:
 
     controller: str = "backstepping"
     uncertainty: Uncertainty = dataclasses.field(default_factory=lambda: Uncertainty.mismatch(0.2))
-    runs: int = 200
+    robots: int = 200
     held_out: int = 2000
     seed: int = 0
     estimator: str = "kalman"
@@ -98,11 +98,11 @@ class TuneSettings:
             raise SettingsError(
                 f"unknown controller {self.controller!r} (expected one of {', '.join(CONTROLLERS)})"
             )
-        integer_setting("runs", self.runs, 10, 100_000)
+        integer_setting("robots", self.robots, 10, 100_000)
         integer_setting("held_out", self.held_out, 0, 100_000)
         integer_setting("generations", self.generations, 0, 1000)
         integer_setting("seed", self.seed, 0, 2**63 - 2)
-        self.study(self.runs, self.seed, None)  # the study's checks (estimator, scenarios)
+        self.study(self.robots, self.seed, None)  # the study's checks (estimator, scenarios)
 
     def study(self, runs: int, seed: int, gains) -> RobustnessSettings:
         """The robustness study of ``gains`` (None: the default) on ``runs`` robots."""
@@ -211,7 +211,7 @@ def tune(
         settling = tuple(np.array([r.settling_time for r in rs if r.settled]) for rs in runs)
         return Evaluation(gains, design, rows, j, peaks, settling)
 
-    default = evaluate(default_x, settings.runs, settings.seed)
+    default = evaluate(default_x, settings.robots, settings.seed)
     best, history, count = default, [], 1
     if settings.generations:
         low, high = BOUNDS[settings.controller]
@@ -220,7 +220,7 @@ def tune(
         search = cma.CMAEvolutionStrategy(np.asarray(default_x, dtype=float), _STEP, options)
         while not search.stop():
             xs = search.ask()
-            found = [evaluate(x, settings.runs, settings.seed, default) for x in xs]
+            found = [evaluate(x, settings.robots, settings.seed, default) for x in xs]
             count += len(found)
             search.tell(xs, [e.score for e in found])
             best = min([best, *found], key=lambda e: e.score)
@@ -237,7 +237,7 @@ def tune(
         if held else (None, None)
     )  # fmt: skip
     return TuneResult(settings, default, best, *check, tuple(history), count,
-                      time.perf_counter() - start, robots.of_run(directory))  # fmt: skip
+                      time.perf_counter() - start, of_run(directory))  # fmt: skip
 
 
 @dataclass(frozen=True)
