@@ -17,6 +17,7 @@ import bench_codegen
 import bench_estimation
 import bench_firmware
 import bench_identification
+import bench_tuning
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -29,6 +30,7 @@ BENCHMARKS = (
     bench_backstepping,
     bench_firmware,
     bench_identification,
+    bench_tuning,
 )
 
 

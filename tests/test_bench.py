@@ -72,11 +72,17 @@ def campaigns():
     return _measured("bench_campaign")
 
 
+@pytest.fixture(scope="module")
+def tunings():
+    return _measured("bench_tuning")
+
+
 def test_every_benchmark_has_a_fixture():
     """Each benchmark of ``make bench`` runs here, in its reduced form."""
     run_benchmarks = _benchmarks()
     measured = {"bench_codegen", "bench_closed_loop", "bench_estimation", "bench_backstepping",
-                "bench_firmware", "bench_identification", "bench_campaign"}  # fmt: skip
+                "bench_firmware", "bench_identification", "bench_campaign",
+                "bench_tuning"}  # fmt: skip
     assert {module.__name__ for module in run_benchmarks.BENCHMARKS} == measured
 
 
@@ -244,3 +250,17 @@ def test_the_campaign_benchmark_times_every_engine_on_the_same_batch(campaigns):
     for name in ("batch_1", "batch_2", "campaign_1", "campaign_2", "ratio_2", "task_overhead"):
         median, low, high = data[name]
         assert 0 < low <= median <= high, name
+
+
+@pytest.mark.slow
+def test_the_tuning_benchmark_checks_both_laws_on_their_held_out_robots(tunings):
+    """Each law tuned and checked on the held-out robots (20 in the reduced form), the
+    goals stated with their verdicts."""
+    data = tunings["bench_tuning"]
+    for run in data["controllers"].values():
+        for rows in (run["default"], run["tuned"]):
+            assert all(row["runs"] == data["sizes"]["held_out"] for row in rows.values())
+        assert run["generations"] == data["sizes"]["generations"]
+    text = sys.modules["bench_tuning"].section(data)
+    assert "tuned backstepping upright in at least 99%" in text
+    assert "tuned LQR no worse than the default in the share upright" in text

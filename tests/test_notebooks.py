@@ -27,6 +27,7 @@ def test_the_notebooks_are_there():
         "08_rigid_body_and_mujoco",
         "09_estimation",
         "10_identification",
+        "11_tuning",
     ]
 
 

@@ -87,7 +87,7 @@ def test_a_bad_uncertainty_is_one_message_naming_it(tmp_path, text, culprit):
     (tmp_path / "plain.toml").write_text('preset = "paper"\n')
     path = tmp_path / "robots.toml"
     path.write_text(text)
-    with pytest.raises(UncertaintyError, match=None) as caught:
+    with pytest.raises(UncertaintyError) as caught:
         uncertainty.load(path)
     assert culprit in str(caught.value) and str(path) in str(caught.value)
 

@@ -350,10 +350,9 @@ def _tune(args: argparse.Namespace) -> None:
     from ..studies import uncertainty
     from ..studies.tuning import report, search
 
-    robots = (uncertainty.Uncertainty.mismatch(0.2) if args.uncertainty is None
-              else uncertainty.load(args.uncertainty))  # fmt: skip
+    given = {} if args.uncertainty is None else {"uncertainty": uncertainty.load(args.uncertainty)}
     settings = search.TuneSettings(
-        controller=args.controller, uncertainty=robots, robots=args.robots,
+        controller=args.controller, **given, robots=args.robots,
         held_out=args.held_out, seed=args.seed, estimator=args.estimator,
         generations=args.generations,
     )  # fmt: skip

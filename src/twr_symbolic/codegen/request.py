@@ -292,10 +292,12 @@ def file_options(source) -> DesignOptions | None:
     if table is None:
         return None
     known = [f.name for f in dataclasses.fields(DesignOptions)]
-    if not isinstance(table, dict) or sorted(set(table) - set(known)):
-        extra = sorted(set(table) - set(known)) if isinstance(table, dict) else ["(not a table)"]
+    if not isinstance(table, dict):
+        raise DesignError(f"{source}: '{parameters.DESIGN_TABLE}' must be a table")
+    unknown = sorted(set(table) - set(known))
+    if unknown:
         raise DesignError(
-            f"{source}: [{parameters.DESIGN_TABLE}] unknown key {extra[0]!r} "
+            f"{source}: [{parameters.DESIGN_TABLE}] unknown key {unknown[0]!r} "
             f"(expected any of {', '.join(known)})"
         )
     try:

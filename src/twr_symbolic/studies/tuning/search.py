@@ -40,7 +40,7 @@ from ...errors import SettingsError, integer_setting
 from ...runtime import artefacts
 from ...runtime import loop as runtime
 from ..robots import of_run
-from ..robustness import RobustnessSettings, run_study, summary_table
+from ..robustness import DEFAULT_ENCODER_COUNTS, RobustnessSettings, run_study, summary_table
 from ..uncertainty import Uncertainty
 
 __all__ = [
@@ -85,7 +85,9 @@ class TuneSettings:
     """
 
     controller: str = "backstepping"
-    uncertainty: Uncertainty = dataclasses.field(default_factory=lambda: Uncertainty.mismatch(0.2))
+    uncertainty: Uncertainty = dataclasses.field(
+        default_factory=lambda: Uncertainty.mismatch(RobustnessSettings.mismatch)
+    )
     robots: int = 200
     held_out: int = 2000
     seed: int = 0
@@ -109,7 +111,7 @@ class TuneSettings:
         return RobustnessSettings(
             runs=runs, seed=seed, controllers=(self.controller,), scenarios=self.scenarios,
             estimator=self.estimator, uncertainty=self.uncertainty,
-            encoder_counts=None if self.estimator != "none" else 360,
+            encoder_counts=None if self.estimator != "none" else DEFAULT_ENCODER_COUNTS,
             gains=None if gains is None else {self.controller: gains},
         )  # fmt: skip
 
